@@ -1,0 +1,1 @@
+"""The ground-control process. Never imports sim/: it flies whatever speaks the protocol."""

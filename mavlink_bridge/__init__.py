@@ -1,0 +1,1 @@
+"""Everything MAVLink: frame conversions, encode/decode, endpoints, tlogs. Used by both sides."""

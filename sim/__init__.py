@@ -1,0 +1,1 @@
+"""The simulated world: cable/payload plant, rotors, wind, and emulated vehicle firmware."""
