@@ -1,0 +1,84 @@
+"""Rotations and cable geometry (numpy, set-up and analysis code; kernels inline their own).
+
+Quaternions are scalar-first (w, x, y, z) and rotate body -> inertial.
+Euler angles are Z-Y-X (yaw psi, pitch theta, roll phi): R = Rz(psi) Ry(theta) Rx(phi).
+"""
+
+import numpy as np
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def euler_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+
+
+def matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method)."""
+    tr = np.trace(r)
+    if tr > 0.0:
+        s = 2.0 * np.sqrt(1.0 + tr)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+        q = np.zeros(4)
+        q[0] = (r[k, j] - r[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (r[j, i] + r[i, j]) / s
+        q[1 + k] = (r[k, i] + r[i, k]) / s
+    q = np.asarray(q, dtype=float)
+    return q if q[0] >= 0.0 else -q
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    return matrix_to_quat(euler_to_matrix(roll, pitch, yaw))
+
+
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) of a quaternion, Z-Y-X."""
+    r = quat_to_matrix(q)
+    return np.array(
+        [np.arctan2(r[2, 1], r[2, 2]), -np.arcsin(np.clip(r[2, 0], -1, 1)), np.arctan2(r[1, 0], r[0, 0])]
+    )
+
+
+def cable_directions(roll: np.ndarray, pitch: np.ndarray, yaw: float = 0.0) -> np.ndarray:
+    """Unit cable directions (payload -> quadrotor) R_C e3 as the columns of a 3xN matrix."""
+    roll, pitch = np.asarray(roll, dtype=float), np.asarray(pitch, dtype=float)
+    d = np.vstack([np.cos(roll) * np.sin(pitch), -np.sin(roll), np.cos(roll) * np.cos(pitch)])
+    return rot_z(yaw) @ d
+
+
+def tilt_to(direction: np.ndarray, yaw: float = 0.0) -> np.ndarray:
+    """Rotation whose body z-axis is ``direction`` and whose heading is ``yaw``."""
+    z = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    x_c = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+    y = np.cross(z, x_c)
+    y /= np.linalg.norm(y)
+    return np.column_stack([np.cross(y, z), y, z])

@@ -1,0 +1,95 @@
+"""Seeded wind gusts: a train of discrete 1-cosine gusts on every force/moment channel.
+
+The paper used MATLAB's wind-gust block (the discrete "1 - cosine" shape) within
+bounds per body and axis, without giving the sequence. Here each of the 6 channels
+of every body (force xyz in the inertial frame, moment xyz in the body frame)
+carries its own train: gaps and durations uniform in the mission's ranges, peak
+amplitude uniform in [-bound, +bound]. Gusts on one channel never overlap, so
+every channel stays within its bound; the whole field is a pure function of the
+seed. It is precomputed for the mission's duration and sampled in the kernel.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GustField:
+    start: np.ndarray  # (channels, K) gust start times, s
+    duration: np.ndarray  # (channels, K) gust durations, s
+    amplitude: np.ndarray  # (channels, K) peak values, N or N m
+    count: np.ndarray  # (channels,) gusts used per channel
+    bounds: np.ndarray  # (channels,) the bound of each channel
+
+    @property
+    def kernel_args(self) -> tuple:
+        return (self.start, self.duration, self.amplitude, self.count)
+
+    def new_pointer(self) -> np.ndarray:
+        """Per-channel cursor used by the kernel; one per independent time line."""
+        return np.zeros(self.count.shape[0], dtype=np.int64)
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        """Values of every channel at times t (vectorised, for tests and plots): (len(t), channels)."""
+        t = np.asarray(t, dtype=float)[:, None, None]
+        phase = (t - self.start[None]) / self.duration[None]
+        active = (phase >= 0.0) & (phase < 1.0)
+        used = np.arange(self.start.shape[1])[None, None, :] < self.count[None, :, None]
+        shape = 0.5 * self.amplitude[None] * (1.0 - np.cos(2.0 * np.pi * phase))
+        return np.where(active & used, shape, 0.0).sum(axis=2)
+
+
+def build_gusts(
+    n_quads: int,
+    duration_s: float,
+    seed: int,
+    quad_force_n: float,
+    payload_force_n: float,
+    quad_moment_nm: float,
+    payload_moment_nm: float,
+    gust_duration_s: tuple[float, float],
+    gust_gap_s: tuple[float, float],
+    enabled: bool = True,
+) -> GustField:
+    """Draw the gust trains for a payload and ``n_quads`` quadrotors."""
+    bounds = np.empty(6 * (n_quads + 1))
+    bounds[0:3], bounds[3:6] = payload_force_n, payload_moment_nm
+    for i in range(1, n_quads + 1):
+        bounds[6 * i : 6 * i + 3], bounds[6 * i + 3 : 6 * i + 6] = quad_force_n, quad_moment_nm
+    rng = np.random.default_rng(seed)
+    trains = []
+    for c in range(bounds.size):
+        t = rng.uniform(*gust_gap_s) if enabled else np.inf
+        train = []
+        while t < duration_s:
+            d = rng.uniform(*gust_duration_s)
+            train.append((t, d, rng.uniform(-bounds[c], bounds[c])))
+            t += d + rng.uniform(*gust_gap_s)
+        trains.append(train)
+    k = max(1, max(len(tr) for tr in trains))
+    start = np.full((bounds.size, k), np.inf)
+    dur = np.ones((bounds.size, k))
+    amp = np.zeros((bounds.size, k))
+    for c, train in enumerate(trains):
+        for j, (t0, d, a) in enumerate(train):
+            start[c, j], dur[c, j], amp[c, j] = t0, d, a
+    count = np.array([len(tr) for tr in trains], dtype=np.int64)
+    return GustField(start, dur, amp, count, bounds)
+
+
+def gusts_for(mission, duration_s: float | None = None) -> GustField:
+    """The mission's gust field (its [wind] table), over its duration unless told otherwise."""
+    w = mission.wind
+    return build_gusts(
+        mission.vehicle_count,
+        mission.duration_s if duration_s is None else duration_s,
+        w.seed,
+        w.quad_force_n,
+        w.payload_force_n,
+        w.quad_moment_nm,
+        w.payload_moment_nm,
+        tuple(w.gust_duration_s),
+        tuple(w.gust_gap_s),
+        enabled=w.enabled,
+    )
