@@ -1,0 +1,1180 @@
+"""Mission files: one TOML file = one scenario, validated into frozen dataclasses.
+
+Every key has a default equal to the paper's scenario (``paper/MODEL.md`` section 6),
+so an empty file *is* the paper's scenario and a file only says what differs.
+The file format is documented key by key in ``docs/MISSION_FORMAT.md``.
+
+Conventions (``DESIGN.md``):
+
+* SI units everywhere; inertial frame ENU (z up).
+* Angles are radians in the dataclasses. In the file, a key ending in ``_deg`` is
+  in degrees and is converted on load (and back in :meth:`Mission.to_dict`).
+* Vectors are tuples of floats; the helper methods hand out numpy arrays.
+* Every error is a :class:`MissionError` whose ``str`` is one line::
+
+      <file>: <key.path>: <what is wrong>; <what is allowed>
+
+  List elements and arrays of tables are addressed with 0-based indexes, e.g.
+  ``formation.desired_roll_deg[2]`` or ``events[1].t_s``.
+
+Public API::
+
+    load_mission(path | None) -> Mission      # None -> the paper's defaults
+    parse_mission(data: dict, source: str) -> Mission
+    cable_direction(roll, pitch) -> ndarray   # R_C e3 with psi = 0
+    MissionError, Mission, Vehicle, Payload, Cables, Formation, Initial,
+    Reference, Event, Wind, Window, Nominal, LoopGains, Controller, Rates
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+Vec3 = tuple[float, float, float]
+
+__all__ = [
+    "Cables",
+    "Controller",
+    "Event",
+    "Formation",
+    "Initial",
+    "LoopGains",
+    "Mission",
+    "MissionError",
+    "Nominal",
+    "Payload",
+    "Rates",
+    "Reference",
+    "Vehicle",
+    "Wind",
+    "Window",
+    "REFERENCE_KINDS",
+    "CONTROLLER_KINDS",
+    "NOMINAL_APPLIES_TO",
+    "PAYLOAD_SHAPES",
+    "HOVER_THRUST_MARGIN",
+    "cable_direction",
+    "default_attachments",
+    "default_formation",
+    "load_mission",
+    "parse_mission",
+]
+
+REFERENCE_KINDS = ("circle", "hover", "paper", "waypoints")
+CONTROLLER_KINDS = ("asm", "fl", "sm")
+NOMINAL_APPLIES_TO = ("all", "payload")
+PAYLOAD_SHAPES = ("box",)
+
+#: The hover check asks for this much thrust headroom over the static hover need.
+HOVER_THRUST_MARGIN = 1.2
+
+#: Tolerances of the geometric checks.
+_BOX_TOL = 1e-9
+_RANK_TOL = 1e-6
+_NNLS_TOL = 1e-6
+_STEP_TOL = 1e-6
+
+
+class MissionError(Exception):
+    """Bad mission input. ``str(e)`` is the complete one-line message.
+
+    The parts are kept as attributes: ``source`` (file path or ``"<defaults>"``),
+    ``key`` (dotted key path, ``None`` for file-level problems) and ``problem``
+    (the text after the key).
+    """
+
+    def __init__(self, message: str, *, source: str = "", key: str | None = None,
+                 problem: str = ""):
+        super().__init__(message)
+        self.source = source
+        self.key = key
+        self.problem = problem or message
+
+
+# --------------------------------------------------------------------------------------
+# cable geometry helpers
+
+
+def cable_direction(roll, pitch) -> np.ndarray:
+    """Unit cable direction ``R_C e3`` for cable roll ``phi`` and pitch ``theta`` (rad).
+
+    With zero cable yaw (MODEL.md section 1): ``[cos phi sin theta, -sin phi,
+    cos phi cos theta]``. Scalars give shape (3,); arrays of shape (N,) give (N, 3).
+    """
+    phi = np.asarray(roll, dtype=float)
+    theta = np.asarray(pitch, dtype=float)
+    return np.stack(
+        [np.cos(phi) * np.sin(theta), -np.sin(phi), np.cos(phi) * np.cos(theta)], axis=-1
+    )
+
+
+def default_attachments(n: int, size_m: Vec3 = (1.0, 1.0, 1.0)) -> tuple[Vec3, ...]:
+    """Default cable attachment points (payload body frame) for ``n`` cables.
+
+    ``n == 4``: the corners of the upper face of the box, in the paper's order
+    (+x-y, +x+y, -x+y, -x-y). Otherwise: ``n`` points evenly spaced on the circle of
+    radius ``0.5 * min(sx, sy)`` on the upper face, at angles ``-45 deg + 360 deg * i / n``.
+    """
+    sx, sy, sz = (float(v) for v in size_m)
+    if n == 4:
+        hx, hy, hz = 0.5 * sx, 0.5 * sy, 0.5 * sz
+        return ((hx, -hy, hz), (hx, hy, hz), (-hx, hy, hz), (-hx, -hy, hz))
+    r = 0.5 * min(sx, sy)
+    out = []
+    for i in range(n):
+        a = math.radians(-45.0 + 360.0 * i / n)
+        out.append((r * math.cos(a), r * math.sin(a), 0.5 * sz))
+    return tuple(out)
+
+
+def default_formation(n: int, tilt_deg: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Default cable (roll, pitch) angles in degrees for ``n`` cables leaning outward.
+
+    ``n == 4``: the paper's square, roll = tilt*(+1, -1, -1, +1), pitch =
+    tilt*(+1, +1, -1, -1). Otherwise cable i (azimuth ``a = -45 deg + 360 deg i / n``)
+    gets pitch ``tilt*sqrt(2)*cos(a)`` and roll ``-tilt*sqrt(2)*sin(a)``, the formula
+    that reproduces the square for n = 4.
+    """
+    t = float(tilt_deg)
+    if n == 4:
+        return (t, -t, -t, t), (t, t, -t, -t)
+    roll, pitch = [], []
+    for i in range(n):
+        a = math.radians(-45.0 + 360.0 * i / n)
+        # rounded so that float noise (1e-15, -0.0) does not show up in printed missions
+        pitch.append(round(t * math.sqrt(2.0) * math.cos(a), 12) + 0.0)
+        roll.append(round(-t * math.sqrt(2.0) * math.sin(a), 12) + 0.0)
+    return tuple(roll), tuple(pitch)
+
+
+def _rad(values) -> tuple[float, ...]:
+    return tuple(math.radians(v) for v in values)
+
+
+def _deg(x: float) -> float:
+    # rounded so that a degree value written in a file survives rad -> deg exactly
+    return round(math.degrees(x), 10)
+
+
+# --------------------------------------------------------------------------------------
+# dataclasses
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """One quadrotor (all vehicles are identical).
+
+    ``rotor_speed_max_rad_s`` is not given by the paper. The default 900 rad/s gives a
+    maximum thrust of ``4 c_T w_max^2 = 4 * 1.05e-4 * 900^2 = 340.2 N`` per vehicle.
+    Against the vehicle plus its share of the payload, ``(4 + 12/4) * 9.81 = 68.7 N``,
+    that is a thrust-to-weight ratio of about 4.95, i.e. a rotor-speed margin of
+    ``900 / 404 = 2.2`` over the hover speed of about 404 rad/s. The headroom is
+    deliberate: the formation holds the cables at 25/25 deg, the vehicles pull
+    sideways as well as up, and the adaptive loops ask for large transients during
+    the 15.9 m initial error of the paper's scenario. With 1.2x the hover need as the
+    minimum the loader accepts, the limit can be lowered to about 450 rad/s for the
+    default masses before a mission is rejected.
+    """
+
+    mass_kg: float = 4.0
+    inertia_kgm2: Vec3 = (0.05, 0.05, 0.075)
+    arm_length_m: float = 0.4
+    thrust_coeff: float = 1.05e-4  # c_T, N s^2 (thrust F = c_T w^2)
+    drag_coeff: float = 2.1e-6  # c_D, N m s^2 (drag moment M = c_D w^2)
+    rotor_time_constant_s: float = 0.05  # first-order lag 1/(tau s + 1) = 20/(s + 20)
+    rotor_speed_min_rad_s: float = 0.0
+    rotor_speed_max_rad_s: float = 900.0
+
+    @property
+    def max_thrust_n(self) -> float:
+        """Total thrust with all four rotors at ``rotor_speed_max_rad_s``."""
+        return 4.0 * self.thrust_coeff * self.rotor_speed_max_rad_s**2
+
+    def inertia(self) -> np.ndarray:
+        """Inertia as a 3x3 diagonal matrix."""
+        return np.diag(np.asarray(self.inertia_kgm2, dtype=float))
+
+    def rotor_speed_for_thrust(self, thrust_n: float) -> float:
+        """Equal rotor speed making ``thrust_n`` in total (no limits applied)."""
+        return math.sqrt(max(thrust_n, 0.0) / (4.0 * self.thrust_coeff))
+
+
+@dataclass(frozen=True)
+class Payload:
+    """The rigid payload. ``attachments_m``: one point per cable, payload body frame."""
+
+    shape: str = "box"
+    size_m: Vec3 = (1.0, 1.0, 1.0)
+    mass_kg: float = 12.0
+    inertia_kgm2: Vec3 = (0.3, 0.3, 0.65)
+    attachments_m: tuple[Vec3, ...] = default_attachments(4)
+
+    def inertia(self) -> np.ndarray:
+        return np.diag(np.asarray(self.inertia_kgm2, dtype=float))
+
+    def attachments(self) -> np.ndarray:
+        """Attachment points as an (N, 3) array (row i = b_i)."""
+        return np.asarray(self.attachments_m, dtype=float).reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class Cables:
+    """Spring-damper cables (eq. 13), identical. ``tension_max_n`` bounds the desired
+    tensions of the distribution QP (not given by the paper: 400 N is about 11x the
+    hover tension of 35.8 N, see FINDINGS.md item 1)."""
+
+    stiffness_n_m: float = 1e5
+    damping_ns_m: float = 200.0
+    rest_length_m: float = 2.5
+    tension_max_n: float = 400.0
+
+
+@dataclass(frozen=True)
+class Formation:
+    """Desired and initial cable angles (rad), one entry per cable.
+
+    Cable i points along :func:`cable_direction` ``(roll_i, pitch_i)`` from its
+    attachment point to its quadrotor.
+    """
+
+    desired_roll_rad: tuple[float, ...] = _rad((25.0, -25.0, -25.0, 25.0))
+    desired_pitch_rad: tuple[float, ...] = _rad((25.0, 25.0, -25.0, -25.0))
+    initial_roll_rad: tuple[float, ...] = _rad((10.0, -10.0, -10.0, 10.0))
+    initial_pitch_rad: tuple[float, ...] = _rad((10.0, 10.0, -10.0, -10.0))
+
+    def desired_directions(self) -> np.ndarray:
+        """(N, 3) unit cable directions; the paper's D_d is the transpose."""
+        return cable_direction(self.desired_roll_rad, self.desired_pitch_rad)
+
+    def initial_directions(self) -> np.ndarray:
+        """(N, 3) unit cable directions at t = 0."""
+        return cable_direction(self.initial_roll_rad, self.initial_pitch_rad)
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Payload state at t = 0. Attitude is (roll, pitch, yaw) in rad, Z-Y-X Euler.
+
+    The quadrotors start where the initial cable angles put them; whether the cables
+    start at rest length or pre-stretched to equilibrium is the simulator's choice.
+    """
+
+    payload_position_m: Vec3 = (3.0, 0.0, 0.0)
+    payload_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
+    payload_attitude_rad: Vec3 = (0.0, 0.0, 0.0)
+
+    def position(self) -> np.ndarray:
+        return np.asarray(self.payload_position_m, dtype=float)
+
+    def velocity(self) -> np.ndarray:
+        return np.asarray(self.payload_velocity_m_s, dtype=float)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Desired payload trajectory; evaluate it with :mod:`quadlift.reference`.
+
+    * ``paper``: ``r(t) = [1.2 sin(0.2 pi t), 4.2 cos(0.1 pi t), 15]``
+    * ``hover``: constant ``position_m``
+    * ``circle``: ``center_m + radius_m [cos(2 pi t/T), sin(2 pi t/T), 0]``, T = ``period_s``
+    * ``waypoints``: ``points_m[k]`` reached at ``times_s[k]`` (``times_s[0] = 0``),
+      quintic minimum-jerk law per segment, last point held afterwards.
+    """
+
+    kind: str = "paper"
+    position_m: Vec3 = (0.0, 0.0, 15.0)
+    center_m: Vec3 = (0.0, 0.0, 15.0)
+    radius_m: float = 3.0
+    period_s: float = 20.0
+    points_m: tuple[Vec3, ...] = ()
+    times_s: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class Event:
+    """At ``t_s`` the payload's true mass and inertia change abruptly (the drop)."""
+
+    t_s: float
+    payload_mass_kg: float
+    payload_inertia_kgm2: Vec3
+
+
+@dataclass(frozen=True)
+class Wind:
+    """Seeded discrete 1 - cosine gusts, independent per body and axis.
+
+    Each gust's amplitude is bounded by the ``*_force_n`` / ``*_moment_nm`` values,
+    its duration is uniform in ``gust_duration_s`` and the quiet gap before the next
+    gust uniform in ``gust_gap_s``. ``seed`` defaults to the mission's ``seed``.
+    """
+
+    enabled: bool = True
+    seed: int = 1
+    quad_force_n: float = 2.0
+    payload_force_n: float = 10.0
+    quad_moment_nm: float = 0.005
+    payload_moment_nm: float = 0.01
+    gust_duration_s: tuple[float, float] = (1.0, 4.0)
+    gust_gap_s: tuple[float, float] = (0.0, 2.0)
+
+
+@dataclass(frozen=True)
+class Window:
+    """An evaluation window ``[t0_s, t1_s]`` for RMS errors (Table 1)."""
+
+    name: str
+    t0_s: float
+    t1_s: float
+
+
+@dataclass(frozen=True)
+class Nominal:
+    """Parameters the controllers believe: ``nominal = true * (1 + mass_error)``.
+
+    Applied to masses *and* inertias, of the payload and (``applies_to = "all"``) the
+    quadrotors. The controllers' nominal payload is derived from the payload's initial
+    true values: they are not told about events.
+    """
+
+    mass_error: float = 0.5
+    applies_to: str = "all"
+
+    def factor(self, body: str) -> float:
+        """Multiplier for ``body`` in {"payload", "vehicle"}."""
+        if body == "payload":
+            return 1.0 + self.mass_error
+        if body == "vehicle":
+            return 1.0 + self.mass_error if self.applies_to == "all" else 1.0
+        raise ValueError(f"body must be 'payload' or 'vehicle', got {body!r}")
+
+
+@dataclass(frozen=True)
+class LoopGains:
+    """Gains of one adaptive sliding-mode loop (Theorem 1, Remarks 5-6), per axis.
+
+    ``lam`` = lambda, ``gamma_q``/``gamma_k`` = diagonals of Gamma_q/Gamma_k,
+    ``epsilon`` = adaptation dead-band, ``mu`` = boundary-layer width, ``q0``/``k0`` =
+    initial gains (also the floor of Remark 5). ``q_max``/``k_max`` cap the adaptive
+    gains: not in the paper, added because unbounded adaptation runs away against the
+    rotor lag (FINDINGS.md item 3); ``inf`` disables a cap.
+    """
+
+    lam: Vec3
+    gamma_q: Vec3
+    gamma_k: Vec3
+    epsilon: Vec3
+    mu: Vec3
+    q0: Vec3 = (0.1, 0.1, 0.1)
+    k0: Vec3 = (0.1, 0.1, 0.1)
+    q_max: Vec3 = (float("inf"),) * 3
+    k_max: Vec3 = (float("inf"),) * 3
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """All fields as numpy arrays of shape (3,)."""
+        return {f.name: np.asarray(getattr(self, f.name), dtype=float)
+                for f in dataclasses.fields(self)}
+
+
+PAPER_PAYLOAD_GAINS = LoopGains(
+    lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001, 0.001, 0.001),
+    epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q_max=(5.0, 5.0, 5.0), k_max=(2.0, 2.0, 2.0),
+)
+PAPER_FORMATION_GAINS = LoopGains(
+    lam=(20.0, 20.0, 20.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.002, 0.002, 0.002),
+    epsilon=(1.0, 1.0, 1.0), mu=(2.0, 2.0, 2.0), q_max=(20.0, 20.0, 20.0), k_max=(5.0, 5.0, 5.0),
+)
+PAPER_ATTITUDE_GAINS = LoopGains(
+    lam=(60.0, 60.0, 60.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.001, 0.001, 0.001),
+    epsilon=(0.5, 0.5, 0.5), mu=(2.0, 2.0, 2.0), q_max=(20.0, 20.0, 20.0),
+    k_max=(10.0, 10.0, 10.0),
+)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Which controller flies and its gains.
+
+    ``kind``: ``asm`` (adaptive sliding mode, the paper's), ``sm`` (the same law with
+    constant gains) or ``fl`` (feedback linearization). ``yaw_rad`` is the desired
+    quadrotor yaw psi_d of eqs. 56-57. The gain caps (q_max, k_max) are this project's
+    addition (FINDINGS.md item 3): payload q<=5, k<=2; formation q<=20, k<=5;
+    attitude q<=20, k<=10 (k <= 30 is the attitude loop's stability limit with the
+    50 ms rotor lag at lambda = 60).
+    """
+
+    kind: str = "asm"
+    yaw_rad: float = 0.0
+    payload: LoopGains = PAPER_PAYLOAD_GAINS
+    formation: LoopGains = PAPER_FORMATION_GAINS
+    attitude: LoopGains = PAPER_ATTITUDE_GAINS
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Physics step and controller rates (not given by the paper).
+
+    Each controller runs every whole number of physics steps:
+    ``1 / (physics_dt_s * rate)`` must be an integer >= 1.
+    """
+
+    physics_dt_s: float = 0.001
+    attitude_hz: float = 500.0
+    ground_hz: float = 200.0
+
+    def steps(self, hz: float) -> int:
+        """Physics steps per tick of a loop running at ``hz``."""
+        return int(round(1.0 / (self.physics_dt_s * hz)))
+
+    @property
+    def attitude_steps(self) -> int:
+        return self.steps(self.attitude_hz)
+
+    @property
+    def ground_steps(self) -> int:
+        return self.steps(self.ground_hz)
+
+
+PAPER_EVENTS = (Event(t_s=60.0, payload_mass_kg=2.5, payload_inertia_kgm2=(0.15, 0.15, 0.32)),)
+PAPER_WINDOWS = (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
+PAPER_DESCRIPTION = (
+    "The paper's scenario: Doakhan, Kabganian, Azimi, Eur. J. Control 69 (2023), section 4"
+)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A complete, validated scenario. Build it with :func:`load_mission`."""
+
+    name: str = "paper"
+    description: str = PAPER_DESCRIPTION
+    source: str = "<defaults>"
+    duration_s: float = 100.0
+    seed: int = 1
+    gravity_m_s2: float = 9.81
+    vehicle_count: int = 4
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    payload: Payload = field(default_factory=Payload)
+    cables: Cables = field(default_factory=Cables)
+    formation: Formation = field(default_factory=Formation)
+    initial: Initial = field(default_factory=Initial)
+    reference: Reference = field(default_factory=Reference)
+    events: tuple[Event, ...] = PAPER_EVENTS
+    wind: Wind = field(default_factory=Wind)
+    windows: tuple[Window, ...] = PAPER_WINDOWS
+    nominal: Nominal = field(default_factory=Nominal)
+    controller: Controller = field(default_factory=Controller)
+    rates: Rates = field(default_factory=Rates)
+
+    # ---- conveniences
+    @property
+    def n(self) -> int:
+        """Number of quadrotors (= cables)."""
+        return self.vehicle_count
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector in the ENU inertial frame, ``[0, 0, -g]``."""
+        return np.array([0.0, 0.0, -self.gravity_m_s2])
+
+    def payload_at(self, t: float) -> tuple[float, Vec3]:
+        """True payload (mass, inertia diagonal) at time ``t``, events applied."""
+        m, j = self.payload.mass_kg, self.payload.inertia_kgm2
+        for ev in self.events:
+            if t >= ev.t_s:
+                m, j = ev.payload_mass_kg, ev.payload_inertia_kgm2
+        return m, j
+
+    def nominal_payload(self) -> tuple[float, Vec3]:
+        """(mass, inertia diagonal) the controllers believe for the payload."""
+        f = self.nominal.factor("payload")
+        return self.payload.mass_kg * f, tuple(f * v for v in self.payload.inertia_kgm2)
+
+    def nominal_vehicle(self) -> tuple[float, Vec3]:
+        """(mass, inertia diagonal) the controllers believe for each quadrotor."""
+        f = self.nominal.factor("vehicle")
+        return self.vehicle.mass_kg * f, tuple(f * v for v in self.vehicle.inertia_kgm2)
+
+    def hover_thrust_need_n(self) -> float:
+        """Static hover thrust per vehicle for the heaviest payload state (no margin)."""
+        m_p = max([self.payload.mass_kg] + [e.payload_mass_kg for e in self.events])
+        return (self.vehicle.mass_kg + m_p / self.vehicle_count) * self.gravity_m_s2
+
+    def replace(self, **changes) -> Mission:
+        """A copy with top-level fields replaced (``dataclasses.replace``), re-validated.
+
+        Nested changes go through the nested dataclass, e.g.
+        ``m.replace(wind=dataclasses.replace(m.wind, enabled=False))``.
+        Raises :class:`MissionError` if the result is not a valid mission.
+        """
+        new = dataclasses.replace(self, **changes)
+        parse_mission(new.to_dict(), f"{new.source} (after replace)")
+        return new
+
+    def with_seed(self, seed: int) -> Mission:
+        """A copy with the mission seed and the wind seed both set to ``seed``."""
+        return self.replace(seed=seed, wind=dataclasses.replace(self.wind, seed=seed))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario as a plain JSON-able dict in the file's layout.
+
+        Angles are in degrees under ``*_deg`` keys, so ``parse_mission(m.to_dict(), s)``
+        gives back the same mission (with ``source = s``). ``source`` is not included.
+        """
+        v, p, c, f, i, r, w = (self.vehicle, self.payload, self.cables, self.formation,
+                               self.initial, self.reference, self.wind)
+
+        def lst(x):
+            return [float(a) for a in x]
+
+        def gains(g: LoopGains):
+            return {fl.name: lst(getattr(g, fl.name)) for fl in dataclasses.fields(g)}
+
+        return {
+            "name": self.name,
+            "description": self.description,
+            "duration_s": float(self.duration_s),
+            "seed": int(self.seed),
+            "gravity_m_s2": float(self.gravity_m_s2),
+            "vehicles": {
+                "count": int(self.vehicle_count),
+                "mass_kg": float(v.mass_kg),
+                "inertia_kgm2": lst(v.inertia_kgm2),
+                "arm_length_m": float(v.arm_length_m),
+                "thrust_coeff": float(v.thrust_coeff),
+                "drag_coeff": float(v.drag_coeff),
+                "rotor_time_constant_s": float(v.rotor_time_constant_s),
+                "rotor_speed_min_rad_s": float(v.rotor_speed_min_rad_s),
+                "rotor_speed_max_rad_s": float(v.rotor_speed_max_rad_s),
+            },
+            "payload": {
+                "shape": p.shape,
+                "size_m": lst(p.size_m),
+                "mass_kg": float(p.mass_kg),
+                "inertia_kgm2": lst(p.inertia_kgm2),
+                "attachments_m": [lst(b) for b in p.attachments_m],
+            },
+            "cables": {
+                "stiffness_n_m": float(c.stiffness_n_m),
+                "damping_ns_m": float(c.damping_ns_m),
+                "rest_length_m": float(c.rest_length_m),
+                "tension_max_n": float(c.tension_max_n),
+            },
+            "formation": {
+                "desired_roll_deg": [_deg(a) for a in f.desired_roll_rad],
+                "desired_pitch_deg": [_deg(a) for a in f.desired_pitch_rad],
+                "initial_roll_deg": [_deg(a) for a in f.initial_roll_rad],
+                "initial_pitch_deg": [_deg(a) for a in f.initial_pitch_rad],
+            },
+            "initial": {
+                "payload_position_m": lst(i.payload_position_m),
+                "payload_velocity_m_s": lst(i.payload_velocity_m_s),
+                "payload_attitude_deg": [_deg(a) for a in i.payload_attitude_rad],
+            },
+            "reference": {
+                "kind": r.kind,
+                "position_m": lst(r.position_m),
+                "center_m": lst(r.center_m),
+                "radius_m": float(r.radius_m),
+                "period_s": float(r.period_s),
+                "points_m": [lst(q) for q in r.points_m],
+                "times_s": lst(r.times_s),
+            },
+            "events": [
+                {"t_s": float(e.t_s), "payload_mass_kg": float(e.payload_mass_kg),
+                 "payload_inertia_kgm2": lst(e.payload_inertia_kgm2)}
+                for e in self.events
+            ],
+            "wind": {
+                "enabled": bool(w.enabled),
+                "seed": int(w.seed),
+                "quad_force_n": float(w.quad_force_n),
+                "payload_force_n": float(w.payload_force_n),
+                "quad_moment_nm": float(w.quad_moment_nm),
+                "payload_moment_nm": float(w.payload_moment_nm),
+                "gust_duration_s": lst(w.gust_duration_s),
+                "gust_gap_s": lst(w.gust_gap_s),
+            },
+            "windows": [
+                {"name": win.name, "t0_s": float(win.t0_s), "t1_s": float(win.t1_s)}
+                for win in self.windows
+            ],
+            "nominal": {
+                "mass_error": float(self.nominal.mass_error),
+                "applies_to": self.nominal.applies_to,
+            },
+            "controller": {
+                "kind": self.controller.kind,
+                "yaw_deg": _deg(self.controller.yaw_rad),
+                "payload": gains(self.controller.payload),
+                "formation": gains(self.controller.formation),
+                "attitude": gains(self.controller.attitude),
+            },
+            "rates": {
+                "physics_dt_s": float(self.rates.physics_dt_s),
+                "attitude_hz": float(self.rates.attitude_hz),
+                "ground_hz": float(self.rates.ground_hz),
+            },
+        }
+
+
+# --------------------------------------------------------------------------------------
+# loading
+
+
+def load_mission(path: str | Path | None) -> Mission:
+    """Load and validate a mission file; ``None`` gives the paper's scenario."""
+    if path is None:
+        return parse_mission({}, "<defaults>")
+    src = str(path)
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise MissionError(f"{src}: file not found", source=src, problem="file not found") from None
+    except IsADirectoryError:
+        raise MissionError(f"{src}: is a directory; must be a mission file (.toml)",
+                           source=src) from None
+    except OSError as e:
+        raise MissionError(f"{src}: cannot read ({e.strerror})", source=src) from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise MissionError(f"{src}: invalid TOML: not UTF-8 ({e.reason} at byte {e.start})",
+                           source=src) from None
+    except tomllib.TOMLDecodeError as e:
+        raise MissionError(f"{src}: invalid TOML: {e}", source=src) from None
+    return parse_mission(data, src)
+
+
+def parse_mission(data: dict, source: str) -> Mission:
+    """Validate a mission given as a dict in the file's layout (as ``tomllib`` gives it).
+
+    ``source`` names the origin in error messages (and is kept in ``Mission.source``).
+    """
+    return _Parser(source).mission(data)
+
+
+# ---- value formatting for messages
+
+
+def _show(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, list | tuple):
+        s = "[" + ", ".join(_show(x) for x in v) + "]"
+        return s if len(s) <= 60 else s[:57] + "...]"
+    if isinstance(v, dict):
+        return "a table"
+    return repr(v)
+
+
+def _typename(v: Any) -> str:
+    if isinstance(v, dict):
+        return "table"
+    if isinstance(v, list | tuple):
+        return "list"
+    return type(v).__name__
+
+
+def _num_str(x: float) -> str:
+    return f"{x:g}"
+
+
+_MISSING = object()
+
+
+class _Parser:
+    def __init__(self, source: str):
+        self.source = source
+
+    # ---- error helpers
+    def fail(self, key: str | None, problem: str):
+        msg = f"{self.source}: {key}: {problem}" if key else f"{self.source}: {problem}"
+        raise MissionError(msg, source=self.source, key=key, problem=problem)
+
+    def bad(self, key: str, value: Any, allowed: str, typed: bool = False):
+        got = f"got {_show(value)} ({_typename(value)})" if typed else f"got {_show(value)}"
+        self.fail(key, f"{got}; {allowed}")
+
+    # ---- tables
+    def table(self, data: Any, path: str, allowed: tuple[str, ...]) -> dict:
+        if not isinstance(data, dict):
+            self.bad(path or "<top level>", data, "must be a table", typed=True)
+        for k in data:
+            if k not in allowed:
+                where = f"{path}.{k}" if path else k
+                self.fail(where, f"unknown key; allowed keys: {', '.join(sorted(allowed))}")
+        return data
+
+    # ---- scalars
+    def number(self, v: Any, key: str, *, lo: float | None = None, lo_open: bool = True,
+               hi: float | None = None, hi_open: bool = False, allow_inf: bool = False,
+               what: str | None = None) -> float:
+        """A float. ``lo``/``hi`` are bounds; open bounds are exclusive."""
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            self.bad(key, v, "must be a number", typed=True)
+        x = float(v)
+        if math.isnan(x) or (math.isinf(x) and not allow_inf):
+            self.bad(key, v, "must be a finite number")
+        ok = True
+        if lo is not None:
+            ok = ok and (x > lo if lo_open else x >= lo)
+        if hi is not None:
+            ok = ok and (x < hi if hi_open else x <= hi)
+        if not ok:
+            if what is None:
+                if lo == 0.0 and lo_open and hi is None:
+                    what = "must be a positive number"
+                elif lo is not None and hi is None:
+                    what = f"must be a number {'>' if lo_open else '>='} {_num_str(lo)}"
+                elif lo is None and hi is not None:
+                    what = f"must be a number {'<' if hi_open else '<='} {_num_str(hi)}"
+                else:
+                    lb = "(" if lo_open else "["
+                    rb = ")" if hi_open else "]"
+                    what = f"must be a number in {lb}{_num_str(lo)}, {_num_str(hi)}{rb}"
+            self.bad(key, x, what)
+        return x
+
+    def positive(self, v, key, **kw) -> float:
+        return self.number(v, key, lo=0.0, **kw)
+
+    def nonneg(self, v, key, **kw) -> float:
+        return self.number(v, key, lo=0.0, lo_open=False, **kw)
+
+    def integer(self, v: Any, key: str, *, lo: int, what: str) -> int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            if isinstance(v, float) and v.is_integer():
+                self.bad(key, v, f"must be an integer (write {int(v)}, not {v!r})", typed=True)
+            self.bad(key, v, "must be an integer", typed=True)
+        if v < lo:
+            self.bad(key, v, what)
+        return int(v)
+
+    def string(self, v: Any, key: str) -> str:
+        if not isinstance(v, str):
+            self.bad(key, v, "must be a string", typed=True)
+        return v
+
+    def choice(self, v: Any, key: str, allowed: tuple[str, ...]) -> str:
+        s = self.string(v, key)
+        if s not in allowed:
+            self.bad(key, s, "must be one of " + ", ".join(json.dumps(a) for a in allowed))
+        return s
+
+    def boolean(self, v: Any, key: str) -> bool:
+        if not isinstance(v, bool):
+            self.bad(key, v, "must be true or false", typed=True)
+        return v
+
+    # ---- vectors
+    def vector(self, v: Any, key: str, n: int, elem=None, *, broadcast: bool = False,
+               count_note: str = "", **kw) -> tuple[float, ...]:
+        """A list of ``n`` numbers, each checked by ``elem`` (default: any finite)."""
+        elem = elem or self.number
+        noun = f"a list of {n} numbers{count_note}"
+        if broadcast and not isinstance(v, list | tuple):
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                self.bad(key, v, f"must be a number or {noun}", typed=True)
+            x = elem(v, key, **kw)
+            return (x,) * n
+        if not isinstance(v, list | tuple):
+            self.bad(key, v, f"must be {noun}", typed=True)
+        if len(v) != n:
+            self.fail(key, f"got {len(v)} value{'s' if len(v) != 1 else ''}; must be {noun}")
+        return tuple(elem(x, f"{key}[{j}]", **kw) for j, x in enumerate(v))
+
+    def numbers(self, v: Any, key: str) -> tuple[float, ...]:
+        """A list of any number of finite numbers."""
+        if not isinstance(v, list | tuple):
+            self.bad(key, v, "must be a list of numbers", typed=True)
+        return tuple(self.number(x, f"{key}[{j}]") for j, x in enumerate(v))
+
+    def points(self, v: Any, key: str, n: int | None, count_note: str = "") -> tuple[Vec3, ...]:
+        """A list of [x, y, z] points (``n`` of them, or any number if ``None``)."""
+        noun = (f"a list of {n} points [x, y, z]{count_note}" if n is not None
+                else "a list of points [x, y, z]")
+        if not isinstance(v, list | tuple):
+            self.bad(key, v, f"must be {noun}", typed=True)
+        if n is not None and len(v) != n:
+            self.fail(key, f"got {len(v)} point{'s' if len(v) != 1 else ''}; must be {noun}")
+        return tuple(self.vector(q, f"{key}[{j}]", 3) for j, q in enumerate(v))
+
+    # ---- the mission
+    TOP_KEYS = ("name", "description", "duration_s", "seed", "gravity_m_s2", "vehicles",
+                "payload", "cables", "formation", "initial", "reference", "events", "wind",
+                "windows", "nominal", "controller", "rates")
+
+    def mission(self, data: dict) -> Mission:
+        d = self.table(data, "", self.TOP_KEYS)
+        base = Mission()
+        name = self.string(d.get("name", base.name), "name")
+        description = self.string(d.get("description", base.description), "description")
+        duration = self.positive(d.get("duration_s", base.duration_s), "duration_s")
+        seed = self.integer(d.get("seed", base.seed), "seed", lo=0,
+                            what="must be an integer >= 0")
+        gravity = self.positive(d.get("gravity_m_s2", base.gravity_m_s2), "gravity_m_s2")
+
+        count, vehicle = self.vehicles(d.get("vehicles", {}))
+        cnote = f" (one per vehicle, vehicles.count = {count})"
+        payload = self.payload(d.get("payload", {}), count, cnote)
+        cables = self.cables(d.get("cables", {}))
+        formation = self.formation(d.get("formation", {}), count, cnote)
+        initial = self.initial(d.get("initial", {}))
+        reference = self.reference(d.get("reference", {}))
+        events = self.events(d.get("events", _MISSING), duration)
+        wind = self.wind(d.get("wind", {}), seed)
+        windows = self.windows(d.get("windows", _MISSING), duration)
+        nominal = self.nominal(d.get("nominal", {}))
+        controller = self.controller(d.get("controller", {}))
+        rates = self.rates(d.get("rates", {}))
+
+        m = Mission(name=name, description=description, source=self.source,
+                    duration_s=duration, seed=seed, gravity_m_s2=gravity,
+                    vehicle_count=count, vehicle=vehicle, payload=payload, cables=cables,
+                    formation=formation, initial=initial, reference=reference, events=events,
+                    wind=wind, windows=windows, nominal=nominal, controller=controller,
+                    rates=rates)
+        self.check_formation(m)
+        self.check_hover_thrust(m)
+        return m
+
+    def vehicles(self, data) -> tuple[int, Vehicle]:
+        keys = ("count",) + tuple(f.name for f in dataclasses.fields(Vehicle))
+        t = self.table(data, "vehicles", keys)
+        b = Vehicle()
+        count = self.integer(t.get("count", 4), "vehicles.count", lo=3,
+                             what="must be an integer >= 3 (fewer cables cannot span 3-D)")
+        k = "vehicles."
+        vehicle = Vehicle(
+            mass_kg=self.positive(t.get("mass_kg", b.mass_kg), k + "mass_kg"),
+            inertia_kgm2=self.vector(t.get("inertia_kgm2", b.inertia_kgm2), k + "inertia_kgm2",
+                                     3, self.positive),
+            arm_length_m=self.positive(t.get("arm_length_m", b.arm_length_m), k + "arm_length_m"),
+            thrust_coeff=self.positive(t.get("thrust_coeff", b.thrust_coeff), k + "thrust_coeff"),
+            drag_coeff=self.positive(t.get("drag_coeff", b.drag_coeff), k + "drag_coeff"),
+            rotor_time_constant_s=self.positive(
+                t.get("rotor_time_constant_s", b.rotor_time_constant_s),
+                k + "rotor_time_constant_s"),
+            rotor_speed_min_rad_s=self.nonneg(
+                t.get("rotor_speed_min_rad_s", b.rotor_speed_min_rad_s),
+                k + "rotor_speed_min_rad_s"),
+            rotor_speed_max_rad_s=self.positive(
+                t.get("rotor_speed_max_rad_s", b.rotor_speed_max_rad_s),
+                k + "rotor_speed_max_rad_s"),
+        )
+        if vehicle.rotor_speed_min_rad_s >= vehicle.rotor_speed_max_rad_s:
+            self.bad(k + "rotor_speed_min_rad_s", vehicle.rotor_speed_min_rad_s,
+                     "must be below vehicles.rotor_speed_max_rad_s = "
+                     f"{vehicle.rotor_speed_max_rad_s:g}")
+        return count, vehicle
+
+    def payload(self, data, n: int, cnote: str) -> Payload:
+        keys = tuple(f.name for f in dataclasses.fields(Payload))
+        t = self.table(data, "payload", keys)
+        b = Payload()
+        shape = self.choice(t.get("shape", b.shape), "payload.shape", PAYLOAD_SHAPES)
+        size = self.vector(t.get("size_m", b.size_m), "payload.size_m", 3, self.positive)
+        mass = self.positive(t.get("mass_kg", b.mass_kg), "payload.mass_kg")
+        inertia = self.vector(t.get("inertia_kgm2", b.inertia_kgm2), "payload.inertia_kgm2", 3,
+                              self.positive)
+        if "attachments_m" in t:
+            att = self.points(t["attachments_m"], "payload.attachments_m", n, cnote)
+            half = [0.5 * s for s in size]
+            for j, q in enumerate(att):
+                if any(abs(q[a]) > half[a] + _BOX_TOL for a in range(3)):
+                    self.bad(f"payload.attachments_m[{j}]", list(q),
+                             f"must lie on or inside the box payload.size_m = {_show(list(size))}"
+                             f" (|x| <= {half[0]:g}, |y| <= {half[1]:g}, |z| <= {half[2]:g})")
+        else:
+            att = default_attachments(n, size)
+        return Payload(shape=shape, size_m=size, mass_kg=mass, inertia_kgm2=inertia,
+                       attachments_m=att)
+
+    def cables(self, data) -> Cables:
+        t = self.table(data, "cables", tuple(f.name for f in dataclasses.fields(Cables)))
+        b = Cables()
+        return Cables(
+            stiffness_n_m=self.positive(t.get("stiffness_n_m", b.stiffness_n_m),
+                                        "cables.stiffness_n_m"),
+            damping_ns_m=self.nonneg(t.get("damping_ns_m", b.damping_ns_m),
+                                     "cables.damping_ns_m"),
+            rest_length_m=self.positive(t.get("rest_length_m", b.rest_length_m),
+                                        "cables.rest_length_m"),
+            tension_max_n=self.positive(t.get("tension_max_n", b.tension_max_n),
+                                        "cables.tension_max_n"),
+        )
+
+    def formation(self, data, n: int, cnote: str) -> Formation:
+        keys = ("desired_roll_deg", "desired_pitch_deg", "initial_roll_deg", "initial_pitch_deg")
+        t = self.table(data, "formation", keys)
+        d_roll, d_pitch = default_formation(n, 25.0)
+        i_roll, i_pitch = default_formation(n, 10.0)
+        defaults = dict(zip(keys, (d_roll, d_pitch, i_roll, i_pitch), strict=True))
+        out = {}
+        for k in keys:
+            deg = self.vector(t.get(k, defaults[k]), f"formation.{k}", n, self.number,
+                              count_note=cnote, lo=-90.0, hi=90.0, hi_open=True,
+                              what="must be a cable angle in (-90, 90) degrees")
+            out[k] = _rad(deg)
+        return Formation(desired_roll_rad=out["desired_roll_deg"],
+                         desired_pitch_rad=out["desired_pitch_deg"],
+                         initial_roll_rad=out["initial_roll_deg"],
+                         initial_pitch_rad=out["initial_pitch_deg"])
+
+    def initial(self, data) -> Initial:
+        keys = ("payload_position_m", "payload_velocity_m_s", "payload_attitude_deg")
+        t = self.table(data, "initial", keys)
+        b = Initial()
+        att = self.vector(t.get("payload_attitude_deg", [_deg(a) for a in b.payload_attitude_rad]),
+                          "initial.payload_attitude_deg", 3)
+        if abs(att[1]) >= 90.0:
+            self.bad("initial.payload_attitude_deg[1]", att[1],
+                     "pitch must be in (-90, 90) degrees")
+        return Initial(
+            payload_position_m=self.vector(t.get("payload_position_m", b.payload_position_m),
+                                           "initial.payload_position_m", 3),
+            payload_velocity_m_s=self.vector(t.get("payload_velocity_m_s",
+                                                   b.payload_velocity_m_s),
+                                             "initial.payload_velocity_m_s", 3),
+            payload_attitude_rad=_rad(att),
+        )
+
+    def reference(self, data) -> Reference:
+        keys = tuple(f.name for f in dataclasses.fields(Reference))
+        t = self.table(data, "reference", keys)
+        b = Reference()
+        kind = self.choice(t.get("kind", b.kind), "reference.kind", REFERENCE_KINDS)
+        ref = Reference(
+            kind=kind,
+            position_m=self.vector(t.get("position_m", b.position_m), "reference.position_m", 3),
+            center_m=self.vector(t.get("center_m", b.center_m), "reference.center_m", 3),
+            radius_m=self.positive(t.get("radius_m", b.radius_m), "reference.radius_m"),
+            period_s=self.positive(t.get("period_s", b.period_s), "reference.period_s"),
+            points_m=self.points(t.get("points_m", []), "reference.points_m", None),
+            times_s=self.numbers(t.get("times_s", []), "reference.times_s"),
+        )
+        if kind == "waypoints":
+            if len(ref.points_m) < 2:
+                self.fail("reference.points_m",
+                          f"got {len(ref.points_m)} point{'s' if len(ref.points_m) != 1 else ''};"
+                          " kind \"waypoints\" needs at least 2 points [x, y, z]")
+            if len(ref.times_s) != len(ref.points_m):
+                self.fail("reference.times_s",
+                          f"got {len(ref.times_s)} times for {len(ref.points_m)} points; "
+                          "must give one time per point in reference.points_m")
+            if ref.times_s[0] != 0.0:
+                self.bad("reference.times_s[0]", ref.times_s[0], "must be 0")
+            for j in range(1, len(ref.times_s)):
+                if ref.times_s[j] <= ref.times_s[j - 1]:
+                    self.bad(f"reference.times_s[{j}]", ref.times_s[j],
+                             f"must be greater than reference.times_s[{j - 1}] = "
+                             f"{ref.times_s[j - 1]:g} (times strictly increasing)")
+        return ref
+
+    def events(self, data, duration: float) -> tuple[Event, ...]:
+        if data is _MISSING:
+            default = True
+            data = [dataclasses.asdict(e) for e in PAPER_EVENTS]
+        else:
+            default = False
+        if not isinstance(data, list):
+            self.bad("events", data, "must be an array of tables ([[events]]), or [] for none",
+                     typed=True)
+        keys = ("t_s", "payload_mass_kg", "payload_inertia_kgm2")
+        out: list[Event] = []
+        for j, e in enumerate(data):
+            p = f"events[{j}]"
+            t = self.table(e, p, keys)
+            for k in keys:
+                if k not in t:
+                    self.fail(f"{p}.{k}", "missing; every [[events]] entry needs "
+                              + ", ".join(keys))
+            ts = self.nonneg(t["t_s"], p + ".t_s")
+            if ts > duration:
+                if default:
+                    self.fail(p + ".t_s", f"got {ts:g} (the default paper event); must be within "
+                              f"[0, duration_s = {duration:g}], or set events = [] for none")
+                self.bad(p + ".t_s", ts, f"must be within [0, duration_s = {duration:g}]")
+            if out and ts <= out[-1].t_s:
+                self.bad(p + ".t_s", ts, f"must be later than events[{j - 1}].t_s = "
+                         f"{out[-1].t_s:g} (events sorted by time)")
+            out.append(Event(
+                t_s=ts,
+                payload_mass_kg=self.positive(t["payload_mass_kg"], p + ".payload_mass_kg"),
+                payload_inertia_kgm2=self.vector(t["payload_inertia_kgm2"],
+                                                 p + ".payload_inertia_kgm2", 3, self.positive),
+            ))
+        return tuple(out)
+
+    def wind(self, data, mission_seed: int) -> Wind:
+        t = self.table(data, "wind", tuple(f.name for f in dataclasses.fields(Wind)))
+        b = Wind()
+        k = "wind."
+
+        def rng(key, lo_positive):
+            v = self.vector(t.get(key, getattr(b, key)), k + key, 2,
+                            self.positive if lo_positive else self.nonneg)
+            if v[0] > v[1]:
+                self.bad(k + key, list(v), "must be [min, max] with min <= max")
+            return v
+
+        return Wind(
+            enabled=self.boolean(t.get("enabled", b.enabled), k + "enabled"),
+            seed=self.integer(t.get("seed", mission_seed), k + "seed", lo=0,
+                              what="must be an integer >= 0"),
+            quad_force_n=self.nonneg(t.get("quad_force_n", b.quad_force_n), k + "quad_force_n"),
+            payload_force_n=self.nonneg(t.get("payload_force_n", b.payload_force_n),
+                                        k + "payload_force_n"),
+            quad_moment_nm=self.nonneg(t.get("quad_moment_nm", b.quad_moment_nm),
+                                       k + "quad_moment_nm"),
+            payload_moment_nm=self.nonneg(t.get("payload_moment_nm", b.payload_moment_nm),
+                                          k + "payload_moment_nm"),
+            gust_duration_s=rng("gust_duration_s", True),
+            gust_gap_s=rng("gust_gap_s", False),
+        )
+
+    def windows(self, data, duration: float) -> tuple[Window, ...]:
+        if data is _MISSING:
+            default = True
+            data = [dataclasses.asdict(w) for w in PAPER_WINDOWS]
+        else:
+            default = False
+        if not isinstance(data, list):
+            self.bad("windows", data, "must be an array of tables ([[windows]]), or [] for none",
+                     typed=True)
+        keys = ("name", "t0_s", "t1_s")
+        extra = ", or give [[windows]] of your own" if default else ""
+        out: list[Window] = []
+        for j, w in enumerate(data):
+            p = f"windows[{j}]"
+            t = self.table(w, p, keys)
+            for k in keys:
+                if k not in t:
+                    self.fail(f"{p}.{k}", "missing; every [[windows]] entry needs name, t0_s, t1_s")
+            name = self.string(t["name"], p + ".name")
+            if not name or any(o.name == name for o in out):
+                self.bad(p + ".name", name, "must be a non-empty name not used by another window")
+            t0 = self.nonneg(t["t0_s"], p + ".t0_s")
+            t1 = self.nonneg(t["t1_s"], p + ".t1_s")
+            for key, val in ((".t0_s", t0), (".t1_s", t1)):
+                if val > duration:
+                    self.bad(p + key, val, f"must be within [0, duration_s = {duration:g}]{extra}")
+            if t0 >= t1:
+                self.fail(p, f"t0_s = {t0:g} is not before t1_s = {t1:g}; must have t0_s < t1_s")
+            out.append(Window(name=name, t0_s=t0, t1_s=t1))
+        return tuple(out)
+
+    def nominal(self, data) -> Nominal:
+        t = self.table(data, "nominal", ("mass_error", "applies_to"))
+        b = Nominal()
+        return Nominal(
+            mass_error=self.number(t.get("mass_error", b.mass_error), "nominal.mass_error",
+                                   lo=-1.0, hi=1.0, hi_open=True,
+                                   what="must be a number in (-1, 1) "
+                                        "(nominal = true * (1 + mass_error))"),
+            applies_to=self.choice(t.get("applies_to", b.applies_to), "nominal.applies_to",
+                                   NOMINAL_APPLIES_TO),
+        )
+
+    def gains(self, data, path: str, base: LoopGains) -> LoopGains:
+        keys = tuple(f.name for f in dataclasses.fields(LoopGains))
+        t = self.table(data, path, keys)
+        checks = {"lam": self.positive, "gamma_q": self.nonneg, "gamma_k": self.nonneg,
+                  "epsilon": self.nonneg, "mu": self.positive, "q0": self.nonneg,
+                  "k0": self.nonneg}
+        vals: dict[str, tuple[float, ...]] = {}
+        for k in keys:
+            key = f"{path}.{k}"
+            if k in ("q_max", "k_max"):
+                vals[k] = self.vector(t.get(k, getattr(base, k)), key, 3, self.nonneg,
+                                      broadcast=True, allow_inf=True)
+            else:
+                vals[k] = self.vector(t.get(k, getattr(base, k)), key, 3, checks[k],
+                                      broadcast=True)
+        for cap, init in (("q_max", "q0"), ("k_max", "k0")):
+            for j in range(3):
+                if vals[cap][j] < vals[init][j]:
+                    self.bad(f"{path}.{cap}[{j}]", vals[cap][j],
+                             f"must be >= {path}.{init}[{j}] = {vals[init][j]:g}")
+        return LoopGains(**vals)
+
+    def controller(self, data) -> Controller:
+        t = self.table(data, "controller", ("kind", "yaw_deg", "payload", "formation",
+                                            "attitude"))
+        b = Controller()
+        return Controller(
+            kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
+            yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
+            payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
+            formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
+            attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),
+        )
+
+    def rates(self, data) -> Rates:
+        t = self.table(data, "rates", ("physics_dt_s", "attitude_hz", "ground_hz"))
+        b = Rates()
+        dt = self.number(t.get("physics_dt_s", b.physics_dt_s), "rates.physics_dt_s",
+                         lo=0.0, hi=0.01, what="must be in (0, 0.01] s")
+        out = {}
+        for k in ("attitude_hz", "ground_hz"):
+            hz = self.positive(t.get(k, getattr(b, k)), "rates." + k)
+            steps = 1.0 / (dt * hz)
+            if steps < 1.0 - _STEP_TOL or abs(steps - round(steps)) > _STEP_TOL * max(1, steps):
+                inv = 1.0 / dt
+                examples = ""
+                if abs(inv - round(inv)) < 1e-6:
+                    f = int(round(inv))
+                    divs = [f // s for s in range(1, 11) if f % s == 0][:6]
+                    examples = ", e.g. " + ", ".join(f"{x:g}" for x in divs) + " Hz"
+                self.fail("rates." + k,
+                          f"got {hz:g} Hz, which is 1/(physics_dt_s * {k}) = {steps:.4g} "
+                          f"physics steps per tick; must be a whole number of steps >= 1 with "
+                          f"physics_dt_s = {dt:g}{examples}")
+            out[k] = hz
+        return Rates(physics_dt_s=dt, **out)
+
+    # ---- cross-field checks
+    def check_formation(self, m: Mission) -> None:
+        dirs = m.formation.desired_directions()  # (N, 3)
+        D = dirs.T
+        rank = int(np.linalg.matrix_rank(D, tol=_RANK_TOL))
+        if rank < 3:
+            self.fail("formation", f"desired cable directions do not span 3-D (rank {rank}); "
+                      "cables must not all lie in one plane through the payload")
+        from scipy.optimize import nnls  # imported here: scipy is slow to import
+
+        f, residual = nnls(D, np.array([0.0, 0.0, 1.0]))
+        if residual > _NNLS_TOL:
+            self.fail("formation", "desired cable directions cannot hold the payload's weight "
+                      f"with non-negative tensions (residual {residual:.3g} of a unit load); "
+                      "cables must lean so that straight up lies inside the cone they span, "
+                      "e.g. each leaning outward from the payload's centre")
+
+    def check_hover_thrust(self, m: Mission) -> None:
+        v = m.vehicle
+        m_p = max([m.payload.mass_kg] + [e.payload_mass_kg for e in m.events])
+        need = HOVER_THRUST_MARGIN * (v.mass_kg + m_p / m.n) * m.gravity_m_s2
+        have = v.max_thrust_n
+        if not need < have:
+            w_need = math.sqrt(need / (4.0 * v.thrust_coeff))
+            self.fail(
+                "vehicles.rotor_speed_max_rad_s",
+                f"got {v.rotor_speed_max_rad_s:g}: max thrust 4 c_T w_max^2 = {have:.1f} N per "
+                f"vehicle is below {HOVER_THRUST_MARGIN:g} x ({v.mass_kg:g} kg + {m_p:g} kg / "
+                f"{m.n}) x {m.gravity_m_s2:g} m/s^2 = {need:.1f} N; must be above "
+                f"{w_need:.0f} rad/s (or raise thrust_coeff, or lower the masses)")

@@ -1,0 +1,16 @@
+"""Shared test setup: make the repository importable without installing it."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+
+@pytest.fixture
+def repo_root() -> Path:
+    """The repository's top directory (where missions/ lives)."""
+    return ROOT

@@ -1,0 +1,472 @@
+"""Mission files: paper defaults, round trips, exact error messages, `quadlift check`."""
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+import tomllib
+import types
+
+import numpy as np
+import pytest
+
+from quadlift import cli
+from quadlift.mission import (
+    Event,
+    LoopGains,
+    Mission,
+    MissionError,
+    Window,
+    cable_direction,
+    load_mission,
+    parse_mission,
+)
+
+BAD = "missions/bad.toml"
+
+
+@pytest.fixture
+def write(tmp_path, monkeypatch):
+    """Write TOML text to ``missions/bad.toml`` under a temporary working directory."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "missions").mkdir()
+
+    def _write(text: str, name: str = BAD) -> str:
+        (tmp_path / name).write_text(text)
+        return name
+
+    return _write
+
+
+def error_of(text: str, write) -> str:
+    path = write(text)
+    with pytest.raises(MissionError) as e:
+        load_mission(path)
+    return str(e.value)
+
+
+# --------------------------------------------------------------------------------------
+# defaults = the paper (MODEL.md section 6)
+
+
+def test_defaults_are_the_paper():
+    m = load_mission(None)
+    assert m == Mission()
+    assert m.source == "<defaults>"
+    assert m.n == 4 and m.duration_s == 100.0 and m.gravity_m_s2 == 9.81
+    v = m.vehicle
+    assert (v.mass_kg, v.inertia_kgm2, v.arm_length_m) == (4.0, (0.05, 0.05, 0.075), 0.4)
+    assert (v.thrust_coeff, v.drag_coeff, v.rotor_time_constant_s) == (1.05e-4, 2.1e-6, 0.05)
+    assert v.rotor_speed_max_rad_s == 900.0
+    assert v.max_thrust_n == pytest.approx(340.2)
+    p = m.payload
+    assert p.shape == "box" and p.size_m == (1.0, 1.0, 1.0)
+    assert (p.mass_kg, p.inertia_kgm2) == (12.0, (0.3, 0.3, 0.65))
+    assert p.attachments_m == ((0.5, -0.5, 0.5), (0.5, 0.5, 0.5), (-0.5, 0.5, 0.5),
+                               (-0.5, -0.5, 0.5))
+    c = m.cables
+    assert (c.stiffness_n_m, c.damping_ns_m, c.rest_length_m, c.tension_max_n) == (
+        1e5, 200.0, 2.5, 400.0)
+    f = m.formation
+    assert np.degrees(f.desired_roll_rad) == pytest.approx([25, -25, -25, 25])
+    assert np.degrees(f.desired_pitch_rad) == pytest.approx([25, 25, -25, -25])
+    assert np.degrees(f.initial_roll_rad) == pytest.approx([10, -10, -10, 10])
+    assert np.degrees(f.initial_pitch_rad) == pytest.approx([10, 10, -10, -10])
+    assert m.initial.payload_position_m == (3.0, 0.0, 0.0)
+    assert m.initial.payload_velocity_m_s == (0.0, 0.0, 0.0)
+    assert m.initial.payload_attitude_rad == (0.0, 0.0, 0.0)
+    assert m.reference.kind == "paper"
+    assert m.events == (Event(60.0, 2.5, (0.15, 0.15, 0.32)),)
+    assert m.windows == (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
+    w = m.wind
+    assert w.enabled and w.seed == 1
+    assert (w.quad_force_n, w.payload_force_n, w.quad_moment_nm, w.payload_moment_nm) == (
+        2.0, 10.0, 0.005, 0.01)
+    assert (m.nominal.mass_error, m.nominal.applies_to) == (0.5, "all")
+    ctl = m.controller
+    assert ctl.kind == "asm" and ctl.yaw_rad == 0.0
+    assert ctl.payload == LoopGains(
+        lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
+        epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,
+        q_max=(5.0,) * 3, k_max=(2.0,) * 3)
+    assert ctl.formation == LoopGains(
+        lam=(20.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.002,) * 3, epsilon=(1.0,) * 3,
+        mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3, q_max=(20.0,) * 3, k_max=(5.0,) * 3)
+    assert ctl.attitude == LoopGains(
+        lam=(60.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.001,) * 3, epsilon=(0.5,) * 3,
+        mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3, q_max=(20.0,) * 3, k_max=(10.0,) * 3)
+    r = m.rates
+    assert (r.physics_dt_s, r.attitude_hz, r.ground_hz) == (0.001, 500.0, 200.0)
+    assert (r.attitude_steps, r.ground_steps) == (2, 5)
+
+
+def test_paper_toml_equals_defaults(repo_root):
+    m = load_mission(repo_root / "missions" / "paper.toml")
+    assert m.source.endswith("paper.toml")
+    assert dataclasses.replace(m, source="<defaults>") == Mission()
+
+
+def test_empty_file_is_the_paper(write):
+    m = load_mission(write(""))
+    assert m.source == BAD
+    assert dataclasses.replace(m, source="<defaults>") == Mission()
+
+
+def test_all_shipped_missions_load(repo_root):
+    names = sorted(p.name for p in (repo_root / "missions").glob("*.toml"))
+    assert {"paper.toml", "hover.toml", "circle.toml"} <= set(names)
+    for name in names:
+        load_mission(repo_root / "missions" / name)
+
+
+def test_hover_and_circle_missions(repo_root):
+    h = load_mission(repo_root / "missions" / "hover.toml")
+    assert h.reference.kind == "hover" and h.reference.position_m == (0.0, 0.0, 5.0)
+    assert h.initial.payload_position_m == (0.0, 0.0, 5.0)
+    assert h.formation.initial_roll_rad == h.formation.desired_roll_rad
+    assert h.formation.initial_pitch_rad == h.formation.desired_pitch_rad
+    assert h.events == () and h.wind.enabled
+    c = load_mission(repo_root / "missions" / "circle.toml")
+    assert c.reference.kind == "circle"
+    assert c.reference.radius_m == 5.0 and c.reference.center_m[2] == 10.0
+
+
+# --------------------------------------------------------------------------------------
+# round trips
+
+
+@pytest.mark.parametrize("name", ["paper.toml", "hover.toml", "circle.toml"])
+def test_to_dict_round_trip(repo_root, name):
+    m = load_mission(repo_root / "missions" / name)
+    d = m.to_dict()
+    json.dumps(d)  # JSON-able
+    assert parse_mission(d, m.source) == m
+    assert parse_mission(json.loads(json.dumps(d)), m.source) == m
+
+
+def test_round_trip_odd_values():
+    m = parse_mission({
+        "vehicles": {"count": 5},
+        "formation": {"initial_roll_deg": [1.234567, -7.1, 3.3, 0.1, 12.9]},
+        "initial": {"payload_attitude_deg": [3.3, -7.7, 123.456]},
+        "controller": {"yaw_deg": 33.3, "attitude": {"k_max": float("inf")}},
+        "reference": {"kind": "waypoints", "points_m": [[0, 0, 1], [1, 2, 3], [4, 4, 4]],
+                      "times_s": [0, 5, 12.5]},
+    }, "<dict>")
+    d = m.to_dict()
+    m2 = parse_mission(d, "<dict>")
+    assert m2.to_dict() == d
+    assert np.allclose(m2.formation.initial_roll_rad, m.formation.initial_roll_rad,
+                       rtol=0, atol=1e-12)
+    assert m2.controller.attitude.k_max == (math.inf,) * 3
+    assert m2.reference == m.reference
+
+
+# --------------------------------------------------------------------------------------
+# bad input: exact messages
+
+
+BAD_CASES = [
+    ("unknown key", "[payload]\nmas_kg = 3.0\n",
+     "payload.mas_kg: unknown key; allowed keys: attachments_m, inertia_kgm2, mass_kg, shape,"
+     " size_m"),
+    ("unknown top-level key", "durration_s = 10\n",
+     "durration_s: unknown key; allowed keys: cables, controller, description, duration_s, "
+     "events, formation, gravity_m_s2, initial, name, nominal, payload, rates, reference, seed,"
+     " vehicles, wind, windows"),
+    ("top-level key under a table", "[wind]\nenabled = false\nevents = []\n",
+     "wind.events: unknown key; allowed keys: enabled, gust_duration_s, gust_gap_s, "
+     "payload_force_n, payload_moment_nm, quad_force_n, quad_moment_nm, seed"),
+    ("wrong type", '[vehicles]\nmass_kg = "four"\n',
+     'vehicles.mass_kg: got "four" (str); must be a number'),
+    ("bool for float", "[cables]\nstiffness_n_m = true\n",
+     "cables.stiffness_n_m: got true (bool); must be a number"),
+    ("negative mass", "[payload]\nmass_kg = -3.0\n",
+     "payload.mass_kg: got -3.0; must be a positive number"),
+    ("negative inertia element", "[payload]\ninertia_kgm2 = [0.3, -0.3, 0.65]\n",
+     "payload.inertia_kgm2[1]: got -0.3; must be a positive number"),
+    ("scalar for a vector", "[payload]\nsize_m = 1.0\n",
+     "payload.size_m: got 1.0 (float); must be a list of 3 numbers"),
+    ("float for an integer", "[vehicles]\ncount = 4.0\n",
+     "vehicles.count: got 4.0 (float); must be an integer (write 4, not 4.0)"),
+    ("too few vehicles", "[vehicles]\ncount = 2\n",
+     "vehicles.count: got 2; must be an integer >= 3 (fewer cables cannot span 3-D)"),
+    ("wrong list length", "[formation]\ndesired_roll_deg = [25, -25, -25]\n",
+     "formation.desired_roll_deg: got 3 values; must be a list of 4 numbers "
+     "(one per vehicle, vehicles.count = 4)"),
+    ("wrong attachment count", "[payload]\nattachments_m = [[0.5, 0.5, 0.5]]\n",
+     "payload.attachments_m: got 1 point; must be a list of 4 points [x, y, z] "
+     "(one per vehicle, vehicles.count = 4)"),
+    ("attachment outside the box",
+     "[payload]\nattachments_m = [[0.5,-0.5,0.5],[0.5,0.5,0.5],[-0.5,0.7,0.5],[-0.5,-0.5,0.5]]\n",
+     "payload.attachments_m[2]: got [-0.5, 0.7, 0.5]; must lie on or inside the box "
+     "payload.size_m = [1.0, 1.0, 1.0] (|x| <= 0.5, |y| <= 0.5, |z| <= 0.5)"),
+    ("cable angle out of range", "[formation]\ninitial_pitch_deg = [10, 10, -90, -10]\n",
+     "formation.initial_pitch_deg[2]: got -90.0; must be a cable angle in (-90, 90) degrees"),
+    ("coplanar formation",
+     "[formation]\ndesired_roll_deg = [0, 0, 0, 0]\ndesired_pitch_deg = [25, 25, -25, -25]\n",
+     "formation: desired cable directions do not span 3-D (rank 2); cables must not all lie "
+     "in one plane through the payload"),
+    ("formation cannot hold gravity",
+     "[formation]\ndesired_roll_deg = [25, -25, -25, 25]\ndesired_pitch_deg = [25, 25, 10, 10]\n",
+     "formation: desired cable directions cannot hold the payload's weight with non-negative "
+     "tensions (residual 0.174 of a unit load); cables must lean so that straight up lies "
+     "inside the cone they span, e.g. each leaning outward from the payload's centre"),
+    ("unsorted events",
+     "[[events]]\nt_s = 50\npayload_mass_kg = 6\npayload_inertia_kgm2 = [0.2, 0.2, 0.4]\n"
+     "[[events]]\nt_s = 40\npayload_mass_kg = 3\npayload_inertia_kgm2 = [0.1, 0.1, 0.2]\n",
+     "events[1].t_s: got 40.0; must be later than events[0].t_s = 50 (events sorted by time)"),
+    ("event missing a key", "[[events]]\nt_s = 50\npayload_mass_kg = 6\n",
+     "events[0].payload_inertia_kgm2: missing; every [[events]] entry needs t_s, "
+     "payload_mass_kg, payload_inertia_kgm2"),
+    ("default event beyond a short duration", "duration_s = 30\n",
+     "events[0].t_s: got 60 (the default paper event); must be within [0, duration_s = 30], "
+     "or set events = [] for none"),
+    ("window outside duration",
+     '[[windows]]\nname = "late"\nt0_s = 50\nt1_s = 120\n',
+     "windows[0].t1_s: got 120.0; must be within [0, duration_s = 100]"),
+    ("window reversed",
+     '[[windows]]\nname = "w"\nt0_s = 50\nt1_s = 40\n',
+     "windows[0]: t0_s = 50 is not before t1_s = 40; must have t0_s < t1_s"),
+    ("bad reference kind", '[reference]\nkind = "spiral"\n',
+     'reference.kind: got "spiral"; must be one of "circle", "hover", "paper", "waypoints"'),
+    ("waypoints not from 0",
+     '[reference]\nkind = "waypoints"\npoints_m = [[0,0,1],[1,1,1]]\ntimes_s = [1, 5]\n',
+     "reference.times_s[0]: got 1.0; must be 0"),
+    ("waypoints time count",
+     '[reference]\nkind = "waypoints"\npoints_m = [[0,0,1],[1,1,1]]\ntimes_s = [0]\n',
+     "reference.times_s: got 1 times for 2 points; must give one time per point in "
+     "reference.points_m"),
+    ("rates not dividing dt", "[rates]\nground_hz = 300\n",
+     "rates.ground_hz: got 300 Hz, which is 1/(physics_dt_s * ground_hz) = 3.333 physics steps"
+     " per tick; must be a whole number of steps >= 1 with physics_dt_s = 0.001, e.g. 1000, "
+     "500, 250, 200, 125, 100 Hz"),
+    ("dt too large", "[rates]\nphysics_dt_s = 0.02\n",
+     "rates.physics_dt_s: got 0.02; must be in (0, 0.01] s"),
+    ("hover thrust unachievable", "[vehicles]\nrotor_speed_max_rad_s = 300\n",
+     "vehicles.rotor_speed_max_rad_s: got 300: max thrust 4 c_T w_max^2 = 37.8 N per vehicle "
+     "is below 1.2 x (4 kg + 12 kg / 4) x 9.81 m/s^2 = 82.4 N; must be above 443 rad/s "
+     "(or raise thrust_coeff, or lower the masses)"),
+    ("rotor speed min above max", "[vehicles]\nrotor_speed_min_rad_s = 1000\n",
+     "vehicles.rotor_speed_min_rad_s: got 1000.0; must be below "
+     "vehicles.rotor_speed_max_rad_s = 900"),
+    ("gain cap below initial gain", "[controller.attitude]\nk_max = 0.05\n",
+     "controller.attitude.k_max[0]: got 0.05; must be >= controller.attitude.k0[0] = 0.1"),
+    ("gain wrong type", '[controller.payload]\nlam = "fast"\n',
+     'controller.payload.lam: got "fast" (str); must be a number or a list of 3 numbers'),
+    ("mass error out of range", "[nominal]\nmass_error = 1.0\n",
+     "nominal.mass_error: got 1.0; must be a number in (-1, 1) (nominal = true * (1 + "
+     "mass_error))"),
+    ("bad controller kind", '[controller]\nkind = "pid"\n',
+     'controller.kind: got "pid"; must be one of "asm", "fl", "sm"'),
+    ("gust range reversed", "[wind]\ngust_duration_s = [4, 1]\n",
+     "wind.gust_duration_s: got [4.0, 1.0]; must be [min, max] with min <= max"),
+    ("number for a bool", "[wind]\nenabled = 1\n",
+     "wind.enabled: got 1 (int); must be true or false"),
+    ("nan", "[cables]\ndamping_ns_m = nan\n",
+     "cables.damping_ns_m: got nan; must be a finite number"),
+    ("table given as a value", "payload = 3\n",
+     "payload: got 3 (int); must be a table"),
+]
+
+
+@pytest.mark.parametrize("text,expected", [c[1:] for c in BAD_CASES],
+                         ids=[c[0] for c in BAD_CASES])
+def test_bad_input_exact_message(write, text, expected):
+    assert error_of(text, write) == f"{BAD}: {expected}"
+
+
+def test_missing_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(MissionError) as e:
+        load_mission("missions/nope.toml")
+    assert str(e.value) == "missions/nope.toml: file not found"
+
+
+def test_invalid_toml(write):
+    text = "[payload]\nmass_kg 12\n"
+    with pytest.raises(tomllib.TOMLDecodeError) as te:
+        tomllib.loads(text)
+    msg = error_of(text, write)
+    assert msg == f"{BAD}: invalid TOML: {te.value}"
+    assert "line 2" in msg
+
+
+def test_error_is_one_line_with_parts(write):
+    path = write("[payload]\nmass_kg = -3.0\n")
+    with pytest.raises(MissionError) as e:
+        load_mission(path)
+    err = e.value
+    assert "\n" not in str(err)
+    assert err.source == BAD and err.key == "payload.mass_kg"
+    assert err.problem == "got -3.0; must be a positive number"
+
+
+# --------------------------------------------------------------------------------------
+# accepted variations
+
+
+def test_ints_accepted_for_floats_and_gain_broadcast():
+    m = parse_mission({"payload": {"mass_kg": 10}, "controller": {"formation": {"mu": 3}}}, "x")
+    assert m.payload.mass_kg == 10.0 and isinstance(m.payload.mass_kg, float)
+    assert m.controller.formation.mu == (3.0, 3.0, 3.0)
+
+
+def test_degrees_converted():
+    m = parse_mission({"controller": {"yaw_deg": 90},
+                       "initial": {"payload_attitude_deg": [0, 0, 45]}}, "x")
+    assert m.controller.yaw_rad == pytest.approx(math.pi / 2)
+    assert m.initial.payload_attitude_rad[2] == pytest.approx(math.pi / 4)
+
+
+def test_empty_events_and_windows():
+    m = parse_mission({"duration_s": 20, "events": [], "windows": []}, "x")
+    assert m.events == () and m.windows == ()
+
+
+def test_wind_seed_follows_mission_seed():
+    assert parse_mission({"seed": 7}, "x").wind.seed == 7
+    assert parse_mission({"seed": 7, "wind": {"seed": 3}}, "x").wind.seed == 3
+    m = load_mission(None).with_seed(11)
+    assert (m.seed, m.wind.seed) == (11, 11)
+
+
+@pytest.mark.parametrize("n", [3, 5, 6, 8])
+def test_other_vehicle_counts_get_sound_defaults(n):
+    m = parse_mission({"vehicles": {"count": n}}, "x")
+    assert m.n == n
+    b = m.payload.attachments()
+    assert b.shape == (n, 3)
+    assert np.all(np.abs(b) <= 0.5 + 1e-12)
+    dirs = m.formation.desired_directions()
+    assert dirs.shape == (n, 3)
+    assert np.allclose(np.linalg.norm(dirs, axis=1), 1.0)
+    # every cable leans outward, away from the payload's vertical axis
+    assert np.all(np.einsum("ij,ij->i", dirs[:, :2], b[:, :2]) > 0)
+
+
+def test_paper_cables_lean_outward():
+    m = load_mission(None)
+    dirs = m.formation.desired_directions()
+    b = m.payload.attachments()
+    assert np.all(np.sign(dirs[:, :2]) == np.sign(b[:, :2]))
+    assert cable_direction(0.0, 0.0) == pytest.approx([0, 0, 1])
+
+
+def test_hover_tension_matches_findings():
+    # FINDINGS.md item 1: m_P g / (4 cos(phi) cos(theta)) = 35.83 N
+    m = load_mission(None)
+    d = m.formation.desired_directions().T
+    f = np.linalg.lstsq(d, [0, 0, m.payload.mass_kg * m.gravity_m_s2], rcond=None)[0]
+    assert f == pytest.approx([35.83] * 4, abs=0.01)
+
+
+def test_helpers():
+    m = load_mission(None)
+    assert m.payload_at(59.999) == (12.0, (0.3, 0.3, 0.65))
+    assert m.payload_at(60.0) == (2.5, (0.15, 0.15, 0.32))
+    mp, jp = m.nominal_payload()
+    assert mp == pytest.approx(18.0) and jp == pytest.approx((0.45, 0.45, 0.975))
+    assert m.nominal_vehicle()[0] == pytest.approx(6.0)
+    p = parse_mission({"nominal": {"applies_to": "payload", "mass_error": -0.5}}, "x")
+    assert p.nominal_payload()[0] == pytest.approx(6.0)
+    assert p.nominal_vehicle() == (4.0, (0.05, 0.05, 0.075))
+    assert np.array_equal(m.gravity, [0, 0, -9.81])
+    assert m.hover_thrust_need_n() == pytest.approx(7 * 9.81)
+
+
+def test_replace_revalidates():
+    m = load_mission(None)
+    m2 = m.replace(duration_s=20.0, events=(), windows=())
+    assert m2.duration_s == 20.0 and m.duration_s == 100.0
+    with pytest.raises(MissionError) as e:
+        m.replace(duration_s=30.0)
+    assert str(e.value) == ("<defaults> (after replace): events[0].t_s: got 60.0; "
+                            "must be within [0, duration_s = 30]")
+
+
+def test_frozen():
+    m = load_mission(None)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.duration_s = 5.0  # type: ignore[misc]
+
+
+# --------------------------------------------------------------------------------------
+# quadlift check
+
+
+def test_cli_sets_mavlink2():
+    assert os.environ.get("MAVLINK20") == "1"
+
+
+def test_check_good_file(repo_root, capsys):
+    assert cli.main(["check", str(repo_root / "missions" / "paper.toml")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("mission paper")
+    for title in ("[vehicles]", "[payload]", "[formation]", "[[events]]", "[controller.attitude]",
+                  "[rates]", "[derived]"):
+        assert title in out
+    assert "desired_roll_deg         [25, -25, -25, 25]" in out
+
+
+def test_check_json(repo_root, capsys):
+    path = str(repo_root / "missions" / "hover.toml")
+    assert cli.main(["check", "--json", path]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d == load_mission(path).to_dict()
+
+
+def test_check_defaults(capsys):
+    assert cli.main(["check"]) == 0
+    assert "(<defaults>)" in capsys.readouterr().out
+
+
+def test_check_bad_file(write, capsys):
+    path = write("[payload]\nmass_kg = -3.0\n")
+    assert cli.main(["check", path]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == f"error: {BAD}: payload.mass_kg: got -3.0; must be a positive number\n"
+
+
+def test_check_missing_file(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["check", "missions/nope.toml"]) == 2
+    assert capsys.readouterr().err == "error: missions/nope.toml: file not found\n"
+
+
+def test_version_and_usage(capsys):
+    assert cli.main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == "quadlift 0.1.0"
+    assert cli.main([]) == 2
+    assert cli.main(["no-such-command"]) == 2
+
+
+def test_command_registration(monkeypatch, capsys):
+    mod = types.ModuleType("_fake_quadlift_cmd")
+
+    def register(sub):
+        p = sub.add_parser("hello", help="say hello")
+        p.add_argument("--name", default="world")
+        p.set_defaults(func=lambda args: print(f"hello {args.name}") or 0)
+
+    mod.register = register
+    monkeypatch.setitem(sys.modules, "_fake_quadlift_cmd", mod)
+    monkeypatch.setattr(cli, "COMMANDS", [*cli.COMMANDS, "_fake_quadlift_cmd:register"])
+    assert cli.main(["hello", "--name", "quad"]) == 0
+    assert capsys.readouterr().out == "hello quad\n"
+
+
+def test_check_as_subprocess(repo_root):
+    env = dict(os.environ)
+    env.pop("MAVLINK20", None)
+    r = subprocess.run([sys.executable, "-m", "quadlift.cli", "check", "missions/paper.toml"],
+                       cwd=repo_root, capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("mission paper  (missions/paper.toml)")
+    bad = subprocess.run([sys.executable, "-m", "quadlift.cli", "check", "missions/nope.toml"],
+                         cwd=repo_root, capture_output=True, text=True, env=env, timeout=60)
+    assert bad.returncode == 2
+    assert bad.stderr == "error: missions/nope.toml: file not found\n"
