@@ -152,7 +152,7 @@ def format_mission(m: Mission) -> str:
     lines.append("")
     block("nominal", d["nominal"].items())
     c = d["controller"]
-    block("controller", [("kind", c["kind"]), ("yaw_deg", c["yaw_deg"])])
+    block("controller", [(k, v) for k, v in c.items() if not isinstance(v, dict)])
     for loop in ("payload", "formation", "attitude"):
         block(f"controller.{loop}", c[loop].items())
     block("rates", d["rates"].items())

@@ -8,7 +8,8 @@ Conventions (``DESIGN.md``):
 
 * SI units everywhere; inertial frame ENU (z up).
 * Angles are radians in the dataclasses. In the file, a key ending in ``_deg`` is
-  in degrees and is converted on load (and back in :meth:`Mission.to_dict`).
+  in degrees and is converted on load (and back in :meth:`Mission.to_dict`). The one
+  exception is ``Controller.max_tilt_deg``, kept in degrees under its file name.
 * Vectors are tuples of floats; the helper methods hand out numpy arrays.
 * Every error is a :class:`MissionError` whose ``str`` is one line::
 
@@ -227,14 +228,19 @@ class Payload:
 
 @dataclass(frozen=True)
 class Cables:
-    """Spring-damper cables (eq. 13), identical. ``tension_max_n`` bounds the desired
-    tensions of the distribution QP (not given by the paper: 400 N is about 11x the
-    hover tension of 35.8 N, see FINDINGS.md item 1)."""
+    """Spring-damper cables (eq. 13), identical.
+
+    ``tension_min_n`` and ``tension_max_n`` bound the desired tensions of the
+    distribution QP (eqs. 46-48); neither is given by the paper. The lower bound,
+    5 N, keeps every cable taut; the upper, 400 N, is about 11x the hover tension of
+    35.8 N (FINDINGS.md item 1). ``0 <= tension_min_n < tension_max_n``.
+    """
 
     stiffness_n_m: float = 1e5
     damping_ns_m: float = 200.0
     rest_length_m: float = 2.5
     tension_max_n: float = 400.0
+    tension_min_n: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -287,6 +293,13 @@ class Reference:
     * ``circle``: ``center_m + radius_m [cos(2 pi t/T), sin(2 pi t/T), 0]``, T = ``period_s``
     * ``waypoints``: ``points_m[k]`` reached at ``times_s[k]`` (``times_s[0] = 0``),
       quintic minimum-jerk law per segment, last point held afterwards.
+
+    ``takeoff_blend_s`` (ours, not in the paper): the reference the *controller* tracks
+    starts at the payload's initial position and fades into ``r(t)`` over this many
+    seconds, the initial offset ``p(0) - r(0)`` scaled by ``1 - s(t / T_b)`` with the
+    quintic minimum-jerk ``s``. ``0`` disables it (the paper's raw step).
+    ``0 <= takeoff_blend_s < duration_s``. The Table 1 errors are always measured
+    against the mission reference ``r(t)`` itself, never against the blended one.
     """
 
     kind: str = "paper"
@@ -296,6 +309,7 @@ class Reference:
     period_s: float = 20.0
     points_m: tuple[Vec3, ...] = ()
     times_s: tuple[float, ...] = ()
+    takeoff_blend_s: float = 8.0
 
 
 @dataclass(frozen=True)
@@ -385,7 +399,8 @@ class LoopGains:
 
 PAPER_PAYLOAD_GAINS = LoopGains(
     lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001, 0.001, 0.001),
-    epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q_max=(5.0, 5.0, 5.0), k_max=(2.0, 2.0, 2.0),
+    epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q_max=(30.0, 30.0, 30.0),
+    k_max=(3.0, 3.0, 3.0),
 )
 PAPER_FORMATION_GAINS = LoopGains(
     lam=(20.0, 20.0, 20.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.002, 0.002, 0.002),
@@ -404,14 +419,23 @@ class Controller:
 
     ``kind``: ``asm`` (adaptive sliding mode, the paper's), ``sm`` (the same law with
     constant gains) or ``fl`` (feedback linearization). ``yaw_rad`` is the desired
-    quadrotor yaw psi_d of eqs. 56-57. The gain caps (q_max, k_max) are this project's
-    addition (FINDINGS.md item 3): payload q<=5, k<=2; formation q<=20, k<=5;
-    attitude q<=20, k<=10 (k <= 30 is the attitude loop's stability limit with the
-    50 ms rotor lag at lambda = 60).
+    quadrotor yaw psi_d of eqs. 56-57.
+
+    ``max_tilt_deg`` (ours, **degrees**, in (0, 80]) limits the tilt when a formation
+    thrust vector is turned into roll/pitch (eqs. 56-57): a request tilting further
+    has its horizontal part shortened.
+
+    The gain caps (q_max, k_max) are this project's addition (FINDINGS.md item 3):
+    payload q<=30, k<=3; formation q<=20, k<=5; attitude q<=20, k<=10 (k <= 30 is the
+    attitude loop's stability limit with the 50 ms rotor lag at lambda = 60). The
+    payload caps leave room for the switching gain to absorb a 50 % error in the
+    gravity compensation: holding |s| at the dead band takes q^ eps / mu ~ g, i.e.
+    q^ ~ mu g / eps = 0.5 * 9.81 / 0.2 ~ 25 on z.
     """
 
     kind: str = "asm"
     yaw_rad: float = 0.0
+    max_tilt_deg: float = 45.0
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -566,6 +590,7 @@ class Mission:
                 "damping_ns_m": float(c.damping_ns_m),
                 "rest_length_m": float(c.rest_length_m),
                 "tension_max_n": float(c.tension_max_n),
+                "tension_min_n": float(c.tension_min_n),
             },
             "formation": {
                 "desired_roll_deg": [_deg(a) for a in f.desired_roll_rad],
@@ -586,6 +611,7 @@ class Mission:
                 "period_s": float(r.period_s),
                 "points_m": [lst(q) for q in r.points_m],
                 "times_s": lst(r.times_s),
+                "takeoff_blend_s": float(r.takeoff_blend_s),
             },
             "events": [
                 {"t_s": float(e.t_s), "payload_mass_kg": float(e.payload_mass_kg),
@@ -613,6 +639,7 @@ class Mission:
             "controller": {
                 "kind": self.controller.kind,
                 "yaw_deg": _deg(self.controller.yaw_rad),
+                "max_tilt_deg": float(self.controller.max_tilt_deg),
                 "payload": gains(self.controller.payload),
                 "formation": gains(self.controller.formation),
                 "attitude": gains(self.controller.attitude),
@@ -835,7 +862,7 @@ class _Parser:
         cables = self.cables(d.get("cables", {}))
         formation = self.formation(d.get("formation", {}), count, cnote)
         initial = self.initial(d.get("initial", {}))
-        reference = self.reference(d.get("reference", {}))
+        reference = self.reference(d.get("reference", {}), duration)
         events = self.events(d.get("events", _MISSING), duration)
         wind = self.wind(d.get("wind", {}), seed)
         windows = self.windows(d.get("windows", _MISSING), duration)
@@ -908,7 +935,7 @@ class _Parser:
     def cables(self, data) -> Cables:
         t = self.table(data, "cables", tuple(f.name for f in dataclasses.fields(Cables)))
         b = Cables()
-        return Cables(
+        c = Cables(
             stiffness_n_m=self.positive(t.get("stiffness_n_m", b.stiffness_n_m),
                                         "cables.stiffness_n_m"),
             damping_ns_m=self.nonneg(t.get("damping_ns_m", b.damping_ns_m),
@@ -917,7 +944,18 @@ class _Parser:
                                         "cables.rest_length_m"),
             tension_max_n=self.positive(t.get("tension_max_n", b.tension_max_n),
                                         "cables.tension_max_n"),
+            tension_min_n=self.nonneg(t.get("tension_min_n", b.tension_min_n),
+                                      "cables.tension_min_n"),
         )
+        if c.tension_min_n >= c.tension_max_n:
+            if "tension_min_n" in t:
+                self.bad("cables.tension_min_n", c.tension_min_n,
+                         f"must be below cables.tension_max_n = {c.tension_max_n:g}")
+            self.fail("cables.tension_min_n",
+                      f"got {c.tension_min_n:g} (the default); must be below "
+                      f"cables.tension_max_n = {c.tension_max_n:g}, so set cables.tension_min_n "
+                      "lower too")
+        return c
 
     def formation(self, data, n: int, cnote: str) -> Formation:
         keys = ("desired_roll_deg", "desired_pitch_deg", "initial_roll_deg", "initial_pitch_deg")
@@ -954,7 +992,7 @@ class _Parser:
             payload_attitude_rad=_rad(att),
         )
 
-    def reference(self, data) -> Reference:
+    def reference(self, data, duration: float) -> Reference:
         keys = tuple(f.name for f in dataclasses.fields(Reference))
         t = self.table(data, "reference", keys)
         b = Reference()
@@ -967,7 +1005,16 @@ class _Parser:
             period_s=self.positive(t.get("period_s", b.period_s), "reference.period_s"),
             points_m=self.points(t.get("points_m", []), "reference.points_m", None),
             times_s=self.numbers(t.get("times_s", []), "reference.times_s"),
+            takeoff_blend_s=self.nonneg(t.get("takeoff_blend_s", b.takeoff_blend_s),
+                                        "reference.takeoff_blend_s"),
         )
+        if ref.takeoff_blend_s >= duration:
+            if "takeoff_blend_s" in t:
+                self.bad("reference.takeoff_blend_s", ref.takeoff_blend_s,
+                         f"must be below duration_s = {duration:g} (0 disables the blend)")
+            self.fail("reference.takeoff_blend_s",
+                      f"got {ref.takeoff_blend_s:g} (the default); must be below duration_s = "
+                      f"{duration:g}, or set reference.takeoff_blend_s = 0 to disable the blend")
         if kind == "waypoints":
             if len(ref.points_m) < 2:
                 self.fail("reference.points_m",
@@ -1114,12 +1161,15 @@ class _Parser:
         return LoopGains(**vals)
 
     def controller(self, data) -> Controller:
-        t = self.table(data, "controller", ("kind", "yaw_deg", "payload", "formation",
-                                            "attitude"))
+        t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "payload",
+                                            "formation", "attitude"))
         b = Controller()
         return Controller(
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
+            max_tilt_deg=self.number(t.get("max_tilt_deg", b.max_tilt_deg),
+                                     "controller.max_tilt_deg", lo=0.0, hi=80.0,
+                                     what="must be a tilt in (0, 80] degrees"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),

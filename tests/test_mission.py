@@ -67,8 +67,8 @@ def test_defaults_are_the_paper():
     assert p.attachments_m == ((0.5, -0.5, 0.5), (0.5, 0.5, 0.5), (-0.5, 0.5, 0.5),
                                (-0.5, -0.5, 0.5))
     c = m.cables
-    assert (c.stiffness_n_m, c.damping_ns_m, c.rest_length_m, c.tension_max_n) == (
-        1e5, 200.0, 2.5, 400.0)
+    assert (c.stiffness_n_m, c.damping_ns_m, c.rest_length_m, c.tension_max_n,
+            c.tension_min_n) == (1e5, 200.0, 2.5, 400.0, 5.0)
     f = m.formation
     assert np.degrees(f.desired_roll_rad) == pytest.approx([25, -25, -25, 25])
     assert np.degrees(f.desired_pitch_rad) == pytest.approx([25, 25, -25, -25])
@@ -77,7 +77,7 @@ def test_defaults_are_the_paper():
     assert m.initial.payload_position_m == (3.0, 0.0, 0.0)
     assert m.initial.payload_velocity_m_s == (0.0, 0.0, 0.0)
     assert m.initial.payload_attitude_rad == (0.0, 0.0, 0.0)
-    assert m.reference.kind == "paper"
+    assert m.reference.kind == "paper" and m.reference.takeoff_blend_s == 8.0
     assert m.events == (Event(60.0, 2.5, (0.15, 0.15, 0.32)),)
     assert m.windows == (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
     w = m.wind
@@ -86,11 +86,11 @@ def test_defaults_are_the_paper():
         2.0, 10.0, 0.005, 0.01)
     assert (m.nominal.mass_error, m.nominal.applies_to) == (0.5, "all")
     ctl = m.controller
-    assert ctl.kind == "asm" and ctl.yaw_rad == 0.0
+    assert ctl.kind == "asm" and ctl.yaw_rad == 0.0 and ctl.max_tilt_deg == 45.0
     assert ctl.payload == LoopGains(
         lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
         epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,
-        q_max=(5.0,) * 3, k_max=(2.0,) * 3)
+        q_max=(30.0,) * 3, k_max=(3.0,) * 3)
     assert ctl.formation == LoopGains(
         lam=(20.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.002,) * 3, epsilon=(1.0,) * 3,
         mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3, q_max=(20.0,) * 3, k_max=(5.0,) * 3)
@@ -151,9 +151,11 @@ def test_round_trip_odd_values():
         "vehicles": {"count": 5},
         "formation": {"initial_roll_deg": [1.234567, -7.1, 3.3, 0.1, 12.9]},
         "initial": {"payload_attitude_deg": [3.3, -7.7, 123.456]},
-        "controller": {"yaw_deg": 33.3, "attitude": {"k_max": float("inf")}},
+        "controller": {"yaw_deg": 33.3, "max_tilt_deg": 37.5,
+                       "attitude": {"k_max": float("inf")}},
+        "cables": {"tension_min_n": 0},
         "reference": {"kind": "waypoints", "points_m": [[0, 0, 1], [1, 2, 3], [4, 4, 4]],
-                      "times_s": [0, 5, 12.5]},
+                      "times_s": [0, 5, 12.5], "takeoff_blend_s": 2.5},
     }, "<dict>")
     d = m.to_dict()
     m2 = parse_mission(d, "<dict>")
@@ -162,6 +164,9 @@ def test_round_trip_odd_values():
                        rtol=0, atol=1e-12)
     assert m2.controller.attitude.k_max == (math.inf,) * 3
     assert m2.reference == m.reference
+    assert d["cables"]["tension_min_n"] == 0.0 and m2.cables.tension_min_n == 0.0
+    assert d["reference"]["takeoff_blend_s"] == 2.5 and m2.reference.takeoff_blend_s == 2.5
+    assert d["controller"]["max_tilt_deg"] == 37.5 and m2.controller.max_tilt_deg == 37.5
 
 
 # --------------------------------------------------------------------------------------
@@ -269,6 +274,14 @@ BAD_CASES = [
      "cables.damping_ns_m: got nan; must be a finite number"),
     ("table given as a value", "payload = 3\n",
      "payload: got 3 (int); must be a table"),
+    ("tension min not below max", "[cables]\ntension_min_n = 400\n",
+     "cables.tension_min_n: got 400.0; must be below cables.tension_max_n = 400"),
+    ("takeoff blend not below duration",
+     "duration_s = 30\nevents = []\nwindows = []\n[reference]\ntakeoff_blend_s = 30\n",
+     "reference.takeoff_blend_s: got 30.0; must be below duration_s = 30 "
+     "(0 disables the blend)"),
+    ("max tilt out of range", "[controller]\nmax_tilt_deg = 85\n",
+     "controller.max_tilt_deg: got 85.0; must be a tilt in (0, 80] degrees"),
 ]
 
 
@@ -319,6 +332,39 @@ def test_degrees_converted():
                        "initial": {"payload_attitude_deg": [0, 0, 45]}}, "x")
     assert m.controller.yaw_rad == pytest.approx(math.pi / 2)
     assert m.initial.payload_attitude_rad[2] == pytest.approx(math.pi / 4)
+
+
+def test_new_field_edges():
+    m = parse_mission({"cables": {"tension_min_n": 0}, "reference": {"takeoff_blend_s": 0},
+                       "controller": {"max_tilt_deg": 80}}, "x")
+    assert (m.cables.tension_min_n, m.reference.takeoff_blend_s,
+            m.controller.max_tilt_deg) == (0.0, 0.0, 80.0)
+    for data, msg in [
+        ({"cables": {"tension_min_n": -1}}, "x: cables.tension_min_n: got -1.0; "
+         "must be a number >= 0"),
+        ({"reference": {"takeoff_blend_s": -1}}, "x: reference.takeoff_blend_s: got -1.0; "
+         "must be a number >= 0"),
+        ({"controller": {"max_tilt_deg": 0}}, "x: controller.max_tilt_deg: got 0.0; "
+         "must be a tilt in (0, 80] degrees"),
+        # defaults that clash with other values say so
+        ({"cables": {"tension_max_n": 4}}, "x: cables.tension_min_n: got 5 (the default); "
+         "must be below cables.tension_max_n = 4, so set cables.tension_min_n lower too"),
+        ({"duration_s": 5, "events": [], "windows": []},
+         "x: reference.takeoff_blend_s: got 8 (the default); must be below duration_s = 5, "
+         "or set reference.takeoff_blend_s = 0 to disable the blend"),
+    ]:
+        with pytest.raises(MissionError) as e:
+            parse_mission(data, "x")
+        assert str(e.value) == msg
+
+
+def test_check_shows_new_fields(capsys):
+    assert cli.main(["check"]) == 0
+    out = capsys.readouterr().out
+    for line in ("tension_min_n            5", "takeoff_blend_s          8",
+                 "max_tilt_deg             45", "q_max                    [30, 30, 30]",
+                 "k_max                    [3, 3, 3]"):
+        assert line in out
 
 
 def test_empty_events_and_windows():
