@@ -216,24 +216,29 @@ def count_slack(tension, taut, slack_events, slack_steps):
 
 
 @njit(cache=True)
-def advance(x, step0, n_steps, dt, wcmd, pay, quad, cab, g, gust, g_ptr, events, ev_ptr,
-            work, dist, tension, taut, slack_events, slack_steps):
-    """Run n_steps RK4 steps with rotor commands held; apply payload events on the way.
+def physics_step(x, step, dt, wcmd, world):
+    """One RK4 step of the world tuple (see ``sim.simulator.Plant.world``) at step index ``step``.
 
-    ``events`` rows are (t, mass, Jx, Jy, Jz); ``ev_ptr`` (1,) points at the next one.
-    Time is derived from the step counter (t = k dt), so it never drifts.
-    Returns the new step counter.
+    Applies due payload events first (rows of ``events``: t, mass, Jx, Jy, Jz) and
+    updates the slack counters after. Time is derived from the step index (t = k dt).
     """
+    (pay, quad, cab, g, gust, g_ptr, events, ev_ptr, work, dist, tension, taut, slack_events,
+     slack_steps) = world
+    t = step * dt
+    while ev_ptr[0] < events.shape[0] and events[ev_ptr[0], 0] <= t + 0.5 * dt:
+        e = ev_ptr[0]
+        for j in range(4):
+            pay[j] = events[e, 1 + j]
+        ev_ptr[0] = e + 1
+    rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension)
+    count_slack(tension, taut, slack_events, slack_steps)
+
+
+@njit(cache=True)
+def advance(x, step0, n_steps, dt, wcmd, world):
+    """Run n_steps physics steps with the rotor commands held; returns the new step index."""
     for k in range(n_steps):
-        step = step0 + k
-        t = step * dt
-        while ev_ptr[0] < events.shape[0] and events[ev_ptr[0], 0] <= t + 0.5 * dt:
-            e = ev_ptr[0]
-            for j in range(4):
-                pay[j] = events[e, 1 + j]
-            ev_ptr[0] = e + 1
-        rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension)
-        count_slack(tension, taut, slack_events, slack_steps)
+        physics_step(x, step0 + k, dt, wcmd, world)
     return step0 + n_steps
 
 

@@ -49,13 +49,17 @@ class Plant:
         return np.array([self.x[quad_offset(i) + ROTORS:quad_offset(i) + ROTORS + 4]
                          for i in range(self.n)])
 
-    def advance(self, n_steps: int = 1) -> None:
+    @property
+    def world(self) -> tuple:
+        """Everything the compiled step needs besides the state, as one tuple (arrays shared)."""
         m = self.model
-        self.step = k.advance(
-            self.x, self.step, n_steps, self.dt, self.wcmd, m.payload, m.quads, m.cables,
-            m.gravity, self.gusts.kernel_args, self._gust_ptr, m.events, self._ev_ptr,
-            self._work, self._dist, self.tension, self._taut, self.slack_events, self.slack_steps,
-        )
+        return (m.payload, m.quads, m.cables, m.gravity, self.gusts.kernel_args, self._gust_ptr,
+                m.events, self._ev_ptr, self._work, self._dist, self.tension, self._taut,
+                self.slack_events, self.slack_steps)
+
+    def advance(self, n_steps: int = 1) -> None:
+        """Integrate n_steps with the current rotor commands held."""
+        self.step = k.advance(self.x, self.step, n_steps, self.dt, self.wcmd, self.world)
 
     def derivative(self) -> np.ndarray:
         """f(x) at the current state (gusts as at the current time), for analysis and tests."""

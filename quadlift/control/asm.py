@@ -1,0 +1,82 @@
+"""The generic adaptive sliding-mode law (MODEL.md section 4, Theorem 1, Remarks 5-6).
+
+For M x'' = u + b + ..., with e = x_d - x and s = e' + lam e:
+    u = M^ (x_d'' + lam e' + k^ s + q^ sat(s)) - b^
+    q^' = G_q |s| sign(|s| - eps),   k^' = G_k s^2 sign(|s| - eps)
+
+This module computes the bracket (a commanded acceleration) and integrates the
+gains; each loop multiplies by its own nominal M^ and adds its own b^.
+
+Our additions, each a named parameter (see README, "Deviations"):
+- caps q_max, k_max (projection): the floor of Remark 5 keeps gains from falling
+  below their initial values; nothing in the paper stops them from rising past
+  what the 50 ms rotor lag tolerates (FINDINGS.md item 3).
+- conditional adaptation (anti-windup): while the loop's actuator is saturated,
+  gains may fall but not rise, since a larger gain cannot buy more force.
+
+Baselines share the same code (``mode``):
+- ASM: the law as above.
+- SM: the same law with adaptation frozen at q^(0), k^(0).
+- FL: feedback linearisation, u = M^ (x_d'' + lam e' + k^(0) s) - b^: the switching
+  term and all adaptation removed, leaving a computed-torque PD with poles -lam, -k(0).
+
+Parameter rows (``par``, shape (9, 3)): lam, gamma_q, gamma_k, eps, mu, q0, k0, q_max, k_max.
+Gain state (``gains``, shape (2, 3)): q^, k^.
+"""
+
+import numpy as np
+from numba import njit
+
+ASM, SM, FL = 0, 1, 2
+MODES = {"asm": ASM, "sm": SM, "fl": FL}
+LAM, GQ, GK, EPS, MU, Q0, K0, QMAX, KMAX = range(9)
+
+
+def law_params(gains) -> np.ndarray:
+    """(9, 3) parameter array from a mission ``LoopGains``."""
+    return np.array(
+        [gains.lam, gains.gamma_q, gains.gamma_k, gains.epsilon, gains.mu, gains.q0, gains.k0,
+         gains.q_max, gains.k_max],
+        dtype=float,
+    )
+
+
+def initial_gains(par: np.ndarray) -> np.ndarray:
+    """(2, 3) gain state at q^(0), k^(0)."""
+    return np.vstack([par[Q0], par[K0]]).copy()
+
+
+@njit(cache=True)
+def sat(s, mu):
+    """Boundary-layer switching function of Remark 6."""
+    if s >= mu:
+        return 1.0
+    if s <= -mu:
+        return -1.0
+    return s / mu
+
+
+@njit(cache=True)
+def bracket(j, e, ed, acc_d, par, gains, mode):
+    """Axis j of x_d'' + lam e' + k^ s + q^ sat(s); returns (value, s)."""
+    s = ed + par[LAM, j] * e
+    v = acc_d + par[LAM, j] * ed + gains[1, j] * s
+    if mode != FL:
+        v += gains[0, j] * sat(s, par[MU, j])
+    return v, s
+
+
+@njit(cache=True)
+def adapt(j, s, par, gains, dt, mode, may_rise):
+    """Integrate axis j's gains over dt (explicit Euler); floor at the initial gains, cap at the maxima."""
+    if mode != ASM:
+        return
+    a = abs(s)
+    sg = 1.0 if a > par[EPS, j] else -1.0
+    dq = par[GQ, j] * a * sg * dt
+    dk = par[GK, j] * s * s * sg * dt
+    if not may_rise:
+        dq = min(dq, 0.0)
+        dk = min(dk, 0.0)
+    gains[0, j] = min(max(gains[0, j] + dq, par[Q0, j]), par[QMAX, j])
+    gains[1, j] = min(max(gains[1, j] + dk, par[K0, j]), par[KMAX, j])

@@ -1,0 +1,115 @@
+"""The ground-side controller: payload loop, tension distribution, formation loop.
+
+One object, one method: ``update(t, payload state, vehicle states) -> targets``.
+Both the in-process runner and the MAVLink ground station call it, so it reads
+only what a ground station can measure (no tensions, no true parameters) and
+imports nothing from ``sim``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadlift.control.allocation import TensionAllocator
+from quadlift.control.asm import MODES, initial_gains, law_params
+from quadlift.control.loops import formation_targets, payload_force
+from quadlift.geometry import cable_directions, quat_to_matrix, rot_z
+from quadlift.reference import minimum_jerk, reference_state
+
+
+@dataclass
+class GroundTick:
+    """What one update decided, for logs and plots (arrays are reused between ticks)."""
+
+    ref: np.ndarray  # (3,) reference the payload loop tracked this tick
+    error: np.ndarray  # (3,) payload position error e_P
+    s: np.ndarray  # (3,) payload sliding variable
+    force: np.ndarray  # (3,) u_P, total cable force commanded
+    tension_d: np.ndarray  # (N,) desired tensions
+    residual: np.ndarray  # (3,) part of u_P the bounded tensions cannot carry
+    formation_error: np.ndarray  # (N, 3)
+    thrust_vector: np.ndarray  # (N, 3) u_Qi
+    limited: np.ndarray  # (N,) tilt/thrust limited this tick
+    targets: np.ndarray  # (N, 4) roll, pitch, yaw (rad), thrust (N)
+
+
+class GroundController:
+    """Adaptive sliding-mode payload and formation control with QP tension distribution.
+
+    ``kind`` is "asm", "sm" or "fl" (see ``quadlift.control.asm``). Nominal masses
+    come from the mission's true ones times its nominal error factor.
+    """
+
+    def __init__(self, mission, kind: str | None = None):
+        self.mission = mission
+        ctl = mission.controller
+        self.kind = kind or ctl.kind
+        self.mode = MODES[self.kind]
+        n = self.n = mission.vehicle_count
+        self.dt = 1.0 / mission.rates.ground_hz
+        self.g = float(mission.gravity_m_s2)
+        self.m_p_hat = mission.payload.mass_kg * mission.nominal.factor("payload")
+        self.m_q_hat = np.full(n, mission.vehicle.mass_kg * mission.nominal.factor("vehicle"))
+        self.yaw = float(ctl.yaw_rad)
+        self.max_tilt = np.radians(mission.controller.max_tilt_deg)
+        self.max_thrust = mission.vehicle.max_thrust_n
+        self.par_p = law_params(ctl.payload)
+        self.par_f = law_params(ctl.formation)
+        self.gains_p = initial_gains(self.par_p)
+        self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
+        f = mission.formation
+        self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
+        self._nd_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad).T.copy()
+        cab = mission.cables
+        self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n)
+        ref = mission.reference
+        self._ref = ref
+        self._blend_s = float(ref.takeoff_blend_s)
+        self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
+            ref, 0.0)[0]
+        self._payload_ok = True
+        z3 = np.zeros(3)
+        self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
+                               np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
+                               np.zeros((n, 4)))
+
+    def reference(self, t: float):
+        """(p, v, a) the payload loop tracks: the mission's reference, blended in from the start.
+
+        With ``takeoff_blend_s`` > 0 the offset between the payload's initial position
+        and the reference's first point fades out along a quintic minimum-jerk law, so
+        the start is a feasible climb rather than a 16 m step (see README, Deviations).
+        """
+        p, v, a = reference_state(self._ref, t)
+        if t < self._blend_s:
+            s, ds, dds = minimum_jerk(t / self._blend_s)
+            p = p + (1.0 - s) * self._start_offset
+            v = v - ds / self._blend_s * self._start_offset
+            a = a - dds / self._blend_s**2 * self._start_offset
+        return p, v, a
+
+    def update(self, t, p_p, v_p, q_p, quad_p, quad_v) -> np.ndarray:
+        """Targets (N, 4): roll, pitch, yaw (rad), thrust (N) for each vehicle at time t."""
+        k = self.tick
+        ref_p, ref_v, ref_a = self.reference(t)
+        k.ref[:] = ref_p
+        payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
+                      self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
+        r_p = quat_to_matrix(q_p)
+        heading = np.arctan2(r_p[1, 0], r_p[0, 0])
+        rz = rot_z(heading)
+        nd = self._nd_body @ rz.T
+        k.tension_d[:] = self.allocator.solve(nd.T, k.force)
+        at_max = np.any(k.tension_d >= self.allocator.t_max - 1e-9)
+        self._payload_ok = self.allocator.last_status == "optimal" and not at_max
+        k.residual[:] = k.force - nd.T @ k.tension_d
+        formation_targets(p_p, v_p, ref_a, r_p, self.attach_body @ r_p.T, self.attach_body @ rz.T,
+                          nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
+                          self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.mode,
+                          self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
+                          k.limited)
+        return k.targets
+
+    @property
+    def qp_fallbacks(self) -> int:
+        return self.allocator.fallbacks

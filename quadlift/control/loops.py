@@ -1,0 +1,92 @@
+"""Compiled ground-side loops: payload position (eqs. 14-21) and formation (eqs. 52-57).
+
+Each function handles one tick for all axes / vehicles so the per-tick Python
+overhead stays at a few calls; the gains are integrated in place.
+"""
+
+import numpy as np
+from numba import njit
+
+from quadlift.control.asm import adapt, bracket
+
+
+@njit(cache=True)
+def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, mode, dt, may_rise, e_out, s_out,
+                  u_out):
+    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) - g)."""
+    for j in range(3):
+        e = ref_p[j] - p[j]
+        val, s = bracket(j, e, ref_v[j] - v[j], ref_a[j], par, gains, mode)
+        if j == 2:
+            val += g
+        u_out[j] = m_hat * val
+        e_out[j] = e
+        s_out[j] = s
+        adapt(j, s, par, gains, dt, mode, may_rise)
+
+
+@njit(cache=True)
+def thrust_attitude(ux, uy, uz, yaw, max_tilt):
+    """(roll, pitch, thrust) aligning body z with u for heading yaw (eqs. 56-57).
+
+    The tilt is limited to ``max_tilt`` by shortening the horizontal part of u and a
+    downward request is turned into the minimum upright one; returns whether it limited.
+    """
+    limited = False
+    horiz = np.sqrt(ux * ux + uy * uy)
+    zmin = horiz / np.tan(max_tilt)
+    if uz < zmin:
+        limited = True
+        if uz <= 0.0:
+            uz = 1e-3
+        scale = uz * np.tan(max_tilt) / horiz
+        ux *= scale
+        uy *= scale
+    c, s = np.cos(yaw), np.sin(yaw)
+    a = ux * c + uy * s
+    roll = np.arctan((ux * s - uy * c) / np.sqrt(a * a + uz * uz))
+    pitch = np.arctan(a / uz)
+    return roll, pitch, np.sqrt(ux * ux + uy * uy + uz * uz), limited
+
+
+@njit(cache=True)
+def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, quad_v, t_d, residual,
+                      m_hat, g, yaw, max_tilt, t_max, par, gains, mode, dt, may_rise, targets, e_out,
+                      u_out, limited):
+    """Attitude/thrust targets (roll, pitch, yaw, thrust) of every vehicle for one ground tick.
+
+    Desired quadrotor position (eq. 52): r_Qd = r_P + Rz(psi_P) b_i + L_i n_di, i.e. the
+    attachment point of a *level* payload with the measured heading (``level_attach``),
+    not of the measured tilted one: with R_P the quadrotors chase the payload's tilt
+    and cancel the cables' restoring moment (FINDINGS.md item 2). L_i is the measured
+    cable length (from ``attach`` = R_P b_i). Its derivatives: r_Qd' = r_P' (the
+    length rate and formation rotation are neglected: the cables are stiff and the
+    formation fixed); r_Qd'' = r_Pd'', the payload's desired acceleration.
+    u_Qi = m^_Q (r_Qd'' + lam e' + k^ s + q^ sat(s) - g) + T_di n_i + r / N, with n_i
+    measured. r = u_P - D_d T_d is the part of the payload's force request the bounded
+    tensions cannot carry (saturation-aware allocation): an equal share of it on every
+    vehicle reaches the payload through the taut, stiff cables.
+    """
+    n = quad_p.shape[0]
+    u = np.empty(3)
+    for i in range(n):
+        dx = quad_p[i, 0] - (p_p[0] + attach[i, 0])
+        dy = quad_p[i, 1] - (p_p[1] + attach[i, 1])
+        dz = quad_p[i, 2] - (p_p[2] + attach[i, 2])
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        for j in range(3):
+            rqd = p_p[j] + level_attach[i, j] + length * nd[i, j]
+            e = rqd - quad_p[i, j]
+            val, s = bracket(j, e, v_p[j] - quad_v[i, j], a_pd[j], par, gains[i], mode)
+            if j == 2:
+                val += g
+            cable = (dx, dy, dz)[j] / length
+            u[j] = m_hat[i] * val + t_d[i] * cable + residual[j] / n
+            e_out[i, j] = e
+            adapt(j, s, par, gains[i], dt, mode, may_rise[i])
+        roll, pitch, thrust, lim = thrust_attitude(u[0], u[1], u[2], yaw, max_tilt)
+        if thrust > t_max:
+            thrust, lim = t_max, True
+        limited[i] = lim
+        targets[i, 0], targets[i, 1], targets[i, 2], targets[i, 3] = roll, pitch, yaw, thrust
+        u_out[i, 0], u_out[i, 1], u_out[i, 2] = u[0], u[1], u[2]

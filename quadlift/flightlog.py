@@ -1,0 +1,112 @@
+"""The time-series flight log: one columnar .npz file with a documented schema.
+
+Two rates: ``fast/*`` arrays hold the payload position at every ground tick (what
+the RMS windows are computed from); the rest is decimated to ``log_hz`` for plots.
+Schema (N vehicles, K log rows); every array is float64 unless noted:
+
+    t                 (K,)      s, sim time
+    payload_pos       (K, 3)    m, ENU
+    payload_ref       (K, 3)    m, reference the payload loop tracked (take-off blend included)
+    payload_err       (K, 3)    m, mission reference minus position
+    payload_euler     (K, 3)    rad, roll pitch yaw
+    quad_pos          (K, N, 3) m
+    cable_roll        (K, N)    rad, phi_C of the measured cable direction (payload-yaw frame)
+    cable_pitch       (K, N)    rad, theta_C
+    tension           (K, N)    N, simulated (for logs and plots only)
+    tension_d         (K, N)    N, desired by the tension distribution
+    rotor_mean        (K, N)    rad/s, mean rotor speed of each vehicle
+    force_cmd         (K, 3)    N, u_P
+    gains_payload     (K, 2, 3) q^, k^ of the payload loop
+    gains_formation   (K, N, 2, 3)
+    gains_attitude    (K, N, 2, 3)
+    fast_t            (M,)      s, every ground tick
+    fast_payload_pos  (M, 3)    m
+    desired_roll, desired_pitch (N,) rad: the formation's desired cable angles
+"""
+
+import numpy as np
+
+from quadlift.geometry import quat_to_euler
+from quadlift.reference import reference_track
+
+SCHEMA_VERSION = 1
+
+
+class FlightLog:
+    """Preallocated arrays filled tick by tick; ``save`` writes them as one .npz."""
+
+    def __init__(self, mission, n_ticks: int, ground_hz: float, log_hz: float):
+        n = mission.vehicle_count
+        self.every = max(1, int(round(ground_hz / log_hz)))
+        k = n_ticks // self.every + 1
+        self.rows = 0
+        self.fast_rows = 0
+        f = mission.formation
+        self.reference = mission.reference
+        self.static = {
+            "desired_roll": np.asarray(f.desired_roll_rad, float),
+            "desired_pitch": np.asarray(f.desired_pitch_rad, float),
+        }
+        shapes = {
+            "t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_euler": (3,),
+            "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "tension": (n,),
+            "tension_d": (n,), "rotor_mean": (n,), "force_cmd": (3,), "gains_payload": (2, 3),
+            "gains_formation": (n, 2, 3), "gains_attitude": (n, 2, 3),
+        }
+        self.a = {name: np.full((k, *shp), np.nan) for name, shp in shapes.items()}
+        self.fast_t = np.full(n_ticks, np.nan)
+        self.fast_pos = np.full((n_ticks, 3), np.nan)
+
+    def record(self, tick, t, payload_pos, payload_quat, quad_pos, attach, tension, rotor_mean,
+               ctrl, attitude_gains):
+        """One ground tick: always the fast columns, every ``every`` ticks the rest.
+
+        ``attach`` (N, 3) are the measured attachment points R_P b_i + r_P; ``ctrl`` is the
+        GroundController (its last tick and gains).
+        """
+        self.fast_t[tick] = t
+        self.fast_pos[tick] = payload_pos
+        self.fast_rows = tick + 1
+        if tick % self.every:
+            return
+        r = self.rows
+        a = self.a
+        euler = quat_to_euler(payload_quat)
+        a["t"][r] = t
+        a["payload_pos"][r] = payload_pos
+        a["payload_ref"][r] = ctrl.tick.ref
+        a["payload_euler"][r] = euler
+        a["quad_pos"][r] = quad_pos
+        d = quad_pos - attach
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        c, s = np.cos(euler[2]), np.sin(euler[2])
+        local_x = c * d[:, 0] + s * d[:, 1]
+        local_y = -s * d[:, 0] + c * d[:, 1]
+        a["cable_roll"][r] = np.arcsin(np.clip(-local_y, -1.0, 1.0))
+        a["cable_pitch"][r] = np.arctan2(local_x, d[:, 2])
+        a["tension"][r] = tension
+        a["tension_d"][r] = ctrl.tick.tension_d
+        a["rotor_mean"][r] = rotor_mean
+        a["force_cmd"][r] = ctrl.tick.force
+        a["gains_payload"][r] = ctrl.gains_p
+        a["gains_formation"][r] = ctrl.gains_f
+        a["gains_attitude"][r] = attitude_gains
+        self.rows = r + 1
+
+    def arrays(self) -> dict:
+        """Every column, trimmed to what was recorded."""
+        out = {name: v[: self.rows] for name, v in self.a.items()}
+        out["payload_err"] = reference_track(self.reference, out["t"])[0] - out["payload_pos"]
+        out["fast_t"] = self.fast_t[: self.fast_rows]
+        out["fast_payload_pos"] = self.fast_pos[: self.fast_rows]
+        out.update(self.static)
+        out["schema_version"] = np.array(SCHEMA_VERSION)
+        return out
+
+    def fast_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, mission reference minus payload position) at every ground tick."""
+        t = self.fast_t[: self.fast_rows]
+        return t, reference_track(self.reference, t)[0] - self.fast_pos[: self.fast_rows]
+
+    def save(self, path) -> None:
+        np.savez_compressed(path, **self.arrays())

@@ -1,0 +1,125 @@
+"""The in-process closed loop: plant + onboard firmware + ground controller, no sockets.
+
+Fast and deterministic, for Table 1 and Monte Carlo. The ground controller is the
+same object the MAVLink ground station drives; here it reads the plant state directly.
+"""
+
+import sys
+import time
+
+import numpy as np
+
+from quadlift.control.asm import MODES, initial_gains, law_params
+from quadlift.control.attitude import quat_euler
+from quadlift.control.ground import GroundController
+from quadlift.flightlog import FlightLog
+from quadlift.geometry import quat_to_matrix
+from quadlift.metrics import summarize
+from sim.fleet import fly
+from sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
+from sim.model import PlantModel
+from sim.simulator import Plant
+from sim.state import initial_state
+from sim.wind import gusts_for
+
+
+class Onboard:
+    """Every vehicle's firmware state for the compiled fleet loop."""
+
+    def __init__(self, mission, kind: str, x0: np.ndarray, thrust0: np.ndarray):
+        n = mission.vehicle_count
+        self.mode = MODES[kind]
+        self.every = mission.rates.attitude_steps
+        self.par = law_params(mission.controller.attitude)
+        self.gains = np.stack([initial_gains(self.par) for _ in range(n)])
+        self.j_hat = np.tile(np.asarray(mission.vehicle.inertia_kgm2, float)
+                             * mission.nominal.factor("vehicle"), (n, 1))
+        self.targets = np.zeros((n, 4))
+        for i in range(n):
+            o = quad_offset(i)
+            self.targets[i, :3] = quat_euler(x0[o + QUAT:o + QUAT + 4])
+        self.targets[:, 3] = thrust0
+        self.rate_ff = np.zeros((n, 3))
+        self.saturated = np.zeros(n, dtype=np.bool_)
+        self.sat_steps = np.zeros(n, dtype=np.int64)
+
+
+def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False):
+    """Fly the mission in process; returns (summary dict, FlightLog)."""
+    kind = kind or mission.controller.kind
+    model = PlantModel.from_mission(mission)
+    x0, w0, _ = initial_state(mission, model)
+    plant = Plant(model, x0, mission.rates.physics_dt_s, gusts=gusts_for(mission), wcmd=w0)
+    ctrl = GroundController(mission, kind)
+    thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
+    onboard = Onboard(mission, kind, x0, thrust0)
+    n = mission.vehicle_count
+    steps = mission.rates.ground_steps
+    n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))
+    log = FlightLog(mission, n_ticks, mission.rates.ground_hz, log_hz)
+    qo = np.array([quad_offset(i) for i in range(n)])
+    x = plant.x
+    world = plant.world
+    finite = True
+    transient_s = min(w.t0_s for w in mission.windows) if mission.windows else 0.0
+    slack_mark = None
+    limited_ticks = 0
+    wall0 = time.perf_counter()
+    for tick in range(n_ticks):
+        t = plant.t
+        quad_p = x[qo[:, None] + POS + np.arange(3)]
+        quad_v = x[qo[:, None] + VEL + np.arange(3)]
+        targets = ctrl.update(t, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4], quad_p, quad_v)
+        onboard.targets[:] = targets
+        _record(log, tick, t, x, plant, ctrl, onboard, qo)
+        if slack_mark is None and t >= transient_s:
+            slack_mark = int(plant.slack_events.sum())
+        plant.step = fly(x, plant.step, steps, plant.dt, onboard.every, onboard.targets,
+                         onboard.rate_ff, onboard.j_hat, onboard.par, onboard.gains, onboard.mode,
+                         plant.wcmd, onboard.saturated, onboard.sat_steps, world)
+        limited_ticks += int(ctrl.tick.limited.any())
+        if not np.isfinite(x[POS:POS + 3]).all():
+            finite = False
+            break
+        if progress and tick % 2000 == 0:
+            _progress(t, mission.duration_s)
+    wall = time.perf_counter() - wall0
+    if progress:
+        _progress(mission.duration_s, mission.duration_s, end="\n")
+    dt = plant.dt
+    slack_total = int(plant.slack_events.sum())
+    counters = {
+        "slack_events": slack_total,
+        "slack_events_after_transient": slack_total - (slack_total if slack_mark is None
+                                                        else slack_mark),
+        "slack_s": float(plant.slack_steps.sum() * dt),
+        "qp_fallbacks": ctrl.qp_fallbacks,
+        "saturation_s": float(onboard.sat_steps.max() * dt),
+        "saturation_s_per_vehicle": (onboard.sat_steps * dt).tolist(),
+        "tilt_or_thrust_limited_s": limited_ticks / mission.rates.ground_hz,
+        "final_gains": {
+            "payload": ctrl.gains_p.tolist(),
+            "formation": ctrl.gains_f.tolist(),
+            "attitude": onboard.gains.tolist(),
+        },
+    }
+    finite = finite and bool(np.isfinite(x).all())
+    return summarize(mission, kind, log, wall, finite, counters), log
+
+
+def _record(log, tick, t, x, plant, ctrl, onboard, qo):
+    """Hand the log what a ground station would measure, plus the simulated tensions."""
+    quad_p = x[qo[:, None] + POS + np.arange(3)]
+    r_p = quat_to_matrix(x[QUAT:QUAT + 4])
+    attach = x[POS:POS + 3] + ctrl.attach_body @ r_p.T
+    rotors = x[qo[:, None] + ROTORS + np.arange(4)].mean(axis=1)
+    log.record(tick, t, x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p, attach, plant.tension, rotors,
+               ctrl, onboard.gains)
+
+
+def _progress(t: float, total: float, end: str = "") -> None:
+    frac = min(t / total, 1.0)
+    bar = "#" * int(30 * frac)
+    sys.stderr.write(f"\r  [{bar:<30}] {t:6.1f}/{total:.0f} s sim{end}")
+    sys.stderr.flush()
+
