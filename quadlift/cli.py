@@ -36,8 +36,7 @@ class CliError(Exception):
 COMMANDS: list[str] = [
     "quadlift.cli:register_check",
     # Commands added by their owners (one module each, exposing register(subparsers)):
-    # "quadlift.commands.run:register",      # quadlift run MISSION    in-process runner
-    # "quadlift.commands.table1:register",   # quadlift table1         the paper's Table 1
+    "quadlift.commands.run:register",  # quadlift run, quadlift table1
     # "quadlift.commands.bench:register",    # quadlift bench          speed benchmarks
     # "quadlift.commands.plot:register",     # quadlift plot LOG       figures 3-12
 ]

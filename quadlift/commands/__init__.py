@@ -1,0 +1,1 @@
+"""Subcommands of the quadlift CLI, one module each (see quadlift.cli)."""

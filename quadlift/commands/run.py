@@ -1,0 +1,130 @@
+"""``quadlift run`` (one in-process flight) and ``quadlift table1`` (the paper's comparison)."""
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from quadlift.cli import CliError
+from quadlift.mission import load_mission
+
+CONTROLLERS = ("asm", "sm", "fl")
+
+
+def _add_common(p) -> None:
+    p.add_argument("--mass-error", type=float, default=None, metavar="E",
+                   help="nominal-parameter error: nominal = true * (1 + E), e.g. +0.5 or -0.5 "
+                        "(default: the mission's [nominal] mass_error)")
+    p.add_argument("--seed", type=int, default=None, help="gust seed (default: the mission's)")
+
+
+def mission_for(path, mass_error=None, seed=None):
+    """The mission with command-line overrides applied (and validated again)."""
+    m = load_mission(path)
+    if seed is not None:
+        m = m.with_seed(seed)
+    if mass_error is not None:
+        m = m.replace(nominal=dataclasses.replace(m.nominal, mass_error=mass_error))
+    return m
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="fly a mission in process (no sockets) and write its summary")
+    p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="asm (paper), sm (constant gains), fl (feedback linearisation); "
+                        "default: the mission's")
+    _add_common(p)
+    p.add_argument("--out", default=None, help="output folder (default: runs/<mission>-<controller>)")
+    p.add_argument("--log-hz", type=float, default=50.0, help="time-series log rate (default 50)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    t = sub.add_parser("table1", help="run ASM, SM and FL and print Table 1 beside the paper's")
+    t.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
+    _add_common(t)
+    t.add_argument("--json", default=None, metavar="FILE", help="also write the table as JSON")
+    t.add_argument("--jobs", type=int, default=2, help="parallel runs (default 2)")
+    t.set_defaults(func=cmd_table1)
+
+
+def cmd_run(args) -> int:
+    if args.log_hz <= 0:
+        raise CliError(f"--log-hz: got {args.log_hz}; must be a positive number")
+    m = mission_for(args.mission, args.mass_error, args.seed)
+    kind = args.controller or m.controller.kind
+    out = Path(args.out or f"runs/{m.name}-{kind}")
+    out.mkdir(parents=True, exist_ok=True)
+    from quadlift.inprocess import run_mission
+
+    print(f"quadlift run: {m.name} ({m.source}), controller {kind}, mass error "
+          f"{m.nominal.mass_error:+.0%}, gust seed {m.wind.seed}", file=sys.stderr)
+    summary, log = run_mission(m, kind, log_hz=args.log_hz, progress=not args.quiet)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    log.save(out / "flight.npz")
+    print(format_summary(summary))
+    print(f"wrote {out / 'summary.json'} and {out / 'flight.npz'}")
+    return 0 if summary["finite"] else 1
+
+
+def format_summary(s: dict) -> str:
+    lines = [f"{s['controller'].upper()}  {s['duration_s']:.1f} s simulated in {s['wall_s']:.2f} s "
+             f"({s['realtime_factor']:.1f}x real time), finite: {s['finite']}"]
+    for w in s["windows"]:
+        r = w["rms_m"]
+        if r["norm"] is None:
+            lines.append(f"  {w['name']:>8} {w['t0']:g}-{w['t1']:g} s: not flown")
+            continue
+        lines.append(f"  {w['name']:>8} {w['t0']:g}-{w['t1']:g} s: RMS x {r['x']:.3f}  y {r['y']:.3f}"
+                     f"  z {r['z']:.3f}  |e| {r['norm']:.3f} m")
+    lines.append(f"  max |e| in windows {s['max_error_m']:.3f} m, slack events "
+                 f"{s['slack_events']} ({s['slack_events_after_transient']} after the start-up), "
+                 f"QP fallbacks {s['qp_fallbacks']}, rotor saturation {s['saturation_s']:.2f} s")
+    return "\n".join(lines)
+
+
+def _one(job):
+    path, mass_error, seed, kind = job
+    from quadlift.inprocess import run_mission
+
+    return run_mission(mission_for(path, mass_error, seed), kind)[0]
+
+
+def table1_rows(path, mass_error, seed, jobs: int = 2) -> list[dict]:
+    """Summaries of ASM, SM and FL on one mission (runs in parallel processes)."""
+    work = [(path, mass_error, seed, k) for k in CONTROLLERS]
+    if jobs <= 1:
+        return [_one(w) for w in work]
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return list(pool.map(_one, work))
+
+
+def format_table1(rows: list[dict]) -> str:
+    from quadlift.metrics import PAPER_TABLE1
+
+    out = ["| controller | window | X (m) | Y (m) | Z (m) | magnitude (m) | paper magnitude (m) |",
+           "| --- | --- | --- | --- | --- | --- | --- |"]
+    for s in rows:
+        for w in s["windows"]:
+            r = w["rms_m"]
+            paper = PAPER_TABLE1.get(s["controller"], {}).get(w["name"])
+            ours = ["n/a"] * 4 if r["norm"] is None else [f"{r[a]:.3f}" for a in ("x", "y", "z", "norm")]
+            ps = "" if paper is None else f"{paper[3]:.2f} ({paper[0]}, {paper[1]}, {paper[2]})"
+            flag = "" if s["finite"] else " (diverged)"
+            out.append(f"| {s['controller'].upper()}{flag} | {w['name']} {w['t0']:g}-{w['t1']:g} s | "
+                       + " | ".join(ours) + f" | {ps} |")
+    return "\n".join(out)
+
+
+def cmd_table1(args) -> int:
+    m = mission_for(args.mission, args.mass_error, args.seed)  # validate before starting
+    print(f"quadlift table1: {m.name}, mass error {m.nominal.mass_error:+.0%}, gust seed "
+          f"{m.wind.seed}; running ASM, SM, FL ...", file=sys.stderr)
+    rows = table1_rows(args.mission, args.mass_error, args.seed, args.jobs)
+    print(format_table1(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
