@@ -309,7 +309,7 @@ class Reference:
     period_s: float = 20.0
     points_m: tuple[Vec3, ...] = ()
     times_s: tuple[float, ...] = ()
-    takeoff_blend_s: float = 8.0
+    takeoff_blend_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -1009,12 +1009,8 @@ class _Parser:
                                         "reference.takeoff_blend_s"),
         )
         if ref.takeoff_blend_s >= duration:
-            if "takeoff_blend_s" in t:
-                self.bad("reference.takeoff_blend_s", ref.takeoff_blend_s,
-                         f"must be below duration_s = {duration:g} (0 disables the blend)")
-            self.fail("reference.takeoff_blend_s",
-                      f"got {ref.takeoff_blend_s:g} (the default); must be below duration_s = "
-                      f"{duration:g}, or set reference.takeoff_blend_s = 0 to disable the blend")
+            self.bad("reference.takeoff_blend_s", ref.takeoff_blend_s,
+                     f"must be below duration_s = {duration:g} (0 disables the blend)")
         if kind == "waypoints":
             if len(ref.points_m) < 2:
                 self.fail("reference.points_m",

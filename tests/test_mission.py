@@ -77,7 +77,7 @@ def test_defaults_are_the_paper():
     assert m.initial.payload_position_m == (3.0, 0.0, 0.0)
     assert m.initial.payload_velocity_m_s == (0.0, 0.0, 0.0)
     assert m.initial.payload_attitude_rad == (0.0, 0.0, 0.0)
-    assert m.reference.kind == "paper" and m.reference.takeoff_blend_s == 8.0
+    assert m.reference.kind == "paper" and m.reference.takeoff_blend_s == 0.0
     assert m.events == (Event(60.0, 2.5, (0.15, 0.15, 0.32)),)
     assert m.windows == (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
     w = m.wind
@@ -349,9 +349,6 @@ def test_new_field_edges():
         # defaults that clash with other values say so
         ({"cables": {"tension_max_n": 4}}, "x: cables.tension_min_n: got 5 (the default); "
          "must be below cables.tension_max_n = 4, so set cables.tension_min_n lower too"),
-        ({"duration_s": 5, "events": [], "windows": []},
-         "x: reference.takeoff_blend_s: got 8 (the default); must be below duration_s = 5, "
-         "or set reference.takeoff_blend_s = 0 to disable the blend"),
     ]:
         with pytest.raises(MissionError) as e:
             parse_mission(data, "x")
@@ -361,7 +358,7 @@ def test_new_field_edges():
 def test_check_shows_new_fields(capsys):
     assert cli.main(["check"]) == 0
     out = capsys.readouterr().out
-    for line in ("tension_min_n            5", "takeoff_blend_s          8",
+    for line in ("tension_min_n            5", "takeoff_blend_s          0",
                  "max_tilt_deg             45", "q_max                    [30, 30, 30]",
                  "k_max                    [3, 3, 3]"):
         assert line in out
