@@ -39,9 +39,10 @@ def thrust_attitude(ux, uy, uz, yaw, max_tilt):
         limited = True
         if uz <= 0.0:
             uz = 1e-3
-        scale = uz * np.tan(max_tilt) / horiz
-        ux *= scale
-        uy *= scale
+        if horiz > 0.0:
+            scale = uz * np.tan(max_tilt) / horiz
+            ux *= scale
+            uy *= scale
     c, s = np.cos(yaw), np.sin(yaw)
     a = ux * c + uy * s
     roll = np.arctan((ux * s - uy * c) / np.sqrt(a * a + uz * uz))
