@@ -57,6 +57,15 @@ class FlightLog:
         self.fast_t = np.full(n_ticks, np.nan)
         self.fast_pos = np.full((n_ticks, 3), np.nan)
 
+    def wants(self, tick: int) -> bool:
+        """Whether ``record`` stores the full row at this tick (else only the fast columns)."""
+        return tick % self.every == 0
+
+    def record_fast(self, tick, t, payload_pos) -> None:
+        self.fast_t[tick] = t
+        self.fast_pos[tick] = payload_pos
+        self.fast_rows = tick + 1
+
     def record(self, tick, t, payload_pos, payload_quat, quad_pos, attach, tension, rotor_mean,
                ctrl, attitude_gains):
         """One ground tick: always the fast columns, every ``every`` ticks the rest.
@@ -64,10 +73,8 @@ class FlightLog:
         ``attach`` (N, 3) are the measured attachment points R_P b_i + r_P; ``ctrl`` is the
         GroundController (its last tick and gains).
         """
-        self.fast_t[tick] = t
-        self.fast_pos[tick] = payload_pos
-        self.fast_rows = tick + 1
-        if tick % self.every:
+        self.record_fast(tick, t, payload_pos)
+        if not self.wants(tick):
             return
         r = self.rows
         a = self.a

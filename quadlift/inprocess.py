@@ -58,6 +58,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))
     log = FlightLog(mission, n_ticks, mission.rates.ground_hz, log_hz)
     qo = np.array([quad_offset(i) for i in range(n)])
+    pos_idx, vel_idx = qo[:, None] + POS + np.arange(3), qo[:, None] + VEL + np.arange(3)
     x = plant.x
     world = plant.world
     finite = True
@@ -67,11 +68,14 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
-        quad_p = x[qo[:, None] + POS + np.arange(3)]
-        quad_v = x[qo[:, None] + VEL + np.arange(3)]
+        quad_p = x[pos_idx]
+        quad_v = x[vel_idx]
         targets = ctrl.update(t, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4], quad_p, quad_v)
         onboard.targets[:] = targets
-        _record(log, tick, t, x, plant, ctrl, onboard, qo)
+        if log.wants(tick):
+            _record(log, tick, t, x, plant, ctrl, onboard, qo)
+        else:
+            log.record_fast(tick, t, x[POS:POS + 3])
         if slack_mark is None and t >= transient_s:
             slack_mark = int(plant.slack_events.sum())
         plant.step = fly(x, plant.step, steps, plant.dt, onboard.every, onboard.targets,

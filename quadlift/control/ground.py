@@ -59,7 +59,8 @@ class GroundController:
         self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
         f = mission.formation
         self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
-        self._nd_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad).T.copy()
+        self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
+        self._nd_body = self._d_body.T.copy()
         cab = mission.cables
         self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n)
         ref = mission.reference
@@ -99,10 +100,13 @@ class GroundController:
         heading = np.arctan2(r_p[1, 0], r_p[0, 0])
         rz = rot_z(heading)
         nd = self._nd_body @ rz.T
-        k.tension_d[:] = self.allocator.solve(nd.T, k.force)
+        # solved in the payload-heading frame, where the desired directions never change:
+        # the QP keeps its factorisation and only b is updated (tensions are frame-free)
+        u_local = rz.T @ k.force
+        k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
         at_max = np.any(k.tension_d >= self.allocator.t_max - 1e-9)
         self._payload_ok = self.allocator.last_status == "optimal" and not at_max
-        k.residual[:] = k.force - nd.T @ k.tension_d
+        k.residual[:] = rz @ (u_local - self._d_body @ k.tension_d)
         formation_targets(p_p, v_p, ref_a, r_p, self.attach_body @ r_p.T, self.attach_body @ rz.T,
                           nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
                           self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.mode,
