@@ -1,0 +1,137 @@
+"""A non-blocking UDP MAVLink endpoint with a robust per-datagram parser.
+
+``UdpLink`` binds a local port and sends to a remote address. Like PX4's UDP links, it
+switches its remote to the source of the last datagram that held a valid frame, so a
+client that talks to the vehicle from any port is answered there.
+
+Every datagram is parsed on its own (UDP frames never span datagrams): garbage, bad
+CRC, truncated and unknown-id frames are counted in ``stats`` and dropped; nothing a
+peer sends can raise out of :meth:`UdpLink.receive`.
+"""
+
+import errno
+import socket
+from collections import Counter
+
+from pymavlink.dialects.v20 import common as mavlink
+
+
+class _Sink:
+    """File-like object pymavlink writes encoded frames into."""
+
+    def __init__(self, link):
+        self.link = link
+
+    def write(self, buf):
+        self.link._emit(bytes(buf))
+
+
+def classify_bad(reason: str) -> str:
+    r = reason.lower()
+    if "crc" in r:
+        return "bad_crc"
+    if "prefix" in r:
+        return "garbage"
+    if "length" in r or "unpack" in r:
+        return "bad_length"
+    if "signature" in r:
+        return "bad_signature"
+    return "bad_frame"
+
+
+class UdpLink:
+    """One MAVLink UDP endpoint.
+
+    ``on_frame(raw_bytes, outgoing: bool)`` (optional) sees every valid frame, for .tlogs.
+    """
+
+    def __init__(self, bind_host: str, local_port: int, remote_host: str, remote_port: int,
+                 src_system: int, src_component: int = 1, name: str = "", on_frame=None,
+                 follow_peer: bool = True):
+        self.name = name or f"udp:{local_port}"
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((bind_host, local_port))
+        self.sock.setblocking(False)
+        self.remote = (remote_host, remote_port)
+        self.follow_peer = follow_peer
+        self.on_frame = on_frame
+        self.mav = mavlink.MAVLink(_Sink(self), srcSystem=src_system, srcComponent=src_component)
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.stats: Counter = Counter()
+
+    # ---- sending
+    def _emit(self, buf: bytes) -> None:
+        try:
+            self.sock.sendto(buf, self.remote)
+            self.stats["tx"] += 1
+        except OSError as e:  # nobody listening (ECONNREFUSED), buffer full: drop
+            self.stats["tx_error" if e.errno != errno.ECONNREFUSED else "tx_refused"] += 1
+            return
+        finally:
+            if self.on_frame is not None:
+                self.on_frame(buf, True)
+
+    def send(self, msg) -> None:
+        """Encode and send a pymavlink message object (sequence numbers per link)."""
+        self.mav.send(msg)
+
+    # ---- receiving
+    def receive(self, max_datagrams: int = 256) -> list:
+        """Valid messages from every datagram waiting on the socket (never blocks, never raises)."""
+        out = []
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.stats["rx_error"] += 1
+                continue
+            self.stats["rx_datagrams"] += 1
+            msgs = self.parse_datagram(data)
+            if msgs and self.follow_peer:
+                self.remote = addr
+            out.extend(msgs)
+        return out
+
+    def parse_datagram(self, data: bytes) -> list:
+        p = self._parser
+        good = []
+        try:
+            msgs = p.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001  pymavlink may raise on pathological input
+            self.stats["parser_error"] += 1
+            msgs = []
+        if p.buf_len() > 0:
+            self.stats["truncated"] += 1
+        p.buf = bytearray()
+        p.buf_index = 0
+        p.expected_length = mavlink.HEADER_LEN_V1 + 2
+        for m in msgs:
+            t = m.get_type()
+            if t == "BAD_DATA":
+                self.stats[classify_bad(getattr(m, "reason", ""))] += 1
+                continue
+            if t.startswith("UNKNOWN_"):
+                self.stats["unknown_msgid"] += 1
+                continue
+            self.stats["rx"] += 1
+            if self.on_frame is not None:
+                try:
+                    self.on_frame(bytes(m.get_msgbuf()), False)
+                except Exception:  # noqa: BLE001
+                    pass
+            good.append(m)
+        return good
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass

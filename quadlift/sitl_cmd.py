@@ -1,0 +1,118 @@
+"""``quadlift sitl MISSION``: the plant plus N emulated PX4-style MAVLink vehicles (docs/SITL.md)."""
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sitl",
+        help="run the SITL fleet: plant + N PX4-style MAVLink vehicles over UDP",
+        description="Run the plant and emulate each quadrotor as a PX4-style MAVLink vehicle "
+        "(system id i+1). Vehicle i sends its GCS link to GCS_PORT from GCS_LOCAL_BASE+i and "
+        "its API/offboard link to API_REMOTE_BASE+i from API_LOCAL_BASE+i (PX4 SITL "
+        "convention). The payload state goes out over Zenoh. Stop with Ctrl-C or SIGTERM.",
+    )
+    p.add_argument("mission", nargs="?", default=None,
+                   help="mission file (.toml); omitted: the paper's defaults")
+    p.add_argument("--bind", default="127.0.0.1",
+                   help="local address the vehicles' sockets bind to (default loopback; "
+                   "0.0.0.0 listens on every interface)")
+    p.add_argument("--remote-host", default="127.0.0.1",
+                   help="host the vehicles send to until a peer talks to them")
+    p.add_argument("--gcs-port", type=int, default=14550)
+    p.add_argument("--gcs-local-base", type=int, default=18570)
+    p.add_argument("--api-remote-base", type=int, default=14540)
+    p.add_argument("--api-local-base", type=int, default=14580)
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--speedup", type=float, default=1.0,
+                       help="sim seconds per wall second (default 1 = real time)")
+    clock.add_argument("--free", action="store_true", help="free-running: as fast as possible")
+    p.add_argument("--lockstep", action="store_true",
+                   help="advance one ground tick only after every vehicle received a "
+                   "SET_ATTITUDE_TARGET stamped with the last published sim time")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this many sim seconds (default: run until stopped)")
+    p.add_argument("--log-dir", default="sitl_logs",
+                   help="directory for vehicle<N>.tlog and sitl.log (default ./sitl_logs)")
+    p.add_argument("--no-tlog", action="store_true", help="write no .tlog or log files")
+    p.add_argument("--origin", default="47.397742,8.545594,488.0",
+                   help="geodetic origin of the ENU frame: LAT,LON,ALT (deg, deg, m AMSL)")
+    p.add_argument("--zenoh", default="tcp/127.0.0.1:7447",
+                   help="Zenoh endpoint the payload publisher listens on; 'off' disables it")
+    p.add_argument("--fleet", default=None, help="fleet name in the Zenoh key (default: mission name)")
+    p.add_argument("--payload-hz", type=float, default=None,
+                   help="payload publish rate (default: every ground tick)")
+    p.add_argument("--status", type=float, default=1.0,
+                   help="status line period on stderr, wall seconds (0 = off)")
+    p.set_defaults(func=_cmd_sitl)
+
+
+def _ports_ok(args, n, CliError):
+    ports = {}
+    for label, base, count in (("--gcs-local-base", args.gcs_local_base, n),
+                               ("--api-local-base", args.api_local_base, n)):
+        for i in range(count):
+            port = base + i
+            if not 1 <= port <= 65535:
+                raise CliError(f"{label}: port {port} for vehicle {i + 1} is outside 1..65535")
+            if port in ports:
+                raise CliError(f"{label}: port {port} for vehicle {i + 1} is also used by {ports[port]}")
+            ports[port] = f"{label} vehicle {i + 1}"
+    for label, port in (("--gcs-port", args.gcs_port), ("--api-remote-base", args.api_remote_base)):
+        if not 1 <= port <= 65535 - n:
+            raise CliError(f"{label}: {port} must be in 1..{65535 - n}")
+
+
+def _cmd_sitl(args) -> int:
+    import math
+
+    from quadlift.cli import CliError
+    from quadlift.mission import load_mission
+
+    mission = load_mission(args.mission)
+    if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise CliError(f"--speedup: got {args.speedup}; must be a positive number (or use --free)")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration: got {args.duration}; must be a positive number of seconds")
+    if args.payload_hz is not None and not (math.isfinite(args.payload_hz) and args.payload_hz > 0):
+        raise CliError(f"--payload-hz: got {args.payload_hz}; must be positive")
+    try:
+        origin = tuple(float(v) for v in args.origin.split(","))
+        if len(origin) != 3 or not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
+            raise ValueError
+    except ValueError:
+        raise CliError(f"--origin: got {args.origin!r}; must be LAT,LON,ALT with "
+                       "-90 <= LAT <= 90, -180 <= LON <= 180") from None
+    _ports_ok(args, mission.n, CliError)
+
+    from sim.sitl.fleet_process import FleetProcess, SitlConfig, install_signal_handlers, setup_logging
+
+    log_dir = None if args.no_tlog else args.log_dir
+    cfg = SitlConfig(
+        bind=args.bind, remote_host=args.remote_host, gcs_port=args.gcs_port,
+        gcs_local_base=args.gcs_local_base, api_remote_base=args.api_remote_base,
+        api_local_base=args.api_local_base, speedup=0.0 if args.free else args.speedup,
+        lockstep=args.lockstep, log_dir=log_dir, origin=origin,
+        zenoh_endpoint=None if args.zenoh == "off" else args.zenoh, fleet=args.fleet,
+        payload_hz=args.payload_hz, duration_s=args.duration, status_s=args.status,
+    )
+    if log_dir:
+        os.makedirs(log_dir, exist_ok=True)
+    log = setup_logging(log_dir)
+    try:
+        proc = FleetProcess(mission, cfg, log)
+    except OSError as e:
+        raise CliError(f"cannot open the vehicles' UDP sockets on {args.bind}: {e.strerror}") from None
+    install_signal_handlers(proc)
+
+    def ready(p):
+        clock = "lockstep" if cfg.lockstep else ("free-running" if cfg.speedup <= 0
+                                                 else f"speedup {cfg.speedup:g}")
+        print(f"quadlift sitl: ready: {p.n} vehicles, sysid 1..{p.n}, {clock}; GCS link "
+              f"{cfg.gcs_local_base}+i -> {cfg.remote_host}:{cfg.gcs_port}, API link "
+              f"{cfg.api_local_base}+i -> {cfg.api_remote_base}+i; payload on Zenoh "
+              f"{p.zpub.key if p.zpub else 'off'}; pid {os.getpid()}", flush=True)
+
+    return proc.run(ready_cb=ready)

@@ -1,0 +1,82 @@
+"""Onboard position hold: what a vehicle flies when it has no ground station (PX4 "Hold").
+
+Uses only the vehicle's own state (position, velocity, attitude) and its own nominal
+mass; it knows nothing about the payload, the cables or the other vehicles. It produces
+the same (roll, pitch, yaw [rad, ENU/FLU Z-Y-X], thrust [N]) targets the onboard
+attitude loop takes from SET_ATTITUDE_TARGET.
+
+Law (a PID on position with a load feed-forward):
+
+    F = F_0 + m^ (k_p e + k_i int(e) dt - k_d v),   e = p_hold - p
+
+* ``p_hold`` and the heading are captured when hold engages;
+* ``F_0`` is the thrust vector the vehicle was producing at that moment,
+  ``T_cmd R e3``: if it was not accelerating, that force balanced its weight plus
+  its cable's pull, so it is a feed-forward of gravity and the (unmeasured) cable load;
+  the integral term absorbs what that estimate misses (the cable load changes as the
+  formation moves, an event changes the payload mass);
+* the force vector becomes roll/pitch at the held yaw by MODEL.md eqs. 56-57 and
+  thrust ``|F|``, with the tilt limited to ``tilt_max`` and thrust to ``[0, thrust_max]``.
+
+Defaults: k_p = 16 s^-2, k_d = 8 s^-1, k_i = 2 s^-3 (a critically damped pair at
+4 rad/s plus a slow integrator); |int(e)| is clamped to ``i_max`` m s. Measured with
+the compiled plant, gusts on, 20 s from the mission's start: worst payload excursion
+0.32 m for missions/hover.toml (cables at 25 deg); 0.66 m for the paper's start
+(cables at 10 deg, a softer pendulum that own-state feedback cannot damp well).
+"""
+
+import math
+
+import numpy as np
+
+
+class PositionHold:
+    def __init__(self, mass_hat: float, thrust_max: float, kp: float = 16.0, kd: float = 8.0,
+                 ki: float = 2.0, tilt_max: float = math.radians(45.0), i_max: float = 2.0):
+        self.mass_hat = float(mass_hat)
+        self.thrust_max = float(thrust_max)
+        self.kp, self.kd, self.ki = kp, kd, ki
+        self.tilt_max = tilt_max
+        self.i_max = i_max
+        self.p_hold = np.zeros(3)
+        self.f0 = np.array([0.0, 0.0, self.mass_hat * 9.81])
+        self.yaw = 0.0
+        self.integral = np.zeros(3)
+        self.engaged = False
+
+    def engage(self, position, quaternion, thrust_n: float) -> None:
+        """Capture the hold point, heading and load feed-forward from the current state."""
+        w, x, y, z = (float(c) for c in quaternion)
+        # body z axis in the inertial frame (third column of R)
+        bz = np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
+        self.p_hold = np.array(position, dtype=float)
+        self.f0 = max(float(thrust_n), 0.0) * bz
+        if not np.isfinite(self.f0).all() or self.f0[2] <= 0.0:
+            self.f0 = np.array([0.0, 0.0, self.mass_hat * 9.81])
+        self.yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        self.integral[:] = 0.0
+        self.engaged = True
+
+    def update(self, dt: float, position, velocity) -> tuple[float, float, float, float]:
+        """(roll, pitch, yaw, thrust) for the current position and velocity (ENU)."""
+        e = self.p_hold - np.asarray(position, dtype=float)
+        self.integral = np.clip(self.integral + e * dt, -self.i_max, self.i_max)
+        f = self.f0 + self.mass_hat * (self.kp * e + self.ki * self.integral
+                                       - self.kd * np.asarray(velocity, dtype=float))
+        return force_to_attitude(f, self.yaw, self.tilt_max, self.thrust_max)
+
+
+def force_to_attitude(f, yaw: float, tilt_max: float, thrust_max: float):
+    """(roll, pitch, yaw, thrust) making the body-z force ``f`` (ENU), MODEL.md eqs. 56-57."""
+    u1, u2, u3 = float(f[0]), float(f[1]), max(float(f[2]), 1e-6)
+    # limit the tilt by shrinking the horizontal part
+    h = math.hypot(u1, u2)
+    hmax = u3 * math.tan(tilt_max)
+    if h > hmax:
+        u1, u2 = u1 * hmax / h, u2 * hmax / h
+    c, s = math.cos(yaw), math.sin(yaw)
+    a = u1 * c + u2 * s
+    roll = math.atan((u1 * s - u2 * c) / math.sqrt(a * a + u3 * u3))
+    pitch = math.atan(a / u3)
+    thrust = min(math.sqrt(u1 * u1 + u2 * u2 + u3 * u3), thrust_max)
+    return roll, pitch, yaw, thrust

@@ -1,0 +1,366 @@
+"""The SITL process: clock, plant stepping, and the UDP/Zenoh I/O loop for N vehicles.
+
+One loop, one thread. Each iteration polls every socket (one ``select``), hands the
+messages to their vehicles, and, when the clock allows, advances the plant by one
+ground tick (``mission.rates.ground_hz``): every vehicle updates its targets (offboard
+setpoint or onboard hold), the compiled kernel runs the physics and each vehicle's
+attitude loop, then due telemetry goes out and the payload state is published.
+
+Clocks (:class:`Clock`):
+
+* real time (``speedup = 1``), ``speedup = X`` (sim runs X times faster than wall),
+  free-running (``speedup = 0``: as fast as the machine goes);
+* lockstep: the plant advances tick k -> k+1 only after every vehicle has received a
+  valid SET_ATTITUDE_TARGET whose ``time_boot_ms`` equals the sim time (ms) of the state
+  published at tick k. While it waits, every 0.5 s of wall time it re-sends HEARTBEAT,
+  LOCAL_POSITION_NED, ATTITUDE_QUATERNION and the payload sample of that tick (so a
+  ground station that joins late, or lost a packet, gets the state it must answer).
+
+Sim time starts at 0; ``time_boot_ms = t_us // 1000`` and ``time_usec = t_us``.
+"""
+
+import logging
+import select
+import signal
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mavlink_bridge.link import UdpLink
+from mavlink_bridge.tlog import TlogWriter
+from quadlift.control.asm import MODES, initial_gains, law_params
+from quadlift.control.attitude import quat_euler
+from sim.layout import POS, QUAT, RATE, VEL, quad_offset
+from sim.model import PlantModel
+from sim.simulator import Plant
+from sim.sitl import telemetry as tm
+from sim.sitl.kernel import fly_fleet
+from sim.sitl.vehicle import Vehicle
+from sim.state import initial_state
+from sim.wind import gusts_for
+
+PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
+
+
+@dataclass
+class SitlConfig:
+    bind: str = "127.0.0.1"
+    remote_host: str = "127.0.0.1"
+    gcs_port: int = 14550  # every vehicle's GCS link sends here
+    gcs_local_base: int = 18570  # ... from 18570 + i
+    api_remote_base: int = 14540  # API/offboard link sends to 14540 + i
+    api_local_base: int = 14580  # ... from 14580 + i
+    speedup: float = 1.0  # 0 = free-running
+    lockstep: bool = False
+    log_dir: str | None = None  # .tlog per vehicle + sitl.log; None = no files
+    origin: tuple = PX4_SITL_HOME
+    zenoh_endpoint: str | None = "tcp/127.0.0.1:7447"  # None = no Zenoh
+    fleet: str | None = None  # Zenoh key segment; default the mission name
+    payload_hz: float | None = None  # default: every ground tick
+    duration_s: float | None = None  # stop after this much sim time; None = until signalled
+    status_s: float = 1.0  # status line period (wall), 0 = none
+    gust_horizon_s: float = 3600.0
+
+
+class Arrays:
+    """The fleet's onboard-loop arrays (rows per vehicle), shared with the kernel."""
+
+    def __init__(self, mission, x0, thrust0):
+        n = mission.n
+        self.targets = np.zeros((n, 4))
+        for i in range(n):
+            o = quad_offset(i)
+            self.targets[i, :3] = quat_euler(x0[o + QUAT:o + QUAT + 4])
+        self.targets[:, 3] = thrust0
+        self.rate_ff = np.zeros((n, 3))
+        self.armed = np.ones(n, dtype=np.bool_)
+        self.att_par = np.stack([law_params(mission.controller.attitude) for _ in range(n)])
+        self.gains = np.stack([initial_gains(self.att_par[i]) for i in range(n)])
+        self.j_hat = np.tile(np.asarray(mission.vehicle.inertia_kgm2, float)
+                             * mission.nominal.factor("vehicle"), (n, 1))
+        self.saturated = np.zeros(n, dtype=np.bool_)
+        self.sat_steps = np.zeros(n, dtype=np.int64)
+        self.mode = MODES[mission.controller.kind]
+
+
+class Clock:
+    """When may the next tick run? ``speedup`` 0 = free-running."""
+
+    def __init__(self, speedup: float):
+        self.speedup = float(speedup)
+        self.wall0 = time.perf_counter()
+        self.sim0 = 0.0
+
+    def wait_s(self, sim_t: float) -> float:
+        """Wall seconds until sim time ``sim_t`` is due (<= 0: now)."""
+        if self.speedup <= 0.0:
+            return 0.0
+        w = self.wall0 + (sim_t - self.sim0) / self.speedup - time.perf_counter()
+        if w < -0.25:  # fell behind (machine too slow for this speedup): do not burst
+            self.wall0, self.sim0 = time.perf_counter(), sim_t
+            return 0.0
+        return w
+
+
+class FleetProcess:
+    def __init__(self, mission, cfg: SitlConfig, log: logging.Logger | None = None):
+        self.mission, self.cfg = mission, cfg
+        self.log = log or logging.getLogger("quadlift.sitl")
+        model = PlantModel.from_mission(mission)
+        x0, w0, _ = initial_state(mission, model)
+        horizon = max(mission.duration_s, cfg.gust_horizon_s, cfg.duration_s or 0.0)
+        self.plant = Plant(model, x0, mission.rates.physics_dt_s,
+                           gusts=gusts_for(mission, horizon), wcmd=w0)
+        self.n = n = mission.n
+        thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
+        self.arr = Arrays(mission, x0, thrust0)
+        self.steps = mission.rates.ground_steps
+        self.att_every = mission.rates.attitude_steps
+        self.tick_us = int(round(self.steps * self.plant.dt * 1e6))
+        self.now_us = 0
+        self.stop = False
+        self.counters = Counter()
+        self.tlogs: list[TlogWriter] = []
+        self.unix_start_us = int(time.time() * 1e6)
+        if cfg.log_dir:
+            Path(cfg.log_dir).mkdir(parents=True, exist_ok=True)
+        self.links: list[list[UdpLink]] = []
+        self.vehicles: list[Vehicle] = []
+        self.offsets = [quad_offset(i) for i in range(n)]
+        try:
+            for i in range(n):
+                on_frame = None
+                if cfg.log_dir:
+                    tl = TlogWriter(Path(cfg.log_dir) / f"vehicle{i + 1}.tlog")
+                    self.tlogs.append(tl)
+                    on_frame = self._tlog_hook(tl)
+                gcs = UdpLink(cfg.bind, cfg.gcs_local_base + i, cfg.remote_host, cfg.gcs_port, i + 1,
+                              name=f"v{i + 1}.gcs", on_frame=on_frame)
+                api = UdpLink(cfg.bind, cfg.api_local_base + i, cfg.remote_host,
+                              cfg.api_remote_base + i, i + 1, name=f"v{i + 1}.api", on_frame=on_frame)
+                pair = [gcs, api]
+                self.links.append(pair)
+                v = Vehicle(i, mission, self.arr, pair, cfg.origin, self.log, self.unix_start_us)
+                o = self.offsets[i]
+                v.set_home(x0[o + POS:o + POS + 3])
+                self.vehicles.append(v)
+        except OSError:
+            self.close()
+            raise
+        self._fd_map = {}
+        for i, pair in enumerate(self.links):
+            for k, link in enumerate(pair):
+                self._fd_map[link.fileno()] = (i, k, link)
+        self._fds = list(self._fd_map)
+        self.zpub = None
+        if cfg.zenoh_endpoint:
+            from sim.sitl.payload_pub import PayloadPublisher
+
+            self.zpub = PayloadPublisher(cfg.fleet or mission.name, cfg.zenoh_endpoint)
+        ph = cfg.payload_hz
+        self.payload_every_us = self.tick_us if not ph else max(self.tick_us, int(round(1e6 / ph)))
+        self._next_payload_us = 0
+        self.wall_start = time.perf_counter()
+
+    def _tlog_hook(self, tl):
+        def hook(buf, _outgoing):
+            tl.write(buf, self.unix_start_us + self.now_us)
+        return hook
+
+    # ------------------------------------------------------------------ I/O
+    def poll(self, timeout: float) -> int:
+        """Wait up to ``timeout`` s for datagrams; hand every message to its vehicle."""
+        try:
+            ready, _, _ = select.select(self._fds, [], [], max(0.0, timeout))
+        except InterruptedError:
+            return 0
+        except OSError:
+            return 0
+        got = 0
+        for fd in ready:
+            i, k, link = self._fd_map[fd]
+            v = self.vehicles[i]
+            for msg in link.receive():
+                v.handle(msg, k)
+                got += 1
+        return got
+
+    def _state(self, i):
+        x, o = self.plant.x, self.offsets[i]
+        return (x[o + POS:o + POS + 3], x[o + VEL:o + VEL + 3], x[o + QUAT:o + QUAT + 4],
+                x[o + RATE:o + RATE + 3])
+
+    def _refresh(self) -> None:
+        for i, v in enumerate(self.vehicles):
+            pos, vel, q, rate = self._state(i)
+            v.now_us, v.state, v.snap = self.now_us, (pos, vel, q, rate), None
+
+    def publish(self, force_payload: bool = False) -> None:
+        for v in self.vehicles:
+            v.emit_telemetry(self.now_us)
+        if self.zpub is not None and (force_payload or self.now_us >= self._next_payload_us):
+            x = self.plant.x
+            self.zpub.publish(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
+                              x[RATE:RATE + 3], self.plant.tension)
+            self._next_payload_us = self.now_us + self.payload_every_us
+
+    def republish_lockstep(self) -> None:
+        for v in self.vehicles:
+            s = v.snapshot()
+            for link in v.links:
+                for name in ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):
+                    link.send(tm.build(name, v, s))
+        self.publish(force_payload=True)
+
+    # ------------------------------------------------------------------ stepping
+    def tick(self) -> None:
+        gdt = self.steps * self.plant.dt
+        for i, v in enumerate(self.vehicles):
+            pos, vel, q, rate = self._state(i)
+            v.update(self.now_us, pos, vel, q, rate, gdt)
+        a, p = self.arr, self.plant
+        p.step = fly_fleet(p.x, p.step, self.steps, p.dt, self.att_every, a.targets, a.rate_ff,
+                           a.j_hat, a.att_par, a.gains, a.mode, a.armed, p.wcmd, a.saturated,
+                           a.sat_steps, p.world)
+        self.now_us += self.tick_us
+        if not np.isfinite(p.x).all():
+            self.log.error("plant state is no longer finite at t = %.3f s; stopping", self.t)
+            self.counters["nonfinite"] += 1
+            self.stop = True
+        self._refresh()
+
+    @property
+    def t(self) -> float:
+        return self.now_us * 1e-6
+
+    def lockstep_ready(self) -> bool:
+        boot_ms = self.now_us // 1000
+        return all(v.last_sp_boot_ms == boot_ms for v in self.vehicles)
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, ready_cb=None) -> int:
+        cfg = self.cfg
+        clock = Clock(cfg.speedup)
+        self._refresh()
+        self.publish(force_payload=True)
+        if ready_cb is not None:
+            ready_cb(self)
+        next_status = time.perf_counter() + cfg.status_s
+        last_republish = time.perf_counter()
+        end_us = None if cfg.duration_s is None else int(round(cfg.duration_s * 1e6))
+        self.wall_start = time.perf_counter()
+        try:
+            while not self.stop:
+                if end_us is not None and self.now_us >= end_us:
+                    break
+                if cfg.lockstep:
+                    self.poll(0.0)
+                    if not self.lockstep_ready():
+                        self.poll(0.05)
+                        now = time.perf_counter()
+                        if not self.lockstep_ready() and now - last_republish > 0.5:
+                            self.republish_lockstep()
+                            last_republish = now
+                        if not self.lockstep_ready():
+                            next_status = self._status(next_status)
+                            continue
+                    last_republish = time.perf_counter()
+                else:
+                    w = clock.wait_s(self.t)
+                    self.poll(min(w, 0.05) if w > 0 else 0.0)
+                    if w > 0.0005:
+                        next_status = self._status(next_status)
+                        continue
+                self.tick()
+                self.publish(force_payload=cfg.lockstep)
+                next_status = self._status(next_status)
+        finally:
+            self.close()
+        return 0
+
+    # ------------------------------------------------------------------ status
+    def link_counters(self) -> Counter:
+        c = Counter()
+        for pair in self.links:
+            for link in pair:
+                c.update(link.stats)
+        return c
+
+    def vehicle_counters(self) -> Counter:
+        c = Counter()
+        for v in self.vehicles:
+            c.update(v.counters)
+        return c
+
+    def rtf(self) -> float:
+        wall = time.perf_counter() - self.wall_start
+        return self.t / wall if wall > 0 else 0.0
+
+    def status_line(self) -> str:
+        from mavlink_bridge import px4
+
+        lc, vc = self.link_counters(), self.vehicle_counters()
+        modes = " ".join(f"{v.sysid}:{px4.mode_name(v.mode)}{'' if v.armed else '(disarmed)'}"
+                         for v in self.vehicles)
+        bad = {k: lc[k] for k in ("garbage", "bad_crc", "bad_length", "truncated", "unknown_msgid",
+                                  "parser_error", "bad_frame") if lc[k]}
+        bad.update({k: vc[k] for k in ("bad_setpoint", "bad_command", "bad_param", "bad_message")
+                    if vc[k]})
+        badtxt = " ".join(f"{k}={n}" for k, n in bad.items()) or "none"
+        return (f"t={self.t:8.2f}s rtf={self.rtf():5.1f}x rx={lc['rx']} tx={lc['tx']} | {modes} "
+                f"| dropped: {badtxt}")
+
+    def _status(self, next_status: float) -> float:
+        if self.cfg.status_s <= 0:
+            return next_status
+        now = time.perf_counter()
+        if now < next_status:
+            return next_status
+        line = self.status_line()
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+        self.log.info(line)
+        return now + self.cfg.status_s
+
+    def close(self) -> None:
+        for tl in self.tlogs:
+            tl.close()
+        for pair in self.links:
+            for link in pair:
+                link.close()
+        if self.zpub is not None:
+            self.zpub.close()
+            self.zpub = None
+        if self.vehicles:
+            line = self.status_line()
+            if self.cfg.status_s > 0:
+                sys.stderr.write("final: " + line + "\n")
+            self.log.info("final: %s", line)
+            self.log.info("link counters: %s", dict(self.link_counters()))
+            self.log.info("vehicle counters: %s", dict(self.vehicle_counters()))
+
+
+def install_signal_handlers(proc: FleetProcess) -> None:
+    """SIGINT/SIGTERM end the loop cleanly (tlogs are flushed in ``close``)."""
+    def handler(signum, _frame):
+        proc.stop = True
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def setup_logging(log_dir: str | None) -> logging.Logger:
+    log = logging.getLogger("quadlift.sitl")
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    if log_dir and not log.handlers:
+        h = logging.FileHandler(Path(log_dir) / "sitl.log")
+        h.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+        log.addHandler(h)
+    return log
+
+

@@ -1,0 +1,43 @@
+"""The fleet loop for the SITL: like :func:`sim.fleet.fly`, with per-vehicle state.
+
+Differences from ``sim.fleet.fly`` (which shares one attitude parameter array):
+``att_par`` is (N, 9, 3) so each vehicle's gains are its own parameters, and a
+disarmed vehicle (``armed[i] == False``) commands its rotors to the minimum speed
+instead of running the attitude loop.
+"""
+
+from numba import njit
+import numpy as np
+
+from quadlift.control.attitude import attitude_torque
+from sim.layout import BODY, QUAD
+from sim.plant import physics_step
+from sim.rotors import mix
+
+
+@njit(cache=True)
+def fly_fleet(x, step0, n_steps, dt, att_every, targets, rate_ff, j_hat, att_par, att_gains, mode,
+              armed, wcmd, saturated, sat_steps, world):
+    """Advance n_steps; targets rows are (roll, pitch, yaw, thrust N). Returns the new step."""
+    quad = world[1]
+    n = quad.shape[0]
+    tau = np.empty(3)
+    for k in range(n_steps):
+        step = step0 + k
+        if step % att_every == 0:
+            for i in range(n):
+                if not armed[i]:
+                    for j in range(4):
+                        wcmd[i, j] = quad[i, 8]
+                    saturated[i] = False
+                    continue
+                o = BODY + QUAD * i
+                attitude_torque(x[o + 6:o + 10], x[o + 10:o + 13], targets[i], rate_ff[i], j_hat[i],
+                                att_par[i], att_gains[i], mode, att_every * dt, not saturated[i], tau)
+                saturated[i] = mix(targets[i, 3], tau[0], tau[1], tau[2], quad[i, 4], quad[i, 5],
+                                   quad[i, 6], quad[i, 8], quad[i, 9], wcmd[i])
+        for i in range(n):
+            if saturated[i]:
+                sat_steps[i] += 1
+        physics_step(x, step, dt, wcmd, world)
+    return step0 + n_steps

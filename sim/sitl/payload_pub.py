@@ -1,0 +1,45 @@
+"""Zenoh publisher of the payload state (peer mode, no router; see mavlink_bridge.payload_wire).
+
+The SITL side *listens* on ``endpoint`` (default ``tcp/127.0.0.1:7447``) with multicast
+scouting off; a subscriber opens a peer session that *connects* to it. To span hosts,
+give a non-loopback endpoint or run a zenohd router and connect both sides to it.
+"""
+
+import json
+
+from mavlink_bridge import payload_wire
+
+
+def peer_config(listen=None, connect=None) -> str:
+    c = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
+    if listen:
+        c["listen"] = {"endpoints": list(listen)}
+    if connect:
+        c["connect"] = {"endpoints": list(connect)}
+    return json.dumps(c)
+
+
+class PayloadPublisher:
+    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447"):
+        import zenoh  # heavy: only when publishing
+
+        self.key = payload_wire.payload_key(fleet)
+        self.session = zenoh.open(zenoh.Config.from_json5(peer_config(listen=[endpoint])))
+        self.pub = self.session.declare_publisher(self.key)
+        self.seq = 0
+        self.errors = 0
+
+    def publish(self, t_us, position, velocity, quaternion, rate, tensions) -> None:
+        data = payload_wire.encode(self.seq, t_us, position, velocity, quaternion, rate, tensions)
+        try:
+            self.pub.put(data)
+        except Exception:  # noqa: BLE001  a transport hiccup must not stop the flight
+            self.errors += 1
+        self.seq += 1
+
+    def close(self) -> None:
+        try:
+            self.pub.undeclare()
+            self.session.close()
+        except Exception:  # noqa: BLE001
+            pass
