@@ -35,6 +35,7 @@ class CliError(Exception):
 #: Registration table: ``"module:function"``, in the order shown by ``quadlift --help``.
 COMMANDS: list[str] = [
     "quadlift.cli:register_check",
+    "quadlift.sitl_cmd:register",            # quadlift sitl MISSION   the SITL fleet
     # Commands added by their owners (one module each, exposing register(subparsers)):
     "quadlift.commands.run:register",  # quadlift run, quadlift table1
     # "quadlift.commands.bench:register",    # quadlift bench          speed benchmarks
