@@ -39,7 +39,7 @@ COMMANDS: list[str] = [
     # Commands added by their owners (one module each, exposing register(subparsers)):
     "quadlift.commands.run:register",  # quadlift run, quadlift table1
     # "quadlift.commands.bench:register",    # quadlift bench          speed benchmarks
-    # "quadlift.commands.plot:register",     # quadlift plot LOG       figures 3-12
+    "quadlift.commands.plot:register",  # quadlift plot DIR       figures 3-12
 ]
 
 
