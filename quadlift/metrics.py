@@ -48,6 +48,7 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
         "wall_s": wall_s,
         "realtime_factor": flown / wall_s if wall_s > 0 else None,
         "windows": windows,
+        "events": [{"t_s": e.t_s, "payload_mass_kg": e.payload_mass_kg} for e in mission.events],
         "max_error_m": max_err if np.isfinite(max_err) else None,
         "finite": bool(finite),
         **counters,
