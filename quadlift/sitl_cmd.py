@@ -116,3 +116,26 @@ def _cmd_sitl(args) -> int:
               f"{p.zpub.key if p.zpub else 'off'}; pid {os.getpid()}", flush=True)
 
     return proc.run(ready_cb=ready)
+
+
+def main(argv=None) -> int:
+    """``python -m quadlift.sitl_cmd MISSION ...``: the sitl command alone (used by tests)."""
+    import argparse
+    import sys
+
+    from quadlift.cli import CliError
+    from quadlift.mission import MissionError
+
+    parser = argparse.ArgumentParser(prog="quadlift")
+    sub = parser.add_subparsers(dest="command")
+    register(sub)
+    args = parser.parse_args(["sitl", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return int(args.func(args) or 0)
+    except (MissionError, CliError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -42,6 +42,7 @@ GAIN_ROWS = ("LAM", "GQ", "GK", "EPS", "MU", "Q0", "K0", "QMAX", "KMAX")
 AXES = "RPY"
 HOLD_MODES = (px4.HOLD, px4.POSCTL_MODE)
 STREAM_MIN_HZ = 2.0
+THRUST_BODY_SET = 32  # ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET (not in pymavlink 2.4.50)
 
 
 def _f(x) -> float:
@@ -251,9 +252,8 @@ class Vehicle:
         q = tuple(_f(c) for c in msg.q)
         rates = (_f(msg.body_roll_rate), _f(msg.body_pitch_rate), _f(msg.body_yaw_rate))
         thrust = _f(msg.thrust)
-        if mask & M.ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET:
-            tb = getattr(msg, "thrust_body", [0.0, 0.0, 0.0])
-            thrust = -_f(tb[2])
+        if mask & THRUST_BODY_SET and hasattr(msg, "thrust_body"):  # newer dialects only
+            thrust = -_f(msg.thrust_body[2])
         use_att = not (mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
         use_thr = not (mask & M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
         if use_att:
