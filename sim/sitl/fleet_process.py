@@ -147,6 +147,7 @@ class FleetProcess:
                 v = Vehicle(i, mission, self.arr, pair, cfg.origin, self.log, self.unix_start_us)
                 o = self.offsets[i]
                 v.set_home(x0[o + POS:o + POS + 3])
+                v.hold.engage(x0[o + POS:o + POS + 3], x0[o + QUAT:o + QUAT + 4], thrust0[i])
                 self.vehicles.append(v)
         except OSError:
             self.close()
