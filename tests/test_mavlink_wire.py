@@ -92,8 +92,9 @@ def test_link_counts_bad_frames():
     assert a.parse_datagram(bytes(unknown)) == []
     assert a.parse_datagram(good[:7]) == []  # truncated: next datagram parses cleanly
     assert len(a.parse_datagram(good + good)) == 2
+    rng = np.random.default_rng(0)
     for _ in range(200):
-        a.parse_datagram(os.urandom(np.random.randint(1, 300)))
+        a.parse_datagram(os.urandom(int(rng.integers(1, 300))))
     s = a.stats
     assert s["rx"] == 3 and s["bad_crc"] >= 1 and s["garbage"] >= 1 and s["unknown_msgid"] >= 1
     assert s["truncated"] >= 1

@@ -2,9 +2,10 @@
 
 import time
 
+from pymavlink.dialects.v20 import common as M
+
 import mavlink_bridge  # noqa: F401
 from mavlink_bridge.gcs_link import GcsLink
-from pymavlink.dialects.v20 import common as M
 from tests.sitl_proc import SitlProc
 
 N = 4

@@ -18,7 +18,10 @@ from tests.sitl_proc import SitlProc
 MAVPROXY = shutil.which("mavproxy.py")
 
 
-@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py is not installed (optional: pip install MAVProxy, ~1 GB)")
+NOT_INSTALLED = "mavproxy.py is not installed (optional: pip install MAVProxy, ~1 GB)"
+
+
+@pytest.mark.skipif(MAVPROXY is None, reason=NOT_INSTALLED)
 def test_mavproxy_lists_four_vehicles(tmp_path):
     s = SitlProc(30550)
     try:

@@ -6,11 +6,11 @@ import random
 import time
 
 import pytest
+from pymavlink.dialects.v20 import common as M
 
 import mavlink_bridge  # noqa: F401  (MAVLink 2)
-from mavlink_bridge import frames, px4
+from mavlink_bridge import px4
 from mavlink_bridge.gcs_link import GcsLink
-from pymavlink.dialects.v20 import common as M
 from tests.sitl_proc import SitlProc
 
 N = 4
@@ -208,7 +208,8 @@ def _fuzz_frames(gcs, rng, k):
                                                   rng.uniform(-1e9, 1e9), nan, 0, thr)
         return m.pack(mav)
     if kind == 3:  # mutated valid frames: bit flips, truncation, length lies
-        m = M.MAVLink_command_long_message(1, 1, rng.randint(0, 65535), 0, *(rng.uniform(-1e6, 1e6) for _ in range(7)))
+        vals = [rng.uniform(-1e6, 1e6) for _ in range(7)]
+        m = M.MAVLink_command_long_message(1, 1, rng.randint(0, 65535), 0, *vals)
         b = bytearray(m.pack(mav))
         for _ in range(rng.randint(1, 4)):
             b[rng.randrange(len(b))] ^= 1 << rng.randrange(8)

@@ -4,17 +4,17 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as M
 
 import mavlink_bridge  # noqa: F401
 from mavlink_bridge import frames, px4
 from mavlink_bridge.params import int_to_wire
-from pymavlink.dialects.v20 import common as M
 from quadlift.mission import load_mission
+from sim.layout import quad_offset
+from sim.model import PlantModel
 from sim.sitl.fleet_process import Arrays
 from sim.sitl.vehicle import Vehicle
-from sim.model import PlantModel
 from sim.state import initial_state
-from sim.layout import quad_offset
 
 
 class ListLink:
@@ -131,9 +131,11 @@ def test_params_list_read_set(veh):
     assert echo.param_id == "COM_OF_LOSS_T" and echo.param_value == 2.5
     veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"QL_ATT_R_LAM", 42.0, M.MAV_PARAM_TYPE_REAL32)), 0)
     assert veh.arr.att_par[0][0, 0] == 42.0 and veh.arr.att_par[0][0, 1] != 42.0
-    veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"MAV_SYS_ID", int_to_wire(9), M.MAV_PARAM_TYPE_INT32)), 0)
+    veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"MAV_SYS_ID", int_to_wire(9),
+                                                M.MAV_PARAM_TYPE_INT32)), 0)
     assert veh.params["MAV_SYS_ID"] == 1
-    veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"QL_MAX_THRUST", math.nan, M.MAV_PARAM_TYPE_REAL32)), 0)
+    veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"QL_MAX_THRUST", math.nan,
+                                                M.MAV_PARAM_TYPE_REAL32)), 0)
     assert veh.params["QL_MAX_THRUST"] > 1 and veh.counters["bad_param"] >= 2
 
 

@@ -6,8 +6,8 @@ disarmed vehicle (``armed[i] == False``) commands its rotors to the minimum spee
 instead of running the attitude loop.
 """
 
-from numba import njit
 import numpy as np
+from numba import njit
 
 from quadlift.control.attitude import attitude_torque
 from sim.layout import BODY, QUAD
