@@ -38,7 +38,7 @@ COMMANDS: list[str] = [
     "quadlift.sitl_cmd:register",            # quadlift sitl MISSION   the SITL fleet
     # Commands added by their owners (one module each, exposing register(subparsers)):
     "quadlift.commands.run:register",  # quadlift run, quadlift table1
-    # "quadlift.commands.bench:register",    # quadlift bench          speed benchmarks
+    "quadlift.bench:register",  # quadlift bench          speed benchmarks
     "quadlift.commands.plot:register",  # quadlift plot DIR       figures 3-12
 ]
 
