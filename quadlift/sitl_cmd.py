@@ -66,9 +66,22 @@ def _ports_ok(args, n, CliError):
 
 
 def _cmd_sitl(args) -> int:
-    import math
+    """Validate, then run. Usage errors print ``error: ...`` and return 2 here, so that the
+    exit status is right also under ``python -m quadlift.cli`` (where ``quadlift.cli.CliError``
+    and ``__main__.CliError`` are different classes)."""
+    import sys
 
     from quadlift.cli import CliError
+
+    try:
+        return _run(args, CliError)
+    except CliError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args, CliError) -> int:
+    import math
     from quadlift.mission import load_mission
 
     mission = load_mission(args.mission)
