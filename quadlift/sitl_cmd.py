@@ -82,6 +82,7 @@ def _cmd_sitl(args) -> int:
 
 def _run(args, CliError) -> int:
     import math
+
     from quadlift.mission import load_mission
 
     mission = load_mission(args.mission)
