@@ -134,6 +134,38 @@ def plant_step(args) -> dict:
     return out
 
 
+@benchmark("closed_loop")
+def closed_loop(args) -> dict:
+    """The 100 s ASM paper mission in process (plant, onboard loops, ground loops, QP, log).
+
+    A 2 s flight first compiles / loads every kernel; then the whole mission is flown
+    ``closed_loop_runs`` times (default 3) and the median wall time is reported.
+    """
+    import time
+
+    from quadlift.inprocess import run_mission
+    from quadlift.mission import load_mission
+
+    m = load_mission(None)
+    run_mission(m.replace(duration_s=2.0, windows=(), events=()))
+    walls = []
+    for _ in range(max(1, getattr(args, "closed_loop_runs", 3))):
+        t0 = time.perf_counter()
+        run_mission(m)
+        walls.append(time.perf_counter() - t0)
+    out = summarize("closed_loop_wall_s", walls)
+    out["closed_loop_rtf"] = m.duration_s / out["closed_loop_wall_s"]
+    return out
+
+
+@benchmark("sitl")
+def sitl(args) -> dict:
+    """The SITL fleet free-running with all telemetry at default rates (see sim.sitl.bench)."""
+    from sim.sitl.bench import sitl_rtf
+
+    return sitl_rtf(args)
+
+
 # --------------------------------------------------------------------------------------
 # running, environment, output
 

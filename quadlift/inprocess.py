@@ -30,8 +30,10 @@ class Onboard:
         n = mission.vehicle_count
         self.mode = MODES[kind]
         self.every = mission.rates.attitude_steps
-        self.par = law_params(mission.controller.attitude)
-        self.gains = np.stack([initial_gains(self.par) for _ in range(n)])
+        par = law_params(mission.controller.attitude)
+        self.par = np.stack([par] * n)
+        self.gains = np.stack([initial_gains(par) for _ in range(n)])
+        self.armed = np.ones(n, dtype=np.bool_)
         self.j_hat = np.tile(np.asarray(mission.vehicle.inertia_kgm2, float)
                              * mission.nominal.factor("vehicle"), (n, 1))
         self.targets = np.zeros((n, 4))
@@ -80,7 +82,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             slack_mark = int(plant.slack_events.sum())
         plant.step = fly(x, plant.step, steps, plant.dt, onboard.every, onboard.targets,
                          onboard.rate_ff, onboard.j_hat, onboard.par, onboard.gains, onboard.mode,
-                         plant.wcmd, onboard.saturated, onboard.sat_steps, world)
+                         onboard.armed, plant.wcmd, onboard.saturated, onboard.sat_steps, world)
         limited_ticks += int(ctrl.tick.limited.any())
         if not np.isfinite(x[POS:POS + 3]).all():
             finite = False

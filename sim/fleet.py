@@ -1,9 +1,10 @@
 """The fleet in one compiled loop: plant physics plus every vehicle's onboard firmware.
 
 Each vehicle's attitude loop runs every ``att_every`` physics steps on its own
-state, turns the held attitude/thrust target into a torque and mixes it into
-rotor commands (zero-order hold in between). The ground loop is outside: it
-sets ``targets`` between calls.
+state with its own gains (``att_par`` is (N, 9, 3)), turns the held attitude/thrust
+target into a torque and mixes it into rotor commands (zero-order hold in between);
+a disarmed vehicle (``armed[i]`` False) commands its rotors to their minimum speed.
+The ground loop is outside: it sets ``targets`` between calls.
 """
 
 import numpy as np
@@ -17,7 +18,7 @@ from sim.rotors import mix
 
 @njit(cache=True)
 def fly(x, step0, n_steps, dt, att_every, targets, rate_ff, j_hat, att_par, att_gains, mode,
-        wcmd, saturated, sat_steps, world):
+        armed, wcmd, saturated, sat_steps, world):
     """Advance n_steps; targets rows are (roll, pitch, yaw, thrust N). Returns the new step."""
     quad = world[1]
     n = quad.shape[0]
@@ -26,9 +27,14 @@ def fly(x, step0, n_steps, dt, att_every, targets, rate_ff, j_hat, att_par, att_
         step = step0 + k
         if step % att_every == 0:
             for i in range(n):
+                if not armed[i]:
+                    for j in range(4):
+                        wcmd[i, j] = quad[i, 8]
+                    saturated[i] = False
+                    continue
                 o = BODY + QUAD * i
                 attitude_torque(x[o + 6:o + 10], x[o + 10:o + 13], targets[i], rate_ff[i], j_hat[i],
-                                att_par, att_gains[i], mode, att_every * dt, not saturated[i], tau)
+                                att_par[i], att_gains[i], mode, att_every * dt, not saturated[i], tau)
                 saturated[i] = mix(targets[i, 3], tau[0], tau[1], tau[2], quad[i, 4], quad[i, 5],
                                    quad[i, 6], quad[i, 8], quad[i, 9], wcmd[i])
         for i in range(n):

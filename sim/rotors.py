@@ -59,6 +59,15 @@ def mix(thrust, tx, ty, tz, arm, ct, cd, wmin, wmax, out):
     base = np.full(4, 0.25 * thrust)
     rp = np.array([-a - b, a - b, a + b, -a + b]) * 0.25
     yaw = np.array([c, -c, c, -c]) * 0.25
+    exact = True
+    for j in range(4):
+        f = base[j] + rp[j] + yaw[j]
+        if f < fmin or f > fmax:
+            exact = False
+    if exact:  # inside the limits: the exact inverse, nothing sacrificed
+        for j in range(4):
+            out[j] = np.sqrt((base[j] + rp[j] + yaw[j]) / ct)
+        return saturated
     s_rp = _room(base, rp, fmin, fmax)
     for j in range(4):
         base[j] += s_rp * rp[j]

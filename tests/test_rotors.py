@@ -129,10 +129,6 @@ def test_mixer_round_trip_is_identity_near_hover(wmin):
         _round_trip(rng.uniform(0.7 * 404.0, 1.3 * 404.0, 4), wmin)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "sim/rotors.py mix(): roll/pitch is fitted to the limits before yaw is added, so when "
-    "yaw is what brings a rotor back inside the limits the mixer cuts roll/pitch although the "
-    "exact speeds are feasible (about 1/3 of uniformly drawn feasible speed sets)"))
 @pytest.mark.parametrize("wmin", [0.0, 150.0])
 def test_mixer_round_trip_is_identity_inside_limits(wmin):
     """The docstring: 'Inside the limits the mixer is the exact inverse of the forward map'."""
@@ -141,12 +137,11 @@ def test_mixer_round_trip_is_identity_inside_limits(wmin):
         _round_trip(rng.uniform(wmin + 1.0, WMAX - 1.0, 4), wmin)
 
 
-@pytest.mark.xfail(strict=True, reason="same mixer defect, one explicit case")
 def test_mixer_does_not_cut_roll_pitch_that_yaw_makes_feasible():
     w = np.array([325.90992379, 154.31537786, 199.77379055, 865.33165537])  # all inside [0, 900]
     wrench = np.array(rotor_wrench(w, ARM, CT, CD))  # (96.5 N, -33.2, 27.7, -1.32 N m)
     back, _, sat = mix_wrench(*wrench)
-    # today: (96.5, -21.1, 17.5, -1.32): roll/pitch cut by 37%, yaw kept in full
+    # before the fix: (96.5, -21.1, 17.5, -1.32): roll/pitch cut by 37%, yaw kept in full
     np.testing.assert_allclose(back, wrench, rtol=1e-9)
     assert not sat
 

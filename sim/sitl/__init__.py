@@ -1,6 +1,6 @@
 """The SITL fleet: one process, the plant, and N emulated PX4-style MAVLink vehicles.
 
-* :mod:`sim.sitl.kernel`        compiled physics + per-vehicle onboard attitude loop
+* the compiled physics + onboard attitude loop is :func:`sim.fleet.fly`, shared with the in-process runner
 * :mod:`sim.sitl.vehicle`       one vehicle's firmware state machine (no sockets)
 * :mod:`sim.sitl.telemetry`     builds the telemetry messages and schedules their rates
 * :mod:`sim.sitl.clock`         real time / speedup / free-running / lockstep pacing

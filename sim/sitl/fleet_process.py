@@ -34,11 +34,11 @@ from mavlink_bridge.link import UdpLink
 from mavlink_bridge.tlog import TlogWriter
 from quadlift.control.asm import MODES, initial_gains, law_params
 from quadlift.control.attitude import quat_euler
+from sim.fleet import fly
 from sim.layout import POS, QUAT, RATE, VEL, quad_offset
 from sim.model import PlantModel
 from sim.simulator import Plant
 from sim.sitl import telemetry as tm
-from sim.sitl.kernel import fly_fleet
 from sim.sitl.vehicle import Vehicle
 from sim.state import initial_state
 from sim.wind import gusts_for
@@ -224,7 +224,7 @@ class FleetProcess:
             pos, vel, q, rate = self._state(i)
             v.update(self.now_us, pos, vel, q, rate, gdt)
         a, p = self.arr, self.plant
-        p.step = fly_fleet(p.x, p.step, self.steps, p.dt, self.att_every, a.targets, a.rate_ff,
+        p.step = fly(p.x, p.step, self.steps, p.dt, self.att_every, a.targets, a.rate_ff,
                            a.j_hat, a.att_par, a.gains, a.mode, a.armed, p.wcmd, a.saturated,
                            a.sat_steps, p.world)
         self.now_us += self.tick_us
