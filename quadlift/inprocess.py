@@ -9,41 +9,16 @@ import time
 
 import numpy as np
 
-from quadlift.control.asm import MODES, initial_gains, law_params
-from quadlift.control.attitude import quat_euler
 from quadlift.control.ground import GroundController
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
-from sim.fleet import fly
+from sim.fleet import Onboard
 from sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
 from sim.model import PlantModel
 from sim.simulator import Plant
 from sim.state import initial_state
 from sim.wind import gusts_for
-
-
-class Onboard:
-    """Every vehicle's firmware state for the compiled fleet loop."""
-
-    def __init__(self, mission, kind: str, x0: np.ndarray, thrust0: np.ndarray):
-        n = mission.vehicle_count
-        self.mode = MODES[kind]
-        self.every = mission.rates.attitude_steps
-        par = law_params(mission.controller.attitude)
-        self.par = np.stack([par] * n)
-        self.gains = np.stack([initial_gains(par) for _ in range(n)])
-        self.armed = np.ones(n, dtype=np.bool_)
-        self.j_hat = np.tile(np.asarray(mission.vehicle.inertia_kgm2, float)
-                             * mission.nominal.factor("vehicle"), (n, 1))
-        self.targets = np.zeros((n, 4))
-        for i in range(n):
-            o = quad_offset(i)
-            self.targets[i, :3] = quat_euler(x0[o + QUAT:o + QUAT + 4])
-        self.targets[:, 3] = thrust0
-        self.rate_ff = np.zeros((n, 3))
-        self.saturated = np.zeros(n, dtype=np.bool_)
-        self.sat_steps = np.zeros(n, dtype=np.int64)
 
 
 def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False):
@@ -62,7 +37,6 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     qo = np.array([quad_offset(i) for i in range(n)])
     pos_idx, vel_idx = qo[:, None] + POS + np.arange(3), qo[:, None] + VEL + np.arange(3)
     x = plant.x
-    world = plant.world
     finite = True
     transient_s = min(w.t0_s for w in mission.windows) if mission.windows else 0.0
     slack_mark = None
@@ -80,9 +54,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             log.record_fast(tick, t, x[POS:POS + 3])
         if slack_mark is None and t >= transient_s:
             slack_mark = int(plant.slack_events.sum())
-        plant.step = fly(x, plant.step, steps, plant.dt, onboard.every, onboard.targets,
-                         onboard.rate_ff, onboard.j_hat, onboard.par, onboard.gains, onboard.mode,
-                         onboard.armed, plant.wcmd, onboard.saturated, onboard.sat_steps, world)
+        onboard.fly(plant, steps)
         limited_ticks += int(ctrl.tick.limited.any())
         if not np.isfinite(x[POS:POS + 3]).all():
             finite = False

@@ -10,8 +10,9 @@ The ground loop is outside: it sets ``targets`` between calls.
 import numpy as np
 from numba import njit
 
-from quadlift.control.attitude import attitude_torque
-from sim.layout import BODY, QUAD
+from quadlift.control.asm import MODES, initial_gains, law_params
+from quadlift.control.attitude import attitude_torque, quat_euler
+from sim.layout import BODY, QUAD, QUAT, quad_offset
 from sim.plant import physics_step
 from sim.rotors import mix
 
@@ -42,3 +43,35 @@ def fly(x, step0, n_steps, dt, att_every, targets, rate_ff, j_hat, att_par, att_
                 sat_steps[i] += 1
         physics_step(x, step, dt, wcmd, world)
     return step0 + n_steps
+
+
+class Onboard:
+    """Every vehicle's firmware state (rows per vehicle), shared in place with ``fly``.
+
+    Targets start at each vehicle's initial attitude and ``thrust0``; all vehicles armed.
+    """
+
+    def __init__(self, mission, kind: str, x0: np.ndarray, thrust0: np.ndarray):
+        n = mission.vehicle_count
+        self.mode = MODES[kind]
+        self.every = mission.rates.attitude_steps
+        par = law_params(mission.controller.attitude)
+        self.par = np.stack([par] * n)
+        self.gains = np.stack([initial_gains(par) for _ in range(n)])
+        self.armed = np.ones(n, dtype=np.bool_)
+        self.j_hat = np.tile(np.asarray(mission.vehicle.inertia_kgm2, float)
+                             * mission.nominal.factor("vehicle"), (n, 1))
+        self.targets = np.zeros((n, 4))
+        for i in range(n):
+            o = quad_offset(i)
+            self.targets[i, :3] = quat_euler(x0[o + QUAT:o + QUAT + 4])
+        self.targets[:, 3] = thrust0
+        self.rate_ff = np.zeros((n, 3))
+        self.saturated = np.zeros(n, dtype=np.bool_)
+        self.sat_steps = np.zeros(n, dtype=np.int64)
+
+    def fly(self, plant, n_steps: int) -> None:
+        """Advance ``plant`` (a ``sim.simulator.Plant``) n_steps with this firmware on board."""
+        plant.step = fly(plant.x, plant.step, n_steps, plant.dt, self.every, self.targets,
+                         self.rate_ff, self.j_hat, self.par, self.gains, self.mode, self.armed,
+                         plant.wcmd, self.saturated, self.sat_steps, plant.world)

@@ -10,9 +10,9 @@ import mavlink_bridge  # noqa: F401
 from mavlink_bridge import frames, px4
 from mavlink_bridge.params import int_to_wire
 from quadlift.mission import load_mission
+from sim.fleet import Onboard
 from sim.layout import quad_offset
 from sim.model import PlantModel
-from sim.sitl.fleet_process import Arrays
 from sim.sitl.vehicle import Vehicle
 from sim.state import initial_state
 
@@ -33,7 +33,7 @@ def veh(repo_root):
     mission = load_mission(repo_root / "missions" / "hover.toml")
     model = PlantModel.from_mission(mission)
     x0, w0, _ = initial_state(mission, model)
-    arr = Arrays(mission, x0, 4.0 * model.quads[:, 5] * w0[:, 0] ** 2)
+    arr = Onboard(mission, mission.controller.kind, x0, 4.0 * model.quads[:, 5] * w0[:, 0] ** 2)
     links = [ListLink(), ListLink()]
     v = Vehicle(0, mission, arr, links)
     o = quad_offset(0)
@@ -130,7 +130,7 @@ def test_params_list_read_set(veh):
     echo = [m for m in veh.links[0].out if m.get_type() == "PARAM_VALUE"][-1]
     assert echo.param_id == "COM_OF_LOSS_T" and echo.param_value == 2.5
     veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"QL_ATT_R_LAM", 42.0, M.MAV_PARAM_TYPE_REAL32)), 0)
-    assert veh.arr.att_par[0][0, 0] == 42.0 and veh.arr.att_par[0][0, 1] != 42.0
+    assert veh.arr.par[0][0, 0] == 42.0 and veh.arr.par[0][0, 1] != 42.0
     veh.handle(_msg(M.MAVLink_param_set_message(1, 1, b"MAV_SYS_ID", int_to_wire(9),
                                                 M.MAV_PARAM_TYPE_INT32)), 0)
     assert veh.params["MAV_SYS_ID"] == 1

@@ -32,9 +32,7 @@ import numpy as np
 
 from mavlink_bridge.link import UdpLink
 from mavlink_bridge.tlog import TlogWriter
-from quadlift.control.asm import MODES, initial_gains, law_params
-from quadlift.control.attitude import quat_euler
-from sim.fleet import fly
+from sim.fleet import Onboard
 from sim.layout import POS, QUAT, RATE, VEL, quad_offset
 from sim.model import PlantModel
 from sim.simulator import Plant
@@ -64,27 +62,6 @@ class SitlConfig:
     duration_s: float | None = None  # stop after this much sim time; None = until signalled
     status_s: float = 1.0  # status line period (wall), 0 = none
     gust_horizon_s: float = 3600.0
-
-
-class Arrays:
-    """The fleet's onboard-loop arrays (rows per vehicle), shared with the kernel."""
-
-    def __init__(self, mission, x0, thrust0):
-        n = mission.n
-        self.targets = np.zeros((n, 4))
-        for i in range(n):
-            o = quad_offset(i)
-            self.targets[i, :3] = quat_euler(x0[o + QUAT:o + QUAT + 4])
-        self.targets[:, 3] = thrust0
-        self.rate_ff = np.zeros((n, 3))
-        self.armed = np.ones(n, dtype=np.bool_)
-        self.att_par = np.stack([law_params(mission.controller.attitude) for _ in range(n)])
-        self.gains = np.stack([initial_gains(self.att_par[i]) for i in range(n)])
-        self.j_hat = np.tile(np.asarray(mission.vehicle.inertia_kgm2, float)
-                             * mission.nominal.factor("vehicle"), (n, 1))
-        self.saturated = np.zeros(n, dtype=np.bool_)
-        self.sat_steps = np.zeros(n, dtype=np.int64)
-        self.mode = MODES[mission.controller.kind]
 
 
 class Clock:
@@ -117,9 +94,8 @@ class FleetProcess:
                            gusts=gusts_for(mission, horizon), wcmd=w0)
         self.n = n = mission.n
         thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
-        self.arr = Arrays(mission, x0, thrust0)
+        self.arr = Onboard(mission, mission.controller.kind, x0, thrust0)
         self.steps = mission.rates.ground_steps
-        self.att_every = mission.rates.attitude_steps
         self.tick_us = int(round(self.steps * self.plant.dt * 1e6))
         self.now_us = 0
         self.stop = False
@@ -223,12 +199,9 @@ class FleetProcess:
         for i, v in enumerate(self.vehicles):
             pos, vel, q, rate = self._state(i)
             v.update(self.now_us, pos, vel, q, rate, gdt)
-        a, p = self.arr, self.plant
-        p.step = fly(p.x, p.step, self.steps, p.dt, self.att_every, a.targets, a.rate_ff,
-                           a.j_hat, a.att_par, a.gains, a.mode, a.armed, p.wcmd, a.saturated,
-                           a.sat_steps, p.world)
+        self.arr.fly(self.plant, self.steps)
         self.now_us += self.tick_us
-        if not np.isfinite(p.x).all():
+        if not np.isfinite(self.plant.x).all():
             self.log.error("plant state is no longer finite at t = %.3f s; stopping", self.t)
             self.counters["nonfinite"] += 1
             self.stop = True

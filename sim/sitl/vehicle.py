@@ -101,7 +101,7 @@ class Vehicle:
               on_set=lambda v: setattr(self.hold, "ki", v))
         t.add("QL_HOLD_TILT", REAL32, math.degrees(h.tilt_max), 1.0, 80.0, "hold tilt limit, deg",
               on_set=lambda v: setattr(self.hold, "tilt_max", math.radians(v)))
-        par = self.arr.att_par[self.index]
+        par = self.arr.par[self.index]
         for r, row in enumerate(GAIN_ROWS):
             for a, ax in enumerate(AXES):
                 lo = 1e-9 if row in ("LAM", "MU") else 0.0
@@ -114,7 +114,7 @@ class Vehicle:
 
     def _gain_setter(self, r, a):
         def set_gain(v):
-            self.arr.att_par[self.index][r, a] = v
+            self.arr.par[self.index][r, a] = v
         return set_gain
 
     # ------------------------------------------------------------------ state
