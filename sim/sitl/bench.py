@@ -7,7 +7,6 @@ publisher on, .tlogs off) for ``args.sitl_seconds`` sim seconds (default 20), ``
 times (default 3), and reports the median sim-seconds per wall-second.
 """
 
-import statistics
 import time
 
 
@@ -30,8 +29,9 @@ def sitl_rtf(args=None) -> dict:
         wall = time.perf_counter() - t0
         if k:
             rtfs.append(p.t / wall)
-    return {"sitl_rtf": statistics.median(rtfs), "sitl_rtf_min": min(rtfs), "sitl_rtf_max": max(rtfs),
-            "sitl_rtf_samples": rtfs, "sitl_rtf_sim_s": seconds, "sitl_rtf_vehicles": mission.n}
+    from quadlift.bench import summarize
+
+    return {**summarize("sitl_rtf", rtfs), "sitl_rtf_sim_s": seconds, "sitl_rtf_vehicles": mission.n}
 
 
 if __name__ == "__main__":
