@@ -19,6 +19,7 @@ Frames are the project's (ENU inertial, payload body axes) since no MAVLink tool
 A reader must check ``version`` and reject records whose length is not 120 + 8 n.
 """
 
+import json
 import struct
 from dataclasses import dataclass
 
@@ -31,6 +32,16 @@ HEADER_SIZE = HEADER.size  # 120
 
 def payload_key(fleet: str) -> str:
     return f"quadlift/{fleet}/payload/state"
+
+
+def peer_config(listen=None, connect=None) -> str:
+    """Zenoh peer-mode config (JSON5) with multicast scouting off: only the given endpoints."""
+    c = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
+    if listen:
+        c["listen"] = {"endpoints": list(listen)}
+    if connect:
+        c["connect"] = {"endpoints": list(connect)}
+    return json.dumps(c)
 
 
 @dataclass

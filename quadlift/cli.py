@@ -40,6 +40,8 @@ COMMANDS: list[str] = [
     "quadlift.commands.run:register",  # quadlift run, quadlift table1
     "quadlift.bench:register",  # quadlift bench          speed benchmarks
     "quadlift.commands.plot:register",  # quadlift plot DIR       figures 3-12
+    "quadlift.commands.gcs:register",  # quadlift gcs MISSION    the ground station
+    "quadlift.commands.fly:register",  # quadlift fly MISSION    sitl + gcs, one command
 ]
 
 

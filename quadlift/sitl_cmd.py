@@ -32,6 +32,9 @@ def register(sub) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="advance one ground tick only after every vehicle received a "
                    "SET_ATTITUDE_TARGET stamped with the last published sim time")
+    from quadlift.commands.run import add_overrides
+
+    add_overrides(p)
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many sim seconds (default: run until stopped)")
     p.add_argument("--log-dir", default="sitl_logs",
@@ -83,9 +86,9 @@ def _cmd_sitl(args) -> int:
 def _run(args, CliError) -> int:
     import math
 
-    from quadlift.mission import load_mission
+    from quadlift.commands.run import mission_for
 
-    mission = load_mission(args.mission)
+    mission = mission_for(args.mission, args.mass_error, args.seed)
     if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number (or use --free)")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):

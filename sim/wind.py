@@ -6,7 +6,9 @@ of every body (force xyz in the inertial frame, moment xyz in the body frame)
 carries its own train: gaps and durations uniform in the mission's ranges, peak
 amplitude uniform in [-bound, +bound]. Gusts on one channel never overlap, so
 every channel stays within its bound; the whole field is a pure function of the
-seed. It is precomputed for the mission's duration and sampled in the kernel.
+seed. Each channel draws from its own random stream (spawned from the seed), so a
+longer horizon only appends gusts: the SITL's hour-long field starts exactly like
+the in-process run's 100 s one. Precomputed, then sampled in the kernel.
 """
 
 from dataclasses import dataclass
@@ -57,9 +59,10 @@ def build_gusts(
     bounds[0:3], bounds[3:6] = payload_force_n, payload_moment_nm
     for i in range(1, n_quads + 1):
         bounds[6 * i : 6 * i + 3], bounds[6 * i + 3 : 6 * i + 6] = quad_force_n, quad_moment_nm
-    rng = np.random.default_rng(seed)
+    streams = np.random.SeedSequence(seed).spawn(bounds.size)
     trains = []
     for c in range(bounds.size):
+        rng = np.random.default_rng(streams[c])
         t = rng.uniform(*gust_gap_s) if enabled else np.inf
         train = []
         while t < duration_s:

@@ -38,7 +38,7 @@ def test_hold_over_zenoh_subprocess():
     """The same claim seen by a Zenoh subscriber of the payload topic (sim at 10x real time)."""
     import zenoh
 
-    from sim.sitl.payload_pub import peer_config
+    from mavlink_bridge.payload_wire import peer_config
 
     endpoint = "tcp/127.0.0.1:27447"
     s = SitlProc(28550, "--speedup", "10", "--duration", "20", "--zenoh", endpoint, "--fleet", "t1")

@@ -76,6 +76,18 @@ def test_seeded_reproducible_and_seed_dependent(field, sampled):
     assert not np.array_equal(sampled[::10], other.sample(T_GRID[::10]))
 
 
+def test_a_longer_horizon_only_appends_gusts(field):
+    """The SITL draws an hour of gusts, the in-process run the mission's 100 s: same start."""
+    hour = gusts_for(MISSION, 3600.0)
+    for c in range(field.count.size):
+        k = field.count[c]
+        assert hour.count[c] > k
+        np.testing.assert_array_equal(hour.start[c, :k], field.start[c, :k])
+        np.testing.assert_array_equal(hour.amplitude[c, :k], field.amplitude[c, :k])
+        np.testing.assert_array_equal(hour.duration[c, :k], field.duration[c, :k])
+        assert hour.start[c, k] >= MISSION.duration_s
+
+
 def test_disabled_means_zero():
     calm_mission = MISSION.replace(wind=dataclasses.replace(MISSION.wind, enabled=False))
     calm = gusts_for(calm_mission)

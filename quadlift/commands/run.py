@@ -11,7 +11,8 @@ from quadlift.mission import load_mission
 CONTROLLERS = ("asm", "sm", "fl")
 
 
-def _add_common(p) -> None:
+def add_overrides(p) -> None:
+    """--mass-error and --seed, as every flying command takes them."""
     p.add_argument("--mass-error", type=float, default=None, metavar="E",
                    help="nominal-parameter error: nominal = true * (1 + E), e.g. +0.5 or -0.5 "
                         "(default: the mission's [nominal] mass_error)")
@@ -34,7 +35,7 @@ def register(sub) -> None:
     p.add_argument("--controller", choices=CONTROLLERS, default=None,
                    help="asm (paper), sm (constant gains), fl (feedback linearisation); "
                         "default: the mission's")
-    _add_common(p)
+    add_overrides(p)
     p.add_argument("--out", default=None, help="output folder (default: runs/<mission>-<controller>)")
     p.add_argument("--log-hz", type=float, default=50.0, help="time-series log rate (default 50)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -42,7 +43,7 @@ def register(sub) -> None:
 
     t = sub.add_parser("table1", help="run ASM, SM and FL and print Table 1 beside the paper's")
     t.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
-    _add_common(t)
+    add_overrides(t)
     t.add_argument("--json", default=None, metavar="FILE", help="also write the table as JSON")
     t.add_argument("--jobs", type=int, default=2, help="parallel runs (default 2)")
     t.set_defaults(func=cmd_table1)
@@ -79,7 +80,8 @@ def format_summary(s: dict) -> str:
                      f"  z {r['z']:.3f}  |e| {r['norm']:.3f} m")
     lines.append(f"  max |e| in windows {s['max_error_m']:.3f} m, slack events "
                  f"{s['slack_events']} ({s['slack_events_after_transient']} after the start-up), "
-                 f"QP fallbacks {s['qp_fallbacks']}, rotor saturation {s['saturation_s']:.2f} s")
+                 f"QP fallbacks {s['qp_fallbacks']}, rotor saturation "
+                 + ("n/a" if s["saturation_s"] is None else f"{s['saturation_s']:.2f} s"))
     return "\n".join(lines)
 
 

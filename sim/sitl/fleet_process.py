@@ -19,6 +19,7 @@ Clocks (:class:`Clock`):
 Sim time starts at 0; ``time_boot_ms = t_us // 1000`` and ``time_usec = t_us``.
 """
 
+import json
 import logging
 import select
 import signal
@@ -33,7 +34,7 @@ import numpy as np
 from mavlink_bridge.link import UdpLink
 from mavlink_bridge.tlog import TlogWriter
 from sim.fleet import Onboard
-from sim.layout import POS, QUAT, RATE, VEL, quad_offset
+from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
 from sim.model import PlantModel
 from sim.simulator import Plant
 from sim.sitl import telemetry as tm
@@ -99,6 +100,7 @@ class FleetProcess:
         self.tick_us = int(round(self.steps * self.plant.dt * 1e6))
         self.now_us = 0
         self.stop = False
+        self._closed = False
         self.counters = Counter()
         self.tlogs: list[TlogWriter] = []
         self.unix_start_us = int(time.time() * 1e6)
@@ -175,6 +177,8 @@ class FleetProcess:
         for i, v in enumerate(self.vehicles):
             pos, vel, q, rate = self._state(i)
             v.now_us, v.state, v.snap = self.now_us, (pos, vel, q, rate), None
+            o = self.offsets[i]
+            v.rotor_speeds = self.plant.x[o + ROTORS:o + ROTORS + 4]
 
     def publish(self, force_payload: bool = False) -> None:
         for v in self.vehicles:
@@ -300,7 +304,28 @@ class FleetProcess:
         self.log.info(line)
         return now + self.cfg.status_s
 
+    def plant_summary(self) -> dict:
+        """What only the simulator knows (slack, rotor saturation), for ``quadlift fly``'s summary."""
+        dt = self.plant.dt
+        sat = self.arr.sat_steps * dt
+        return {
+            "sim_time_s": self.t,
+            "wall_s": time.perf_counter() - self.wall_start,
+            "realtime_factor": self.rtf(),
+            "slack_events": int(self.plant.slack_events.sum()),
+            "slack_s": float(self.plant.slack_steps.sum() * dt),
+            "saturation_s": float(sat.max()),
+            "saturation_s_per_vehicle": sat.tolist(),
+            "finite": bool(np.isfinite(self.plant.x).all()),
+            "link_counters": dict(self.link_counters()),
+            "vehicle_counters": dict(self.vehicle_counters()),
+        }
+
     def close(self) -> None:
+        if self.cfg.log_dir and self.vehicles and not self._closed:
+            with open(Path(self.cfg.log_dir) / "sitl_summary.json", "w") as f:
+                json.dump(self.plant_summary(), f, indent=2)
+        self._closed = True
         for tl in self.tlogs:
             tl.close()
         for pair in self.links:

@@ -5,18 +5,7 @@ scouting off; a subscriber opens a peer session that *connects* to it. To span h
 give a non-loopback endpoint or run a zenohd router and connect both sides to it.
 """
 
-import json
-
 from mavlink_bridge import payload_wire
-
-
-def peer_config(listen=None, connect=None) -> str:
-    c = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
-    if listen:
-        c["listen"] = {"endpoints": list(listen)}
-    if connect:
-        c["connect"] = {"endpoints": list(connect)}
-    return json.dumps(c)
 
 
 class PayloadPublisher:
@@ -24,7 +13,7 @@ class PayloadPublisher:
         import zenoh  # heavy: only when publishing
 
         self.key = payload_wire.payload_key(fleet)
-        self.session = zenoh.open(zenoh.Config.from_json5(peer_config(listen=[endpoint])))
+        self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(listen=[endpoint])))
         self.pub = self.session.declare_publisher(self.key)
         self.seq = 0
         self.errors = 0

@@ -34,7 +34,11 @@ STREAMS = {
     "ATTITUDE": (M.MAVLINK_MSG_ID_ATTITUDE, "SR_ATTITUDE", 50.0),
     "ATTITUDE_QUATERNION": (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, "SR_ATT_QUAT", 50.0),
     "ATTITUDE_TARGET": (M.MAVLINK_MSG_ID_ATTITUDE_TARGET, "SR_ATT_TARGET", 10.0),
+    "ACTUATOR_OUTPUT_STATUS": (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, "SR_ACT_OUT", 10.0),
+    "DEBUG_FLOAT_ARRAY": (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, "SR_ASM_GAINS", 10.0),
 }
+#: DEBUG_FLOAT_ARRAY name and array_id of the onboard attitude loop's adaptive gains
+ASM_GAINS_NAME, ASM_GAINS_ID = "ASM_GAINS", 1
 ID_TO_STREAM = {v[0]: k for k, v in STREAMS.items()}
 
 _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -114,6 +118,13 @@ def build(name: str, v, s: Snapshot):
         return M.MAVLink_system_time_message(v.unix_start_us + s.t_us, s.boot_ms)
     if name == "ATTITUDE_TARGET":
         return v.attitude_target_msg(s)
+    if name == "ACTUATOR_OUTPUT_STATUS":  # actuator[0..3]: rotor speeds, rad/s
+        return M.MAVLink_actuator_output_status_message(
+            s.t_us, 0b1111, [float(w) for w in v.rotor_speeds] + [0.0] * 28)
+    if name == "DEBUG_FLOAT_ARRAY":  # data[0..5]: q^ roll pitch yaw, k^ roll pitch yaw
+        g = v.arr.gains[v.index]
+        return M.MAVLink_debug_float_array_message(
+            s.t_us, ASM_GAINS_NAME.encode(), ASM_GAINS_ID, [float(c) for c in g.ravel()] + [0.0] * 52)
     raise KeyError(name)
 
 

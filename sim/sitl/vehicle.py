@@ -69,6 +69,7 @@ class Vehicle:
         self.home_ned = (0.0, 0.0, 0.0)
         self.home_geo = origin
         self.state = None  # (pos, vel, q, rate) ENU/FLU arrays of the last update
+        self.rotor_speeds = np.zeros(4)  # rad/s, set by the fleet process each tick
         self.sp_times: deque = deque(maxlen=5)
         self.sp_attitude = None  # (roll, pitch, yaw) ENU
         self.sp_q_ned = (1.0, 0.0, 0.0, 0.0)

@@ -1,0 +1,210 @@
+"""The ground station's MAVLink side: one API/offboard UDP link per vehicle.
+
+Vehicle i (system id i+1) sends its API link to ``local_base + i`` (PX4 SITL: 14540 + i);
+the ground station binds that port and answers where the vehicle's frames come from.
+:class:`FleetLink` keeps the newest state each vehicle reported (LOCAL_POSITION_NED in
+ENU, heartbeat mode, rotor speeds, onboard gains), collects COMMAND_ACK / PARAM_VALUE
+replies, and sends commands and setpoints. Frames from unexpected systems, malformed
+values and bad frames are dropped and counted, never raised.
+"""
+
+import math
+import select
+import time
+from collections import Counter, deque
+
+import numpy as np
+from pymavlink.dialects.v20 import common as M
+
+from mavlink_bridge import frames
+from mavlink_bridge.link import UdpLink
+from mavlink_bridge.params import wire_to_int
+
+GCS_SYSID, GCS_COMPID = 255, M.MAV_COMP_ID_MISSIONPLANNER
+ASM_GAINS_NAME = "ASM_GAINS"  # DEBUG_FLOAT_ARRAY the vehicles send their attitude-loop gains in
+ATT_ONLY = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+            | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+            | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)  # attitude + thrust, no rate feed-forward
+
+
+class VehicleState:
+    """What the ground station last heard from one vehicle (ENU, SI units)."""
+
+    def __init__(self, sysid: int):
+        self.sysid = sysid
+        self.boot_ms = -1  # time_boot_ms of the newest LOCAL_POSITION_NED
+        self.pos = np.full(3, np.nan)
+        self.vel = np.full(3, np.nan)
+        self.heard_wall = None  # perf_counter of the newest valid frame
+        self.pos_wall = None  # perf_counter of the newest LOCAL_POSITION_NED
+        self.heartbeat = None
+        self.rotor_speeds = np.full(4, np.nan)
+        self.gains = np.full((2, 3), np.nan)
+        self.acks: dict[int, int] = {}  # command -> result of the newest COMMAND_ACK
+        self.params: dict[str, float] = {}
+        self.statustexts: deque = deque(maxlen=50)
+
+    @property
+    def mode(self) -> int | None:
+        return None if self.heartbeat is None else int(self.heartbeat.custom_mode)
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return hb is not None and bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+class FleetLink:
+    """N vehicle links polled with one ``select``; ``extra_fds`` wake the poll too (Zenoh)."""
+
+    def __init__(self, n: int, bind: str = "127.0.0.1", local_base: int = 14540,
+                 vehicle_host: str = "127.0.0.1", vehicle_base: int = 14580, on_frame=None):
+        self.n = n
+        self.links: list[UdpLink] = []
+        try:
+            for i in range(n):
+                self.links.append(UdpLink(bind, local_base + i, vehicle_host, vehicle_base + i,
+                                          GCS_SYSID, GCS_COMPID, name=f"gcs.v{i + 1}",
+                                          on_frame=on_frame))
+        except OSError:
+            self.close()
+            raise
+        self.vehicles = [VehicleState(i + 1) for i in range(n)]
+        self.counters: Counter = Counter()
+        self._fds = [link.fileno() for link in self.links]
+        self._index = {fd: i for i, fd in enumerate(self._fds)}
+
+    # ------------------------------------------------------------------ receiving
+    def poll(self, timeout: float, extra_fds=()) -> list:
+        """Read every waiting datagram (waiting up to ``timeout`` s); returns ready extra fds."""
+        try:
+            ready, _, _ = select.select(self._fds + list(extra_fds), [], [], max(0.0, timeout))
+        except (InterruptedError, OSError):
+            return []
+        other = []
+        for fd in ready:
+            i = self._index.get(fd)
+            if i is None:
+                other.append(fd)
+                continue
+            for msg in self.links[i].receive():
+                self._handle(i, msg)
+        return other
+
+    def _handle(self, i: int, msg) -> None:
+        v = self.vehicles[i]
+        if msg.get_srcSystem() != v.sysid or msg.get_srcComponent() != 1:
+            self.counters["other_system"] += 1
+            return
+        now = time.perf_counter()
+        v.heard_wall = now
+        t = msg.get_type()
+        if t == "LOCAL_POSITION_NED":
+            p = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            if not all(math.isfinite(c) for c in p):
+                self.counters["bad_state"] += 1
+                return
+            if msg.time_boot_ms < v.boot_ms:  # reordered or replayed: keep the newest
+                self.counters["stale_state"] += 1
+                return
+            v.boot_ms = msg.time_boot_ms
+            v.pos[:] = (p[1], p[0], -p[2])
+            v.vel[:] = (p[4], p[3], -p[5])
+            v.pos_wall = now
+        elif t == "HEARTBEAT":
+            v.heartbeat = msg
+        elif t == "COMMAND_ACK":
+            v.acks[msg.command] = msg.result
+        elif t == "PARAM_VALUE":
+            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
+            v.params[name] = px4_param_value(msg)
+        elif t == "ACTUATOR_OUTPUT_STATUS":
+            v.rotor_speeds[:] = msg.actuator[:4]
+        elif t == "DEBUG_FLOAT_ARRAY":
+            if _text(msg.name) == ASM_GAINS_NAME:
+                v.gains[:] = np.asarray(msg.data[:6]).reshape(2, 3)
+        elif t == "STATUSTEXT":
+            v.statustexts.append(_text(msg.text))
+
+    # ------------------------------------------------------------------ sending
+    def send(self, i: int, msg) -> None:
+        self.links[i].send(msg)
+
+    def heartbeat(self) -> None:
+        hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                         M.MAV_STATE_ACTIVE, 3)
+        for link in self.links:
+            link.send(hb)
+
+    def command(self, cmd: int, params=(), vehicles=None, timeout: float = 1.0, retries: int = 3) -> dict:
+        """COMMAND_LONG to each vehicle (index list, default all); {index: MAV_RESULT or None}."""
+        idx = list(range(self.n)) if vehicles is None else list(vehicles)
+        p = list(params) + [0.0] * (7 - len(params))
+        result: dict[int, int | None] = dict.fromkeys(idx)
+        for attempt in range(retries):
+            todo = [i for i in idx if result[i] is None]
+            if not todo:
+                break
+            for i in todo:
+                self.vehicles[i].acks.pop(cmd, None)
+                self.send(i, M.MAVLink_command_long_message(i + 1, 1, cmd, attempt, *p))
+            end = time.perf_counter() + timeout
+            while time.perf_counter() < end and any(cmd not in self.vehicles[i].acks for i in todo):
+                self.poll(0.02)
+            for i in todo:
+                if cmd in self.vehicles[i].acks:
+                    result[i] = self.vehicles[i].acks[cmd]
+        return result
+
+    def read_params(self, names, timeout: float = 1.0, retries: int = 3) -> list[dict]:
+        """PARAM_REQUEST_READ by name from every vehicle; per vehicle {name: value} it answered."""
+        for _ in range(retries):
+            missing = [(i, n) for i in range(self.n) for n in names if n not in self.vehicles[i].params]
+            if not missing:
+                break
+            for i, name in missing:
+                self.send(i, M.MAVLink_param_request_read_message(i + 1, 1, name.encode(), -1))
+            end = time.perf_counter() + timeout
+            while time.perf_counter() < end and any(n not in self.vehicles[i].params for i, n in missing):
+                self.poll(0.02)
+        return [{n: v.params[n] for n in names if n in v.params} for v in self.vehicles]
+
+    def set_mode(self, main: int, sub: int = 0, vehicles=None) -> dict:
+        return self.command(M.MAV_CMD_DO_SET_MODE,
+                            (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub), vehicles)
+
+    def set_interval(self, msg_id: int, hz: float) -> dict:
+        return self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, int(round(1e6 / hz))))
+
+    def send_attitude_targets(self, boot_ms: int, targets: np.ndarray, max_thrust: np.ndarray) -> None:
+        """SET_ATTITUDE_TARGET to every vehicle: targets (N, 4) roll, pitch, yaw ENU (rad), thrust N."""
+        for i in range(self.n):
+            roll, pitch, yaw, thrust = (float(c) for c in targets[i])
+            q = frames.quat_enu_flu_to_ned_frd(frames.euler_to_quat(roll, pitch, yaw))
+            norm = min(1.0, max(0.0, thrust / max_thrust[i]))
+            self.send(i, M.MAVLink_set_attitude_target_message(
+                boot_ms & 0xFFFFFFFF, i + 1, 1, ATT_ONLY, [float(c) for c in q], 0.0, 0.0, 0.0, norm))
+
+    # ------------------------------------------------------------------ health
+    def link_counters(self) -> Counter:
+        c = Counter(self.counters)
+        for link in self.links:
+            c.update(link.stats)
+        return c
+
+    def close(self) -> None:
+        for link in self.links:
+            link.close()
+
+
+def px4_param_value(msg) -> float:
+    """A PARAM_VALUE's value, decoding PX4's bytewise INT32 encoding."""
+    if msg.param_type in (M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_UINT32):
+        return float(wire_to_int(msg.param_value))
+    return float(msg.param_value)
+
+
+def _text(s) -> str:
+    if isinstance(s, bytes):
+        s = s.decode("utf-8", "replace")
+    return s.rstrip("\x00")

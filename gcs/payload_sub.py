@@ -1,0 +1,74 @@
+"""The payload state over Zenoh (mavlink_bridge.payload_wire), as the ground station reads it.
+
+A peer session (multicast scouting off) *connects* to the simulator's endpoint. Zenoh
+delivers samples on its own thread; the callback decodes them, keeps them in a short
+queue and writes one byte to a socket pair, so the ground station's single ``select``
+wakes on payload data as on MAVLink datagrams. Records that fail to decode (wrong
+version or length) or hold non-finite values are dropped and counted.
+"""
+
+import socket
+import threading
+from collections import Counter, deque
+
+import numpy as np
+
+from mavlink_bridge import payload_wire
+
+
+class PayloadSubscriber:
+    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447"):
+        import zenoh  # heavy: only when subscribing
+
+        self.key = payload_wire.payload_key(fleet)
+        self.endpoint = endpoint
+        self.counters: Counter = Counter()
+        self._lock = threading.Lock()
+        self._queue: deque = deque(maxlen=4096)
+        self._rx, self._tx = socket.socketpair()
+        self._rx.setblocking(False)
+        self._tx.setblocking(False)
+        self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(connect=[endpoint])))
+        self.sub = self.session.declare_subscriber(self.key, self._on_sample)
+
+    def _on_sample(self, sample) -> None:
+        try:
+            rec = payload_wire.decode(bytes(sample.payload))
+        except ValueError:
+            self.counters["bad_record"] += 1
+            return
+        if not (np.isfinite(rec.position).all() and np.isfinite(rec.velocity).all()
+                and np.isfinite(rec.quaternion).all() and abs(np.linalg.norm(rec.quaternion) - 1) < 1e-3):
+            self.counters["bad_value"] += 1
+            return
+        with self._lock:
+            self._queue.append(rec)
+        self.counters["samples"] += 1
+        try:
+            self._tx.send(b"\0")
+        except BlockingIOError:  # the main loop is behind; it drains the queue anyway
+            pass
+
+    def fileno(self) -> int:
+        return self._rx.fileno()
+
+    def take(self) -> list:
+        """Every sample received since the last call, oldest first (clears the wake-up bytes)."""
+        try:
+            while self._rx.recv(4096):
+                pass
+        except BlockingIOError:
+            pass
+        with self._lock:
+            out = list(self._queue)
+            self._queue.clear()
+        return out
+
+    def close(self) -> None:
+        try:
+            self.sub.undeclare()
+            self.session.close()
+        except Exception:  # noqa: BLE001  closing a broken session must not hide the run's result
+            pass
+        self._rx.close()
+        self._tx.close()

@@ -1,0 +1,186 @@
+"""``quadlift fly MISSION``: the simulator and the ground station as two processes, one command.
+
+Starts ``quadlift sitl`` (the plant and the MAVLink vehicles), waits until it is ready,
+starts ``quadlift gcs`` against it, shows the station's progress, stops the simulator
+when the station is done, and merges what only the simulator knows (rotor saturation,
+slack at physics resolution, bad-frame counts) into DIR/summary.json under ``sim``.
+DIR gets summary.json, flight.npz, gcs.tlog, vehicle<i>.tlog, sitl.log, sitl_summary.json
+and both processes' console output (sitl.out, gcs.out).
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from quadlift.cli import CliError
+from quadlift.commands.run import CONTROLLERS, add_overrides, format_summary, format_table1, mission_for
+
+SITL_READY = "quadlift sitl: ready"
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "fly", help="fly a mission through the protocol boundary: `sitl` and `gcs` as two processes",
+        description="Start `quadlift sitl` and `quadlift gcs` as separate processes, fly the "
+        "mission, print the summary and the Table 1 row. Ctrl-C stops both cleanly (logs are "
+        "flushed). Exit status: the ground station's (0 completed, 1 non-finite, 3 lost, "
+        "130 interrupted), 2 for bad input, 4 if the simulator failed.")
+    p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", action="store_true",
+                       help="the plant advances a tick only when the station's commands for it "
+                            "arrived: deterministic, as fast as both processes go")
+    clock.add_argument("--speedup", type=float, default=1.0,
+                       help="sim seconds per wall second (default 1 = real time)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="asm (paper), sm (constant gains), fl (feedback linearisation)")
+    add_overrides(p)
+    p.add_argument("--out", default=None, help="output folder (default runs/<mission>-fly)")
+    p.add_argument("--port-offset", type=int, default=0,
+                   help="add this to every port (14550, 18570, 14540, 14580, Zenoh 7447), "
+                        "to run several fleets side by side")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_fly)
+
+
+def ports(offset: int) -> dict:
+    return {"gcs": 14550 + offset, "gcs_local": 18570 + offset, "api": 14540 + offset,
+            "vehicle": 14580 + offset, "zenoh": f"tcp/127.0.0.1:{7447 + offset}"}
+
+
+def _py(*args) -> list:
+    return [sys.executable, "-m", *args]
+
+
+def cmd_fly(args) -> int:
+    m = mission_for(args.mission, args.mass_error, args.seed)
+    if not args.lockstep and not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise CliError(f"--speedup: got {args.speedup}; must be a positive number")
+    if not 0 <= args.port_offset <= 40000:
+        raise CliError(f"--port-offset: got {args.port_offset}; must be in 0..40000")
+    kind = args.controller or m.controller.kind
+    out = Path(args.out or f"runs/{m.name}-fly")
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("summary.json", "sitl_summary.json"):
+        (out / stale).unlink(missing_ok=True)
+    pt = ports(args.port_offset)
+    common = ([args.mission] if args.mission else []) + (
+        ["--seed", str(m.wind.seed), "--mass-error", repr(m.nominal.mass_error)])
+    sitl_cmd = _py("quadlift.sitl_cmd", *common, "--log-dir", str(out), "--status", "0",
+                   "--gcs-port", str(pt["gcs"]), "--gcs-local-base", str(pt["gcs_local"]),
+                   "--api-remote-base", str(pt["api"]), "--api-local-base", str(pt["vehicle"]),
+                   "--zenoh", pt["zenoh"])
+    sitl_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
+    gcs_cmd = _py("quadlift.cli", "gcs", *common, "--controller", kind, "--out", str(out),
+                  "--api-base", str(pt["api"]), "--vehicle-base", str(pt["vehicle"]),
+                  "--zenoh", pt["zenoh"], "--at-end", "disarm")
+    gcs_cmd += ["--lockstep"] if args.lockstep else []
+    gcs_cmd += ["--quiet"] if args.quiet else []
+    clock = "lockstep" if args.lockstep else f"speedup {args.speedup:g}"
+    print(f"quadlift fly: {m.name}, controller {kind}, {clock}, seed {m.wind.seed}, mass error "
+          f"{m.nominal.mass_error:+.0%} -> {out}/", file=sys.stderr)
+
+    stopping = {"signal": None}
+    procs: list[subprocess.Popen] = []
+
+    def on_signal(signum, _frame):
+        stopping["signal"] = signum
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    env = dict(os.environ, MAVLINK20="1")
+    t0 = time.perf_counter()
+    try:
+        with open(out / "sitl.out", "w") as sitl_out, open(out / "gcs.out", "w") as gcs_out:
+            sitl = subprocess.Popen(sitl_cmd, stdout=subprocess.PIPE, stderr=sitl_out, text=True,
+                                    env=env)
+            procs.append(sitl)
+            if not _wait_ready(sitl, sitl_out, stopping):
+                code = sitl.wait()
+                if stopping["signal"]:
+                    return 130
+                print(f"quadlift fly: the simulator exited ({code}) before it was ready; see "
+                      f"{out / 'sitl.out'}:\n{(out / 'sitl.out').read_text()[-2000:]}", file=sys.stderr)
+                return 4
+            threading.Thread(target=_drain, args=(sitl.stdout, sitl_out), daemon=True).start()
+            gcs = subprocess.Popen(gcs_cmd, stdout=gcs_out, stderr=None, env=env)
+            procs.append(gcs)
+            code = _wait(gcs)
+            if sitl.poll() is None:
+                sitl.send_signal(signal.SIGTERM)
+            sitl_code = _wait(sitl, 15.0)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for s, h in old.items():
+            signal.signal(s, h)
+    wall = time.perf_counter() - t0
+    summary = _merge(out, wall)
+    if summary is None:
+        print(f"quadlift fly: the ground station wrote no summary (exit {code}); see {out / 'gcs.out'}",
+              file=sys.stderr)
+        return code or 4
+    print(format_summary(summary))
+    print(format_table1([summary]))
+    print(f"quadlift fly: {wall:.1f} s wall for both processes; files in {out}/")
+    if sitl_code not in (0, None) and code == 0:
+        print(f"quadlift fly: the simulator exited with {sitl_code}; see {out / 'sitl.out'}", file=sys.stderr)
+        return 4
+    return code
+
+
+def _wait_ready(sitl, sitl_out, stopping, timeout: float = 120.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not stopping["signal"]:
+        line = sitl.stdout.readline()
+        if not line:
+            return False
+        sitl_out.write(line)
+        if SITL_READY in line:
+            sitl_out.flush()
+            return True
+    return False
+
+
+def _drain(pipe, sink) -> None:
+    """Keep copying the simulator's stdout (Zenoh logs there) so its pipe never fills."""
+    for line in pipe:
+        sink.write(line)
+
+
+def _wait(p, timeout: float | None = None) -> int:
+    """Wait for a child, riding out the EINTR of our own signal handler."""
+    end = None if timeout is None else time.monotonic() + timeout
+    while True:
+        try:
+            return p.wait(None if end is None else max(0.0, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            return p.wait()
+
+
+def _merge(out: Path, wall: float) -> dict | None:
+    """summary.json of the station, with the simulator's own account under ``sim``."""
+    path = out / "summary.json"
+    if not path.exists():
+        return None
+    s = json.loads(path.read_text())
+    sim_path = out / "sitl_summary.json"
+    if sim_path.exists():
+        sim = json.loads(sim_path.read_text())
+        s["sim"] = sim
+        s["saturation_s"] = sim["saturation_s"]
+        s["finite"] = bool(s["finite"] and sim["finite"])
+    s["fly_wall_s"] = wall
+    path.write_text(json.dumps(s, indent=2) + "\n")
+    return s

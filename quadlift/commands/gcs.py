@@ -1,0 +1,125 @@
+"""``quadlift gcs MISSION``: the ground station over MAVLink and Zenoh (docs/GCS.md)."""
+
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+
+from quadlift.cli import CliError
+from quadlift.commands.run import CONTROLLERS, add_overrides, format_summary, format_table1, mission_for
+
+#: exit statuses besides 0 (completed) and 2 (bad input)
+EXIT_NONFINITE, EXIT_LOST, EXIT_INTERRUPTED = 1, 3, 130
+
+
+def add_link_options(p) -> None:
+    """Ports and endpoints shared by ``gcs`` and ``fly`` (PX4 SITL defaults)."""
+    p.add_argument("--bind", default="127.0.0.1",
+                   help="local address of the vehicle links (default loopback)")
+    p.add_argument("--api-base", type=int, default=14540,
+                   help="vehicle i's API/offboard link arrives on API_BASE+i (default 14540)")
+    p.add_argument("--vehicle-host", default="127.0.0.1", help="where the vehicles are")
+    p.add_argument("--vehicle-base", type=int, default=14580,
+                   help="vehicle i's API link port on VEHICLE_HOST (default 14580+i); the "
+                        "station answers wherever the vehicle's frames come from")
+    p.add_argument("--zenoh", default="tcp/127.0.0.1:7447",
+                   help="Zenoh endpoint of the simulator's payload publisher (peer mode, no router)")
+    p.add_argument("--fleet", default=None, help="fleet name in the Zenoh key (default: mission name)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "gcs", help="the ground station: fly a mission through MAVLink (vehicles) and Zenoh (payload)",
+        description="Connect to every vehicle's API/offboard link, check identity and parameters, "
+        "arm, enter OFFBOARD and fly the mission with the paper's ground-side loops on the "
+        "received states. Writes summary.json, flight.npz and gcs.tlog. Exit status: 0 "
+        "completed, 1 the payload state went non-finite, 2 bad input, 3 vehicles or payload "
+        "lost / refused, 130 interrupted (files are still written).")
+    p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="asm (paper), sm (constant gains), fl (feedback linearisation)")
+    add_overrides(p)
+    p.add_argument("--lockstep", action="store_true",
+                   help="answer every tick of a `quadlift sitl --lockstep` simulator")
+    p.add_argument("--out", default=None, help="output folder (default runs/<mission>-gcs)")
+    p.add_argument("--log-hz", type=float, default=50.0, help="time-series log rate (default 50)")
+    add_link_options(p)
+    p.add_argument("--at-end", choices=("hold", "disarm"), default="hold",
+                   help="after the mission: leave the fleet in Hold (default), or Hold then "
+                        "force-disarm (the plant has no ground to land on)")
+    p.add_argument("--connect-timeout", type=float, default=30.0,
+                   help="seconds to wait for the vehicles and the payload stream (default 30)")
+    p.add_argument("--stale", type=float, default=0.5,
+                   help="wall seconds without data before the station commands Hold (default 0.5)")
+    p.add_argument("--give-up", type=float, default=10.0,
+                   help="wall seconds of stale data before the flight is abandoned (default 10)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_gcs)
+
+
+def _positive(name: str, v: float) -> None:
+    if not (math.isfinite(v) and v > 0):
+        raise CliError(f"{name}: got {v}; must be a positive number")
+
+
+def check_ports(base: int, n: int, name: str) -> None:
+    if not 1 <= base <= 65535 - n:
+        raise CliError(f"{name}: {base} must be in 1..{65535 - n} ({n} vehicles)")
+
+
+def cmd_gcs(args) -> int:
+    for name, v in (("--log-hz", args.log_hz), ("--connect-timeout", args.connect_timeout),
+                    ("--stale", args.stale), ("--give-up", args.give_up)):
+        _positive(name, v)
+    m = mission_for(args.mission, args.mass_error, args.seed)
+    check_ports(args.api_base, m.vehicle_count, "--api-base")
+    check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
+    kind = args.controller or m.controller.kind
+    out = Path(args.out or f"runs/{m.name}-gcs")
+
+    from gcs.station import GcsConfig, GcsError, GroundStation
+
+    cfg = GcsConfig(bind=args.bind, local_base=args.api_base, vehicle_host=args.vehicle_host,
+                    vehicle_base=args.vehicle_base, zenoh_endpoint=args.zenoh, fleet=args.fleet,
+                    lockstep=args.lockstep, out_dir=str(out), log_hz=args.log_hz, at_end=args.at_end,
+                    connect_timeout_s=args.connect_timeout, stale_s=args.stale,
+                    give_up_s=args.give_up, progress=not args.quiet)
+    print(f"quadlift gcs: {m.name} ({m.source}), controller {kind}, mass error "
+          f"{m.nominal.mass_error:+.0%}, {'lockstep' if args.lockstep else 'real time'}", file=sys.stderr)
+    try:
+        st = GroundStation(m, kind, cfg)
+    except GcsError as e:
+        raise CliError(str(e)) from None
+
+    def on_signal(_signum, _frame):
+        st.stop = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    status = "failed"
+    try:
+        st.connect()
+        st.engage()
+        status = st.fly()
+    except GcsError as e:
+        print(f"gcs: {e}", file=sys.stderr)
+        status = "lost"
+    finally:
+        try:
+            if st.fleet.vehicles[0].heartbeat is not None:
+                st.finish(status)
+            st.status = status
+            summary = st.summary()
+            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            st.flog.save(out / "flight.npz")
+        finally:
+            st.close()
+    print(format_summary(summary))
+    print(format_table1([summary]))
+    print(f"wrote {out / 'summary.json'}, {out / 'flight.npz'} and {out / 'gcs.tlog'}")
+    if status == "stopped":
+        return EXIT_INTERRUPTED
+    if status != "completed":
+        return EXIT_LOST
+    return 0 if summary["finite"] else EXIT_NONFINITE
