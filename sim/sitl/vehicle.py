@@ -16,7 +16,7 @@ Rules (PX4-like, see docs/SITL.md):
 
 * starts armed, in the air, in Hold (AUTO.LOITER) flying :class:`sim.hold.PositionHold`;
 * OFFBOARD is accepted only while SET_ATTITUDE_TARGET already streams faster than 2 Hz
-  (>= 3 setpoints, mean spacing < 0.5 s, last one < 0.5 s old, sim time);
+  (the last valid setpoint < 0.5 s old, sim time; PX4 judges it the same way);
 * in OFFBOARD, no valid setpoint for COM_OF_LOSS_T s -> Hold (failsafe), with a STATUSTEXT;
 * disarming in the air is denied unless forced (param2 = 21196); a disarmed vehicle's
   rotors go to minimum speed;
@@ -285,13 +285,13 @@ class Vehicle:
         self.counters["setpoints"] += 1
 
     def stream_ok(self) -> bool:
+        """Is a setpoint stream of > 2 Hz running? Judged like PX4: by the age of the last valid
+        setpoint alone (< 0.5 s). A count of earlier setpoints is not required: MAVSDK's
+        ``set_attitude(); start()`` sends one setpoint and the mode request right after it."""
         ts = self.sp_times
-        if len(ts) < 3 or self.sp_attitude is None:
+        if not ts or self.sp_attitude is None:
             return False
-        period = 1e6 / STREAM_MIN_HZ
-        if self.now_us - ts[-1] > period:
-            return False
-        return (ts[-1] - ts[0]) / (len(ts) - 1) < period
+        return self.now_us - ts[-1] < 1e6 / STREAM_MIN_HZ
 
     # ---- modes
     def set_mode(self, main: int, sub: int) -> int:
