@@ -18,11 +18,22 @@ Law (a PID on position with a load feed-forward):
 * the force vector becomes roll/pitch at the held yaw by MODEL.md eqs. 56-57 and
   thrust ``|F|``, with the tilt limited to ``tilt_max`` and thrust to ``[0, thrust_max]``.
 
-Defaults: k_p = 16 s^-2, k_d = 8 s^-1, k_i = 2 s^-3 (a critically damped pair at
-4 rad/s plus a slow integrator); |int(e)| is clamped to ``i_max`` m s. Measured with
-the compiled plant, gusts on, 20 s from the mission's start: worst payload excursion
-0.32 m for missions/hover.toml (cables at 25 deg); 0.66 m for the paper's start
-(cables at 10 deg, a softer pendulum that own-state feedback cannot damp well).
+Defaults: k_p = 16 s^-2, k_d = 24 s^-1, k_i = 2 s^-3; |int(e)| is clamped to ``i_max`` m s.
+The velocity gain is the one that matters: the payload's swing under the cables (a pendulum
+of about 3 s period) can only lose energy through the vehicles, and with the earlier k_d = 8
+(a critically damped pair at 4 rad/s) the vehicles rode the swing (up to 0.47 m) instead of
+damping it. Measured with the compiled plant, gusts on, 20 s from the mission's start
+(worst payload excursion): missions/paper.toml (cables at 10 deg), wind seeds 1..8:
+0.18-0.30 m (seeds 1..4 at k_d = 8: 0.38-0.59 m); missions/hover.toml (cables at 25 deg),
+seeds 1..8: 0.08-0.13 m (seeds 1..3 at k_d = 8: 0.26-0.40 m). On paper.toml the vehicles
+stay within 0.15 m of their start (0.47 m at k_d = 8). With true (not 1.5x) nominal masses
+the paper's worst over seeds 1..8 is 0.35 m, with 0.7x masses 0.45 m. k_d = 50 (75
+effective with the 1.5x mass) lost one seed of four (4.2 m), so 24 keeps a factor 2.
+
+Tried and dropped: estimating the cable pull from the vehicle's own acceleration and thrust,
+``m^ (a + g e3) - T b3``, to shift the hold point with the pull (admittance). With the
+nominal mass off by 50 % that estimate contains half the vehicle's own thrust
+(``1.5 F_cable + 0.5 T b3``), which feeds back positively: it diverged for either sign.
 """
 
 import math
@@ -31,7 +42,7 @@ import numpy as np
 
 
 class PositionHold:
-    def __init__(self, mass_hat: float, thrust_max: float, kp: float = 16.0, kd: float = 8.0,
+    def __init__(self, mass_hat: float, thrust_max: float, kp: float = 16.0, kd: float = 24.0,
                  ki: float = 2.0, tilt_max: float = math.radians(45.0), i_max: float = 2.0):
         self.mass_hat = float(mass_hat)
         self.thrust_max = float(thrust_max)

@@ -3,12 +3,15 @@
 import time
 
 import numpy as np
+import pytest
 
 import mavlink_bridge  # noqa: F401
 from mavlink_bridge import payload_wire
 from quadlift.mission import load_mission
 from sim.sitl.fleet_process import FleetProcess, SitlConfig
 from tests.sitl_proc import SitlProc
+
+HOLD = (4 << 16) | (3 << 24)  # PX4 AUTO.LOITER
 
 
 class _Probe(FleetProcess):
@@ -20,9 +23,7 @@ class _Probe(FleetProcess):
         self.worst = max(self.worst, d)
 
 
-def test_hold_in_process_20s_with_gusts(repo_root):
-    mission = load_mission(repo_root / "missions" / "hover.toml")
-    assert mission.wind.enabled
+def _hold_20s(mission):
     cfg = SitlConfig(gcs_port=27550, gcs_local_base=27650, api_remote_base=27750,
                      api_local_base=27850, speedup=0.0, duration_s=20.0, zenoh_endpoint=None,
                      status_s=0.0)
@@ -30,8 +31,24 @@ def test_hold_in_process_20s_with_gusts(repo_root):
     p.p0, p.worst = p.plant.x[:3].copy(), 0.0
     p.run()
     assert p.t >= 20.0
-    assert p.worst < 0.5, p.worst
-    assert all(v.mode == (4 << 16) | (3 << 24) for v in p.vehicles)
+    assert all(v.mode == HOLD and v.armed for v in p.vehicles)
+    return p.worst
+
+
+def test_hold_in_process_20s_with_gusts(repo_root):
+    mission = load_mission(repo_root / "missions" / "hover.toml")
+    assert mission.wind.enabled
+    worst = _hold_20s(mission)
+    assert worst < 0.5, worst
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_hold_from_the_papers_start(repo_root, seed):
+    """The paper's start (cables at 10 deg, a soft pendulum): three different gust sequences."""
+    mission = load_mission(repo_root / "missions" / "paper.toml").with_seed(seed)
+    assert mission.wind.enabled and mission.wind.seed == seed and mission.wind.payload_force_n > 0
+    worst = _hold_20s(mission)
+    assert worst <= 0.5, worst
 
 
 def test_hold_over_zenoh_subprocess():
