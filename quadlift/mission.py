@@ -8,8 +8,9 @@ Conventions (``DESIGN.md``):
 
 * SI units everywhere; inertial frame ENU (z up).
 * Angles are radians in the dataclasses. In the file, a key ending in ``_deg`` is
-  in degrees and is converted on load (and back in :meth:`Mission.to_dict`). The one
-  exception is ``Controller.max_tilt_deg``, kept in degrees under its file name.
+  in degrees and is converted on load (and back in :meth:`Mission.to_dict`). The
+  exceptions are ``Controller.max_tilt_deg`` and the geodetic ``Origin`` (latitude and
+  longitude), kept in degrees under their file names.
 * Vectors are tuples of floats; the helper methods hand out numpy arrays.
 * Every error is a :class:`MissionError` whose ``str`` is one line::
 
@@ -24,7 +25,7 @@ Public API::
     parse_mission(data: dict, source: str) -> Mission
     cable_direction(roll, pitch) -> ndarray   # R_C e3 with psi = 0
     MissionError, Mission, Vehicle, Payload, Cables, Formation, Initial,
-    Reference, Event, Wind, Window, Nominal, LoopGains, Controller, Rates
+    Reference, Event, Wind, Window, Nominal, LoopGains, Controller, Rates, Origin
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ __all__ = [
     "Mission",
     "MissionError",
     "Nominal",
+    "Origin",
     "Payload",
     "Rates",
     "Reference",
@@ -467,6 +469,22 @@ class Rates:
 
 
 PAPER_EVENTS = (Event(t_s=60.0, payload_mass_kg=2.5, payload_inertia_kgm2=(0.15, 0.15, 0.32)),)
+@dataclass(frozen=True)
+class Origin:
+    """The geodetic point of the ENU origin, for MAVLink's global positions (``quadlift sitl``).
+
+    Flat earth about it. The default is PX4 SITL's home, which ground stations know (a map
+    at lat = lon = 0 is ignored by QGroundControl). Degrees, and metres above mean sea level.
+    """
+
+    lat_deg: float = 47.397742
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.lat_deg, self.lon_deg, self.alt_m)
+
+
 PAPER_WINDOWS = (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
 PAPER_DESCRIPTION = (
     "The paper's scenario: Doakhan, Kabganian, Azimi, Eur. J. Control 69 (2023), section 4"
@@ -496,6 +514,7 @@ class Mission:
     nominal: Nominal = field(default_factory=Nominal)
     controller: Controller = field(default_factory=Controller)
     rates: Rates = field(default_factory=Rates)
+    origin: Origin = field(default_factory=Origin)
 
     # ---- conveniences
     @property
@@ -649,6 +668,7 @@ class Mission:
                 "attitude_hz": float(self.rates.attitude_hz),
                 "ground_hz": float(self.rates.ground_hz),
             },
+            "origin": {k: float(v) for k, v in dataclasses.asdict(self.origin).items()},
         }
 
 
@@ -844,7 +864,7 @@ class _Parser:
     # ---- the mission
     TOP_KEYS = ("name", "description", "duration_s", "seed", "gravity_m_s2", "vehicles",
                 "payload", "cables", "formation", "initial", "reference", "events", "wind",
-                "windows", "nominal", "controller", "rates")
+                "windows", "nominal", "controller", "rates", "origin")
 
     def mission(self, data: dict) -> Mission:
         d = self.table(data, "", self.TOP_KEYS)
@@ -875,7 +895,7 @@ class _Parser:
                     vehicle_count=count, vehicle=vehicle, payload=payload, cables=cables,
                     formation=formation, initial=initial, reference=reference, events=events,
                     wind=wind, windows=windows, nominal=nominal, controller=controller,
-                    rates=rates)
+                    rates=rates, origin=self.origin(d.get("origin", {})))
         self.check_formation(m)
         self.check_hover_thrust(m)
         return m
@@ -1169,6 +1189,19 @@ class _Parser:
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),
+        )
+
+    def origin(self, data) -> Origin:
+        t = self.table(data, "origin", tuple(f.name for f in dataclasses.fields(Origin)))
+        b = Origin()
+        return Origin(
+            lat_deg=self.number(t.get("lat_deg", b.lat_deg), "origin.lat_deg", lo=-90.0,
+                                lo_open=False, hi=90.0, what="must be a latitude in [-90, 90] degrees"),
+            lon_deg=self.number(t.get("lon_deg", b.lon_deg), "origin.lon_deg", lo=-180.0,
+                                lo_open=False, hi=180.0,
+                                what="must be a longitude in [-180, 180] degrees"),
+            alt_m=self.number(t.get("alt_m", b.alt_m), "origin.alt_m", lo=-1000.0, lo_open=False,
+                              hi=100000.0, what="must be an altitude in [-1000, 100000] m AMSL"),
         )
 
     def rates(self, data) -> Rates:

@@ -37,8 +37,9 @@ def register(sub) -> None:
     p.add_argument("--log-dir", default="sitl_logs",
                    help="directory for vehicle<N>.tlog and sitl.log (default ./sitl_logs)")
     p.add_argument("--no-tlog", action="store_true", help="write no .tlog or log files")
-    p.add_argument("--origin", default="47.397742,8.545594,488.0",
-                   help="geodetic origin of the ENU frame: LAT,LON,ALT (deg, deg, m AMSL)")
+    p.add_argument("--origin", default=None,
+                   help="geodetic origin of the ENU frame: LAT,LON,ALT (deg, deg, m AMSL); "
+                   "default: the mission's [origin] (PX4 SITL's 47.397742,8.545594,488)")
     p.add_argument("--zenoh", default="tcp/127.0.0.1:7447",
                    help="Zenoh endpoint the payload publisher listens on; 'off' disables it")
     p.add_argument("--fleet", default=None, help="fleet name in the Zenoh key (default: mission name)")
@@ -63,6 +64,23 @@ def _ports_ok(args, n, CliError):
     for label, port in (("--gcs-port", args.gcs_port), ("--api-remote-base", args.api_remote_base)):
         if not 1 <= port <= 65535 - n:
             raise CliError(f"{label}: {port} must be in 1..{65535 - n}")
+
+
+def origin_of(flag: str | None, mission, CliError) -> tuple[float, float, float]:
+    """The geodetic origin: ``--origin LAT,LON,ALT`` if given, else the mission's [origin]."""
+    import math
+
+    if flag is None:
+        return mission.origin.as_tuple()
+    try:
+        origin = tuple(float(v) for v in flag.split(","))
+        if (len(origin) != 3 or not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180)
+                or not math.isfinite(origin[2])):
+            raise ValueError
+    except ValueError:
+        raise CliError(f"--origin: got {flag!r}; must be LAT,LON,ALT with "
+                       "-90 <= LAT <= 90, -180 <= LON <= 180, ALT finite") from None
+    return origin
 
 
 def _cmd_sitl(args) -> int:
@@ -92,13 +110,7 @@ def _run(args, CliError) -> int:
         raise CliError(f"--duration: got {args.duration}; must be a positive number of seconds")
     if args.payload_hz is not None and not (math.isfinite(args.payload_hz) and args.payload_hz > 0):
         raise CliError(f"--payload-hz: got {args.payload_hz}; must be positive")
-    try:
-        origin = tuple(float(v) for v in args.origin.split(","))
-        if len(origin) != 3 or not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
-            raise ValueError
-    except ValueError:
-        raise CliError(f"--origin: got {args.origin!r}; must be LAT,LON,ALT with "
-                       "-90 <= LAT <= 90, -180 <= LON <= 180") from None
+    origin = origin_of(args.origin, mission, CliError)
     _ports_ok(args, mission.n, CliError)
 
     from sim.sitl.fleet_process import FleetProcess, SitlConfig, install_signal_handlers, setup_logging

@@ -179,8 +179,8 @@ BAD_CASES = [
      " size_m"),
     ("unknown top-level key", "durration_s = 10\n",
      "durration_s: unknown key; allowed keys: cables, controller, description, duration_s, "
-     "events, formation, gravity_m_s2, initial, name, nominal, payload, rates, reference, seed,"
-     " vehicles, wind, windows"),
+     "events, formation, gravity_m_s2, initial, name, nominal, origin, payload, rates, reference,"
+     " seed, vehicles, wind, windows"),
     ("top-level key under a table", "[wind]\nenabled = false\nevents = []\n",
      "wind.events: unknown key; allowed keys: enabled, gust_duration_s, gust_gap_s, "
      "payload_force_n, payload_moment_nm, quad_force_n, quad_moment_nm, seed"),
@@ -282,6 +282,18 @@ BAD_CASES = [
      "(0 disables the blend)"),
     ("max tilt out of range", "[controller]\nmax_tilt_deg = 85\n",
      "controller.max_tilt_deg: got 85.0; must be a tilt in (0, 80] degrees"),
+    ("origin latitude out of range", "[origin]\nlat_deg = 91\n",
+     "origin.lat_deg: got 91.0; must be a latitude in [-90, 90] degrees"),
+    ("origin longitude out of range", "[origin]\nlon_deg = -180.5\n",
+     "origin.lon_deg: got -180.5; must be a longitude in [-180, 180] degrees"),
+    ("origin altitude out of range", "[origin]\nalt_m = -2000\n",
+     "origin.alt_m: got -2000.0; must be an altitude in [-1000, 100000] m AMSL"),
+    ("origin latitude as text", '[origin]\nlat_deg = "47N"\n',
+     'origin.lat_deg: got "47N" (str); must be a number'),
+    ("origin unknown key", "[origin]\nlatitude = 47\n",
+     "origin.latitude: unknown key; allowed keys: alt_m, lat_deg, lon_deg"),
+    ("origin not a table", "origin = [47.4, 8.5, 488]\n",
+     "origin: got [47.4, 8.5, 488] (list); must be a table"),
 ]
 
 
@@ -362,6 +374,30 @@ def test_check_shows_new_fields(capsys):
                  "max_tilt_deg             45", "q_max                    [30, 30, 30]",
                  "k_max                    [3, 3, 3]"):
         assert line in out
+
+
+def test_origin_default_and_given(write):
+    """[origin]: PX4 SITL's home unless given; the poles and the date line are allowed."""
+    assert load_mission(None).origin.as_tuple() == (47.397742, 8.545594, 488.0)
+    m = load_mission(write("[origin]\nlat_deg = -33.86\nlon_deg = 151\n"))
+    assert m.origin.as_tuple() == (-33.86, 151.0, 488.0)
+    assert m.to_dict()["origin"] == {"lat_deg": -33.86, "lon_deg": 151.0, "alt_m": 488.0}
+    assert parse_mission(m.to_dict(), m.source) == m
+    edge = parse_mission({"origin": {"lat_deg": -90, "lon_deg": 180, "alt_m": -1000}}, "x")
+    assert edge.origin.as_tuple() == (-90.0, 180.0, -1000.0)
+
+
+def test_sitl_origin_flag_overrides_the_mission():
+    from quadlift.sitl_cmd import origin_of
+
+    m = parse_mission({"origin": {"lat_deg": 10, "lon_deg": 20, "alt_m": 30}}, "x")
+    assert origin_of(None, m, cli.CliError) == (10.0, 20.0, 30.0)
+    assert origin_of("-1.5,2.5,3", m, cli.CliError) == (-1.5, 2.5, 3.0)
+    for bad in ("91,0,0", "1,2", "a,b,c", "1,2,nan"):
+        with pytest.raises(cli.CliError) as e:
+            origin_of(bad, m, cli.CliError)
+        assert str(e.value) == (f"--origin: got {bad!r}; must be LAT,LON,ALT with "
+                                "-90 <= LAT <= 90, -180 <= LON <= 180, ALT finite")
 
 
 def test_empty_events_and_windows():

@@ -6,8 +6,9 @@ the test can stop it by PID if it hangs; it prints its observations as one JSON 
 the test checks them against the plant's initial state, converted here from ENU/FLU to
 NED/FRD by hand (independently of ``mavlink_bridge.frames``):
 
-* telemetry: home, position, local position, attitude (Euler and quaternion), armed,
-  in-air, flight mode Hold, health, the parameter ``QL_MAX_THRUST``;
+* telemetry (the mission has its own ``[origin]``): home, position, local position,
+  attitude (Euler and quaternion), armed, in-air, flight mode Hold, health, the parameter
+  ``QL_MAX_THRUST``;
 * the Offboard attitude flow of MAVSDK's examples: ``set_attitude`` (one setpoint, then
   20 Hz), ``start`` at once, the vehicle reports OFFBOARD and tracks the attitude,
   ``stop`` -> Hold, still armed, still flying.
@@ -24,7 +25,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-ORIGIN = (45.5, -73.6, 30.0)  # not PX4's default, so that --origin is seen to take effect
+ORIGIN = (45.5, -73.6, 30.0)  # the mission's [origin], not PX4's default, so it is seen to be used
 R_EARTH = 6378137.0
 D_ROLL, D_YAW = 3.0, 4.0  # deg, the offboard attitude step (NED yaw: clockwise seen from above)
 
@@ -152,7 +153,7 @@ def _angle_err(a, b):
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-def test_mavsdk_telemetry_and_offboard_attitude():
+def test_mavsdk_telemetry_and_offboard_attitude(tmp_path):
     import pytest
 
     from tests.sitl_proc import SitlProc
@@ -163,7 +164,10 @@ def test_mavsdk_telemetry_and_offboard_attitude():
         pytest.fail("mavsdk is not installed; it is in the test extra: pip install -e '.[test]'")
     assert int(mavsdk.__version__.split(".")[0]) >= 4, mavsdk.__version__
     exp = _expected_vehicle1()
-    s = SitlProc(31550, "--origin", ",".join(str(v) for v in ORIGIN))
+    mission = tmp_path / "hover_origin.toml"  # hover.toml with a geodetic [origin] of its own
+    mission.write_text((ROOT / "missions" / "hover.toml").read_text()
+                       + "\n[origin]\nlat_deg = {}\nlon_deg = {}\nalt_m = {}\n".format(*ORIGIN))
+    s = SitlProc(31550, mission=str(mission))
     cl = None
     try:
         s.wait_ready()
