@@ -15,6 +15,8 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
 
+MAX_DATAGRAM = 1400  # bytes of frames per datagram: fits an Ethernet MTU with IP/UDP headers
+
 
 class _Sink:
     """File-like object pymavlink writes encoded frames into."""
@@ -61,18 +63,46 @@ class UdpLink:
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
         self.stats: Counter = Counter()
+        self._batch: list | None = None
 
     # ---- sending
+    def begin_batch(self) -> None:
+        """Collect the frames sent from now on; ``end_batch`` sends them in as few datagrams as fit.
+
+        Several MAVLink frames per UDP datagram is what PX4 does too; every MAVLink parser
+        reads them. Fewer datagrams means fewer syscalls and wake-ups on both sides.
+        """
+        self._batch = []
+
+    def end_batch(self) -> None:
+        frames, self._batch = self._batch, None
+        if not frames:
+            return
+        chunk, n = b"", 0
+        for f in frames:
+            if n and len(chunk) + len(f) > MAX_DATAGRAM:
+                self._sendto(chunk, n)
+                chunk, n = b"", 0
+            chunk += f
+            n += 1
+        self._sendto(chunk, n)
+
     def _emit(self, buf: bytes) -> None:
+        if self.on_frame is not None:
+            self.on_frame(buf, True)
+        if self._batch is not None:
+            self._batch.append(buf)
+            return
+        self._sendto(buf)
+
+    def _sendto(self, buf: bytes, frames: int = 1) -> None:
+        """One datagram; ``stats`` counts frames (tx) and datagrams (tx_datagrams)."""
         try:
             self.sock.sendto(buf, self.remote)
-            self.stats["tx"] += 1
+            self.stats["tx"] += frames
+            self.stats["tx_datagrams"] += 1
         except OSError as e:  # nobody listening (ECONNREFUSED), buffer full: drop
-            self.stats["tx_error" if e.errno != errno.ECONNREFUSED else "tx_refused"] += 1
-            return
-        finally:
-            if self.on_frame is not None:
-                self.on_frame(buf, True)
+            self.stats["tx_error" if e.errno != errno.ECONNREFUSED else "tx_refused"] += frames
 
     def send(self, msg) -> None:
         """Encode and send a pymavlink message object (sequence numbers per link)."""

@@ -140,7 +140,7 @@ def format_mission(m: Mission) -> str:
         lines.append("")
 
     block("top level", top)
-    for key in ("vehicles", "payload", "cables", "formation", "initial", "reference"):
+    for key in ("vehicles", "payload", "cables", "formation", "initial", "reference", "origin"):
         block(key, d[key].items())
     lines.append(f"[[events]]  ({len(d['events'])})")
     for e in d["events"]:

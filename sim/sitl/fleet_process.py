@@ -181,20 +181,23 @@ class FleetProcess:
             v.rotor_speeds = self.plant.x[o + ROTORS:o + ROTORS + 4]
 
     def publish(self, force_payload: bool = False) -> None:
-        for v in self.vehicles:
-            v.emit_telemetry(self.now_us)
+        """The payload sample first (its path through Zenoh is the slowest), then MAVLink."""
         if self.zpub is not None and (force_payload or self.now_us >= self._next_payload_us):
             x = self.plant.x
             self.zpub.publish(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
                               x[RATE:RATE + 3], self.plant.tension)
             self._next_payload_us = self.now_us + self.payload_every_us
+        for v in self.vehicles:
+            v.emit_telemetry(self.now_us)
 
     def republish_lockstep(self) -> None:
         for v in self.vehicles:
             s = v.snapshot()
             for link in v.links:
+                link.begin_batch()
                 for name in ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"):
                     link.send(tm.build(name, v, s))
+                link.end_batch()
         self.publish(force_payload=True)
 
     # ------------------------------------------------------------------ stepping

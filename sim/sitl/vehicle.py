@@ -212,9 +212,11 @@ class Vehicle:
             if not names:
                 continue
             s = self.snapshot()
+            link.begin_batch()  # one datagram per link and tick
             for name in names:
                 link.send(tm.build(name, self, s))
                 sent += 1
+            link.end_batch()
         return sent
 
     def _log(self, text: str) -> None:
