@@ -379,6 +379,11 @@ class LoopGains:
     initial gains (also the floor of Remark 5). ``q_max``/``k_max`` cap the adaptive
     gains: not in the paper, added because unbounded adaptation runs away against the
     rotor lag (FINDINGS.md item 3); ``inf`` disables a cap.
+
+    ``tau_b`` (s) and ``b_max`` (m/s^2 for the position loops) are ours: the adaptive
+    bias of ``quadlift.control.asm`` (b^' = (k^ s + q^ sat(s)) / tau_b inside the
+    boundary layer, |b^| <= b_max); ``tau_b = 0`` turns it off (the paper's law). Only
+    the payload loop has one (the formation and attitude loops' ``tau_b`` must be 0).
     """
 
     lam: Vec3
@@ -390,6 +395,8 @@ class LoopGains:
     k0: Vec3 = (0.1, 0.1, 0.1)
     q_max: Vec3 = (float("inf"),) * 3
     k_max: Vec3 = (float("inf"),) * 3
+    tau_b: Vec3 = (0.0, 0.0, 0.0)
+    b_max: Vec3 = (float("inf"),) * 3
 
     def arrays(self) -> dict[str, np.ndarray]:
         """All fields as numpy arrays of shape (3,)."""
@@ -400,15 +407,15 @@ class LoopGains:
 PAPER_PAYLOAD_GAINS = LoopGains(
     lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001, 0.001, 0.001),
     epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q_max=(30.0, 30.0, 30.0),
-    k_max=(3.0, 3.0, 3.0),
+    k_max=(3.0, 3.0, 3.0), tau_b=(1.0, 1.0, 1.0), b_max=(30.0, 30.0, 30.0),
 )
 PAPER_FORMATION_GAINS = LoopGains(
     lam=(20.0, 20.0, 20.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.002, 0.002, 0.002),
-    epsilon=(1.0, 1.0, 1.0), mu=(2.0, 2.0, 2.0), q_max=(20.0, 20.0, 20.0), k_max=(5.0, 5.0, 5.0),
+    epsilon=(1.0, 1.0, 1.0), mu=(2.0, 2.0, 2.0), q_max=(3.0, 3.0, 3.0), k_max=(2.0, 2.0, 2.0),
 )
 PAPER_ATTITUDE_GAINS = LoopGains(
     lam=(60.0, 60.0, 60.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.001, 0.001, 0.001),
-    epsilon=(0.5, 0.5, 0.5), mu=(2.0, 2.0, 2.0), q_max=(20.0, 20.0, 20.0),
+    epsilon=(0.5, 0.5, 0.5), mu=(2.0, 2.0, 2.0), k0=(3.0, 3.0, 3.0), q_max=(20.0, 20.0, 20.0),
     k_max=(10.0, 10.0, 10.0),
 )
 
@@ -426,16 +433,29 @@ class Controller:
     has its horizontal part shortened.
 
     The gain caps (q_max, k_max) are this project's addition (FINDINGS.md item 3):
-    payload q<=30, k<=3; formation q<=20, k<=5; attitude q<=20, k<=10 (k <= 30 is the
+    payload q<=30, k<=3; formation q<=3, k<=2; attitude q<=20, k<=10 (k <= 30 is the
     attitude loop's stability limit with the 50 ms rotor lag at lambda = 60). The
-    payload caps leave room for the switching gain to absorb a 50 % error in the
-    gravity compensation: holding |s| at the dead band takes q^ eps / mu ~ g, i.e.
-    q^ ~ mu g / eps = 0.5 * 9.81 / 0.2 ~ 25 on z.
+    formation caps keep the formation loop slower than the attitude loop it drives
+    (with the paper's q<=20 it oscillates at ~2 Hz with -50 % parameters). The payload
+    loop's adaptive bias (``tau_b``) carries the constant gravity-compensation error.
+    The attitude loop starts at k^(0) = 3 (paper: 0.1): with k^ ~ 0.1 its error
+    decays at ~k^ = 0.1 1/s until the gains have adapted, far slower than the
+    formation loop needs.
+
+    ``rotor_lag_target_s`` (ours; 0 = off): the onboard mixer compensates the rotors'
+    first-order lag (a model of it runs onboard, with the vehicle's time constant) so
+    that rotor speed follows the mixer with this time constant instead (within the
+    rotor speed limits). ``fallback_vertical_weight`` (ours, in (0, 1]): when the
+    tension QP is infeasible the least-squares fallback weighs the vertical force
+    error by this factor, so the tensions keep the horizontal force (which only they
+    can carry) and the vertical shortfall goes to the quadrotors' thrust.
     """
 
     kind: str = "asm"
     yaw_rad: float = 0.0
     max_tilt_deg: float = 45.0
+    rotor_lag_target_s: float = 0.01
+    fallback_vertical_weight: float = 0.02
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -640,6 +660,8 @@ class Mission:
                 "kind": self.controller.kind,
                 "yaw_deg": _deg(self.controller.yaw_rad),
                 "max_tilt_deg": float(self.controller.max_tilt_deg),
+                "rotor_lag_target_s": float(self.controller.rotor_lag_target_s),
+                "fallback_vertical_weight": float(self.controller.fallback_vertical_weight),
                 "payload": gains(self.controller.payload),
                 "formation": gains(self.controller.formation),
                 "attitude": gains(self.controller.attitude),
@@ -1139,11 +1161,11 @@ class _Parser:
         t = self.table(data, path, keys)
         checks = {"lam": self.positive, "gamma_q": self.nonneg, "gamma_k": self.nonneg,
                   "epsilon": self.nonneg, "mu": self.positive, "q0": self.nonneg,
-                  "k0": self.nonneg}
+                  "k0": self.nonneg, "tau_b": self.nonneg}
         vals: dict[str, tuple[float, ...]] = {}
         for k in keys:
             key = f"{path}.{k}"
-            if k in ("q_max", "k_max"):
+            if k in ("q_max", "k_max", "b_max"):
                 vals[k] = self.vector(t.get(k, getattr(base, k)), key, 3, self.nonneg,
                                       broadcast=True, allow_inf=True)
             else:
@@ -1154,11 +1176,15 @@ class _Parser:
                 if vals[cap][j] < vals[init][j]:
                     self.bad(f"{path}.{cap}[{j}]", vals[cap][j],
                              f"must be >= {path}.{init}[{j}] = {vals[init][j]:g}")
+        if not path.endswith("payload") and any(v != 0.0 for v in vals["tau_b"]):
+            self.bad(f"{path}.tau_b", list(vals["tau_b"]),
+                     "must be 0: only the payload loop has an adaptive bias")
         return LoopGains(**vals)
 
     def controller(self, data) -> Controller:
-        t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "payload",
-                                            "formation", "attitude"))
+        t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "rotor_lag_target_s",
+                                            "fallback_vertical_weight", "payload", "formation",
+                                            "attitude"))
         b = Controller()
         return Controller(
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
@@ -1166,6 +1192,14 @@ class _Parser:
             max_tilt_deg=self.number(t.get("max_tilt_deg", b.max_tilt_deg),
                                      "controller.max_tilt_deg", lo=0.0, hi=80.0,
                                      what="must be a tilt in (0, 80] degrees"),
+            rotor_lag_target_s=self.number(t.get("rotor_lag_target_s", b.rotor_lag_target_s),
+                                           "controller.rotor_lag_target_s", lo=0.0, lo_open=False,
+                                           hi=1.0, what="must be a time constant in [0, 1] s"
+                                           " (0 = no rotor-lag compensation)"),
+            fallback_vertical_weight=self.number(
+                t.get("fallback_vertical_weight", b.fallback_vertical_weight),
+                "controller.fallback_vertical_weight", lo=0.0, hi=1.0,
+                what="must be a weight in (0, 1]"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),

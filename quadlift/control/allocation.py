@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from proxsuite import proxqp
-from scipy.optimize import lsq_linear
 
 __all__ = ["TensionAllocator", "closed_form_tensions"]
 
@@ -39,6 +39,120 @@ _FALLBACK_REG = 1e-8
 # problems of this shape took 2-13 (N = 4, 8000 random cases); a mildly
 # infeasible one spins to max_iter (~13 us per outer iteration) instead.
 _PROBE_ITER = 15
+
+
+@njit(cache=True)
+def _chol_solve(h, free, nf, rhs, out):
+    """Solve H_FF x = rhs_F for the nf free indices ``free[:nf]`` by Cholesky; False if not PD."""
+    lo = np.zeros((nf, nf))
+    for a in range(nf):
+        for b in range(a + 1):
+            acc = h[free[a], free[b]]
+            for k in range(b):
+                acc -= lo[a, k] * lo[b, k]
+            if a == b:
+                if acc <= 0.0:
+                    return False
+                lo[a, a] = np.sqrt(acc)
+            else:
+                lo[a, b] = acc / lo[b, b]
+    y = np.empty(nf)
+    for a in range(nf):
+        acc = rhs[a]
+        for k in range(a):
+            acc -= lo[a, k] * y[k]
+        y[a] = acc / lo[a, a]
+    for a in range(nf - 1, -1, -1):
+        acc = y[a]
+        for k in range(a + 1, nf):
+            acc -= lo[k, a] * out[k]
+        out[a] = acc / lo[a, a]
+    return True
+
+
+@njit(cache=True)
+def box_qp(h, c, lo, hi, x):
+    """argmin 1/2 x^T H x - c^T x subject to lo <= x <= hi, H symmetric positive definite.
+
+    Exact primal active-set method (Nocedal & Wright, Numerical Optimization, 16.3): ``x``
+    (in: a starting point, clipped into the box; out: the optimum) stays feasible; each
+    iteration solves the free variables' equality problem, steps to it or to the first
+    bound in the way (which joins the active set), and releases the active bound with
+    the most negative multiplier once the free problem is solved. Finite for strictly
+    convex problems; returns the number of iterations, or -1 if H_FF was not positive
+    definite or the iteration bound (8 n + 8) was reached (x is then still feasible).
+    """
+    n = x.shape[0]
+    state = np.zeros(n, dtype=np.int64)  # 0 free, -1 at lo, +1 at hi
+    for i in range(n):
+        if x[i] <= lo[i]:
+            x[i], state[i] = lo[i], -1
+        elif x[i] >= hi[i]:
+            x[i], state[i] = hi[i], 1
+    free = np.empty(n, dtype=np.int64)
+    rhs = np.empty(n)
+    sol = np.empty(n)
+    for it in range(8 * n + 8):
+        nf = 0
+        for i in range(n):
+            if state[i] == 0:
+                free[nf] = i
+                nf += 1
+        if nf > 0:
+            for a in range(nf):
+                i = free[a]
+                acc = c[i]
+                for k in range(n):
+                    if state[k] != 0:
+                        acc -= h[i, k] * x[k]
+                rhs[a] = acc
+            if not _chol_solve(h, free, nf, rhs, sol):
+                return -1
+            # step from x toward the free optimum, stopping at the first bound
+            alpha, block, side = 1.0, -1, 0
+            for a in range(nf):
+                i = free[a]
+                d = sol[a] - x[i]
+                if d < 0.0 and sol[a] < lo[i]:
+                    r = (lo[i] - x[i]) / d
+                    if r < alpha:
+                        alpha, block, side = r, i, -1
+                elif d > 0.0 and sol[a] > hi[i]:
+                    r = (hi[i] - x[i]) / d
+                    if r < alpha:
+                        alpha, block, side = r, i, 1
+            for a in range(nf):
+                i = free[a]
+                x[i] += alpha * (sol[a] - x[i])
+            if block >= 0:
+                x[block] = lo[block] if side < 0 else hi[block]
+                state[block] = side
+                continue
+            for a in range(nf):  # exactly the free optimum (no round-off drift)
+                x[free[a]] = min(max(sol[a], lo[free[a]]), hi[free[a]])
+        # multipliers of the active bounds: gradient g = H x - c
+        worst, worst_i = 0.0, -1
+        for i in range(n):
+            if state[i] == 0:
+                continue
+            g = -c[i]
+            for k in range(n):
+                g += h[i, k] * x[k]
+            viol = -g if state[i] < 0 else g  # at lo optimal iff g >= 0, at hi iff g <= 0
+            if viol > worst:
+                worst, worst_i = viol, i
+        if worst_i < 0 or worst <= 1e-12 * (1.0 + abs(c[worst_i])):
+            return it + 1
+        state[worst_i] = 0
+    return -1
+
+
+@njit(cache=True)
+def bounded_lsq(m, rhs, lo, hi, x):
+    """argmin ||M x - rhs||^2 over lo <= x <= hi (M with full column rank), by ``box_qp``."""
+    h = m.T @ m
+    c = m.T @ rhs
+    return box_qp(h, c, lo, hi, x)
 
 
 def _as_weights(n: int, weights) -> np.ndarray:
@@ -65,29 +179,30 @@ class TensionAllocator:
     """Bounded tension distribution with a fast proxsuite path and a safe fallback.
 
     ``solve`` never raises on bad data and never returns a value outside
-    ``[t_min, t_max]``. Outcomes:
+    ``[t_min, t_max]``. Every call first solves the bounded least squares
 
-    * ``last_status == "optimal"``: proxsuite solved the QP. The result is
-      clipped to the bounds (moves it by <= solver eps) and D f = u is verified
-      on the returned f to 1e-6 (1 + |u|_inf) (typically ~1e-11).
-    * ``"fallback:infeasible" | "fallback:max_iter" | "fallback:inaccurate" |
-      "fallback:solver_error"``: ``u`` is outside the force cone the bounded
-      tensions can produce, or the solver did not converge. The answer is the
-      bounded least squares ``argmin ||D f - u||^2 + 1e-8 f^T A f / max(A)``
-      (``scipy.optimize.lsq_linear``, method ``bvls``: an exact active-set
-      solver, independent of proxsuite), clipped to the bounds: the tensions
-      closest to producing ``u`` (for a feasible ``u`` that the solver failed
-      on, the QP optimum up to the 1e-8 regularization); ``last_residual`` says
-      how much force is missing. The solver state is reset, so the next solve
+        argmin ||W (D f - u)||^2 + 1e-8 min(W)^2 f^T A f / max(A),   t_min <= f <= t_max
+
+    exactly (``bounded_lsq``: a compiled primal active-set method, a few us, tested
+    against scipy's bvls); ``W = diag(row_weights)``. Its residual decides
+    feasibility: ``u`` is inside the force cone of the bounded tensions iff the
+    residual is ~0 (<= 1e-6 (1 + |u|_inf)). Outcomes:
+
+    * ``last_status == "optimal"``: feasible, and proxsuite solved the QP (built once,
+      warm-started, at most ``max_iter`` outer iterations). The result is clipped to
+      the bounds (moves it by <= solver eps) and D f = u is verified on the returned
+      f to 1e-6 (1 + |u|_inf) (typically ~1e-11).
+    * ``"fallback:infeasible"``: ``u`` is outside the cone; the least-squares answer
+      is returned (the tensions closest to producing ``u``; with ``row_weights`` =
+      (1, 1, w < 1) the vertical error is traded first, so the horizontal force, which
+      only tensions can carry, is kept). proxsuite is not asked (for some ``u`` it
+      finds no infeasibility certificate and spins to ``max_iter``), so its warm
+      start stays that of the last feasible problem. ``last_residual`` says how much
+      force is missing.
+    * ``"fallback:max_iter" | "fallback:inaccurate" | "fallback:solver_error"``: feasible
+      but proxsuite did not deliver; the least-squares answer is returned (the QP
+      optimum up to the 1e-8 regularization) and proxsuite is reset, so the next solve
       starts cold (a failed iterate is never used as a warm start).
-
-    Infeasibility is not left to proxsuite alone: for some ``u`` (e.g. with
-    ``t_min > 0``) it finds no certificate and would run to ``max_iter``
-    (~13 us per outer iteration). So proxsuite first gets a probe of 15 outer
-    iterations (feasible problems here need 2-13); if that is not enough, the
-    least-squares problem decides: residual > 1e-6 (1 + |u|_inf) means
-    infeasible (its answer is returned), otherwise proxsuite continues from
-    its iterate, up to ``max_iter`` outer iterations in total.
     * ``"fallback:nonfinite_input"``: NaN/inf in ``directions`` or ``u``. The
       solver is not touched; the previous returned answer is held (zero-order
       hold, always within bounds), or ``clip(0, t_min, t_max)`` before any solve.
@@ -105,6 +220,7 @@ class TensionAllocator:
         weights=None,
         max_iter: int = 200,
         eps_abs: float = 1e-9,
+        row_weights=(1.0, 1.0, 1.0),
     ):
         if n < 1:
             raise ValueError("n must be >= 1")
@@ -114,6 +230,9 @@ class TensionAllocator:
         self.t_min = float(t_min)
         self.t_max = float(t_max)
         self.weights = _as_weights(self.n, weights)
+        self._row_w = np.asarray(row_weights, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(self._row_w)) and np.all(self._row_w > 0.0)):
+            raise ValueError("row_weights must be finite and positive")
         self.fallbacks = 0
         self.last_status = "none"
         self.last_residual = math.nan  # ||D f - u||_2 of the last returned answer
@@ -156,12 +275,14 @@ class TensionAllocator:
         self._warm = False
         self._fresh = True  # first real directions not pushed yet
         self._D_bytes = None  # bytes of the D proxsuite currently holds
-        self._ls_f = None
 
         # Fallback least-squares system [D; sqrt(reg A)] f ~ [u; 0].
         self._ls_M = np.zeros((3 + self.n, self.n))
-        self._ls_M[3:, :] = np.diag(np.sqrt(_FALLBACK_REG * self.weights / self.weights.max()))
+        # (relative to the smallest row weight, so the effort term stays negligible)
+        reg = _FALLBACK_REG * float(self._row_w.min()) ** 2
+        self._ls_M[3:, :] = np.diag(np.sqrt(reg * self.weights / self.weights.max()))
         self._ls_rhs = np.zeros(3 + self.n)
+        self._ls_x = np.full(self.n, self.t_min)
 
     # ------------------------------------------------------------------ API
     def solve(self, directions: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -178,32 +299,32 @@ class TensionAllocator:
             return self._fallback_hold("nonfinite_input")
         u_scale = 1.0 + max(abs(u0), abs(u1), abs(u2))
 
-        self._ls_f = None  # least-squares answer, if computed during this call
+        # Feasibility first, exactly: the bounded least squares reaches D f = u iff u is
+        # inside the force cone of the bounded tensions. Outside it, its answer is the
+        # fallback and proxsuite is not asked (it may find no certificate and spin).
+        f_ls = self._least_squares(d, u)
+        if f_ls is None:
+            return self._fallback_hold("solver_error")
+        r0, r1, r2 = (d @ f_ls - u).tolist()
+        if max(abs(r0), abs(r1), abs(r2)) > 1e-6 * u_scale:
+            return self._fallback(f_ls, "infeasible", d, u)
         try:
-            f, reason = self._qp_solve(d, u, changed, d_bytes, u_scale)
+            f, reason = self._qp_solve(d, u, changed, d_bytes)
         except Exception:  # a solver bug must not take the control loop down
             f, reason = None, "solver_error"
-
-        if reason is None:
-            self.last_status = "optimal"
-            if not self._warm:
-                self._warm = True
-                self._qp.settings.initial_guess = _WARM
-        else:
+        if reason is not None:
             self._reset()
-            f = self._ls_f if self._ls_f is not None else self._least_squares(d, u)
-            if f is None:
-                return self._fallback_hold(reason)
-            self.fallbacks += 1
-            self.last_status = "fallback:" + reason
-            r0, r1, r2 = (d @ f - u).tolist()
-            self.last_residual = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            return self._fallback(f_ls, reason, d, u)
+        self.last_status = "optimal"
+        if not self._warm:
+            self._warm = True
+            self._qp.settings.initial_guess = _WARM
         self._last = f
         return f.copy()
 
     # ------------------------------------------------------------ internals
-    def _qp_solve(self, d, u, changed, d_bytes, u_scale):
-        """One proxsuite solve; (clipped f, None) if accepted, else (None, reason)."""
+    def _qp_solve(self, d, u, changed, d_bytes):
+        """One proxsuite solve of a feasible problem; (clipped f, None) if accepted, else (None, reason)."""
         qp = self._qp
         if changed:
             self._D_bytes = None  # unknown until proxsuite holds the new matrix
@@ -216,15 +337,8 @@ class TensionAllocator:
         res = qp.results
         status = res.info.status
         if status == _MAX_ITER and self._probe_iter < self._max_iter:
-            # Probe budget spent (a feasible problem needs ~2-13 outer iterations):
-            # a mildly infeasible u can spin to max_iter without an infeasibility
-            # certificate, so decide feasibility explicitly with the fallback.
-            f_ls = self._least_squares(d, u)
-            if f_ls is None:
-                return None, "solver_error"
-            if np.abs(d @ f_ls - u).max() > 1e-6 * u_scale:
-                return None, "infeasible"
-            # Feasible: continue from this iterate (of a feasible problem).
+            # Probe budget spent on a problem known to be feasible (a feasible problem
+            # needs ~2-13 outer iterations): continue from this iterate.
             qp.settings.initial_guess = _WARM
             qp.settings.max_iter = self._max_iter - self._probe_iter
             try:
@@ -242,10 +356,20 @@ class TensionAllocator:
         np.minimum(f, self._hi, out=f)
         # Verify the answer we return (after the clip): D f = u. A NaN fails too.
         r0, r1, r2 = (d @ f - u).tolist()
-        if not max(abs(r0), abs(r1), abs(r2)) <= 1e-6 * u_scale:
+        scale = 1.0 + float(np.abs(u).max())
+        if not max(abs(r0), abs(r1), abs(r2)) <= 1e-6 * scale:
             return None, "inaccurate"
         self.last_residual = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         return f, None
+
+    def _fallback(self, f, reason, d, u) -> np.ndarray:
+        """Return the least-squares answer ``f`` as a counted fallback."""
+        self.fallbacks += 1
+        self.last_status = "fallback:" + reason
+        r0, r1, r2 = (d @ f - u).tolist()
+        self.last_residual = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        self._last = f
+        return f.copy()
 
     def _reset(self) -> None:
         """Forget iterates and penalty parameters; next solve starts cold."""
@@ -258,17 +382,17 @@ class TensionAllocator:
 
     def _least_squares(self, d: np.ndarray, u: np.ndarray):
         """Bounded least-squares fallback (see class docstring); None on failure."""
-        self._ls_M[:3, :] = d
-        self._ls_rhs[:3] = u
+        m = self._ls_M
+        m[:3, :] = d * self._row_w[:, None]
+        self._ls_rhs[:3] = u * self._row_w
+        x = self._ls_x  # warm start from the previous answer (any start gives the optimum)
         try:
-            sol = lsq_linear(self._ls_M, self._ls_rhs, bounds=(self._lo, self._hi), method="bvls", tol=1e-12)
-            f = np.clip(sol.x, self._lo, self._hi)
+            it = bounded_lsq(m, self._ls_rhs, self._lo, self._hi, x)
         except Exception:
             return None
-        if not np.isfinite(f).all():
+        if it < 0 or not np.isfinite(x).all():
             return None
-        self._ls_f = f
-        return f
+        return x.copy()
 
     def _fallback_hold(self, reason: str) -> np.ndarray:
         """Hold the previous answer (always finite and within bounds)."""

@@ -13,6 +13,17 @@ Our additions, each a named parameter (see README, "Deviations"):
   what the 50 ms rotor lag tolerates (FINDINGS.md item 3).
 - conditional adaptation (anti-windup): while the loop's actuator is saturated,
   gains may fall but not rise, since a larger gain cannot buy more force.
+- an adaptive bias b^ (``tau_b`` > 0; 0 = off, the paper's law): an acceleration
+  added to the bracket that learns the mean of the robust term,
+      b^' = (k^ s + q^ sat(s)) / tau_b     while |s| < mu (inside the boundary layer),
+  |b^| <= b_max. A constant force error (the 50 % nominal-mass error in the gravity
+  compensation, the quadrotors' mass error reaching the payload through the cables)
+  otherwise has to be carried by q^ sat(s) alone, which needs q^ ~ mu * error / eps
+  (a very stiff loop that chatters against the rotor lag); with b^ carrying the
+  mean, q^ and k^ only handle what changes. Outside the boundary layer (the
+  start-up climb, the payload drop) b^ holds and the adaptive gains act as in the
+  paper. Integrating the robust term rather than s itself gives the bias the same
+  time constant tau_b whatever q^ has adapted to.
 
 Baselines share the same code (``mode``):
 - ASM: the law as above.
@@ -20,8 +31,8 @@ Baselines share the same code (``mode``):
 - FL: feedback linearisation, u = M^ (x_d'' + lam e' + k^(0) s) - b^: the switching
   term and all adaptation removed, leaving a computed-torque PD with poles -lam, -k(0).
 
-Parameter rows (``par``, shape (9, 3)): lam, gamma_q, gamma_k, eps, mu, q0, k0, q_max, k_max.
-Gain state (``gains``, shape (2, 3)): q^, k^.
+Parameter rows (``par``, shape (11, 3)): lam, gamma_q, gamma_k, eps, mu, q0, k0, q_max, k_max,
+tau_b, b_max. Gain state (``gains``, shape (2, 3)): q^, k^; bias state (``bias``, (3,)): b^.
 """
 
 import numpy as np
@@ -29,14 +40,14 @@ from numba import njit
 
 ASM, SM, FL = 0, 1, 2
 MODES = {"asm": ASM, "sm": SM, "fl": FL}
-LAM, GQ, GK, EPS, MU, Q0, K0, QMAX, KMAX = range(9)
+LAM, GQ, GK, EPS, MU, Q0, K0, QMAX, KMAX, TAUB, BMAX = range(11)
 
 
 def law_params(gains) -> np.ndarray:
-    """(9, 3) parameter array from a mission ``LoopGains``."""
+    """(11, 3) parameter array from a mission ``LoopGains``."""
     return np.array(
         [gains.lam, gains.gamma_q, gains.gamma_k, gains.epsilon, gains.mu, gains.q0, gains.k0,
-         gains.q_max, gains.k_max],
+         gains.q_max, gains.k_max, gains.tau_b, gains.b_max],
         dtype=float,
     )
 
@@ -80,3 +91,24 @@ def adapt(j, s, par, gains, dt, mode, may_rise):
         dk = min(dk, 0.0)
     gains[0, j] = min(max(gains[0, j] + dq, par[Q0, j]), par[QMAX, j])
     gains[1, j] = min(max(gains[1, j] + dk, par[K0, j]), par[KMAX, j])
+
+
+@njit(cache=True)
+def adapt_bias(j, s, par, gains, bias, dt, mode, may_rise):
+    """Integrate axis j's adaptive bias over dt: b^' = (k^ s + q^ sat(s)) / tau_b inside |s| < mu.
+
+    ASM only, and only with ``tau_b`` > 0. While the actuator is saturated
+    (``may_rise`` False) |b^| may shrink but not grow. |b^| <= b_max.
+    """
+    tau = par[TAUB, j]
+    if mode != ASM or tau <= 0.0:
+        return
+    mu = par[MU, j]
+    if abs(s) >= mu:
+        return
+    d = (gains[1, j] * s + gains[0, j] * s / mu) / tau * dt
+    b = bias[j]
+    if not may_rise and d * b > 0.0:
+        return
+    cap = par[BMAX, j]
+    bias[j] = min(max(b + d, -cap), cap)

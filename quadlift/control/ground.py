@@ -56,13 +56,15 @@ class GroundController:
         self.par_p = law_params(ctl.payload)
         self.par_f = law_params(ctl.formation)
         self.gains_p = initial_gains(self.par_p)
+        self.bias_p = np.zeros(3)  # adaptive bias b^ of the payload loop (m/s^2)
         self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
         f = mission.formation
         self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
         self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
         self._nd_body = self._d_body.T.copy()
         cab = mission.cables
-        self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n)
+        self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n,
+                                          row_weights=(1.0, 1.0, ctl.fallback_vertical_weight))
         ref = mission.reference
         self._ref = ref
         self._blend_s = float(ref.takeoff_blend_s)
@@ -95,7 +97,7 @@ class GroundController:
         ref_p, ref_v, ref_a = self.reference(t)
         k.ref[:] = ref_p
         payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
-                      self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
+                      self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
         r_p = quat_to_matrix(q_p)
         heading = np.arctan2(r_p[1, 0], r_p[0, 0])
         rz = rot_z(heading)
@@ -104,14 +106,16 @@ class GroundController:
         # the QP keeps its factorisation and only b is updated (tensions are frame-free)
         u_local = rz.T @ k.force
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
-        at_max = np.any(k.tension_d >= self.allocator.t_max - 1e-9)
-        self._payload_ok = self.allocator.last_status == "optimal" and not at_max
         k.residual[:] = rz @ (u_local - self._d_body @ k.tension_d)
         formation_targets(p_p, v_p, ref_a, r_p, self.attach_body @ r_p.T, self.attach_body @ rz.T,
                           nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
                           self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.mode,
                           self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
                           k.limited)
+        # Anti-windup of the payload loop: its force reaches the payload through the tensions
+        # and, for what bounded tensions cannot carry, through the residual thrust; it is
+        # saturated only when the vehicles are (tilt or thrust limit).
+        self._payload_ok = not k.limited.any()
         return k.targets
 
     @property

@@ -7,22 +7,26 @@ overhead stays at a few calls; the gains are integrated in place.
 import numpy as np
 from numba import njit
 
-from quadlift.control.asm import adapt, bracket
+from quadlift.control.asm import adapt, adapt_bias, bracket
 
 
 @njit(cache=True)
-def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, mode, dt, may_rise, e_out, s_out,
-                  u_out):
-    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) - g)."""
+def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, bias, mode, dt, may_rise, e_out,
+                  s_out, u_out):
+    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) + b^ - g).
+
+    b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0).
+    """
     for j in range(3):
         e = ref_p[j] - p[j]
         val, s = bracket(j, e, ref_v[j] - v[j], ref_a[j], par, gains, mode)
         if j == 2:
             val += g
-        u_out[j] = m_hat * val
+        u_out[j] = m_hat * (val + bias[j])
         e_out[j] = e
         s_out[j] = s
         adapt(j, s, par, gains, dt, mode, may_rise)
+        adapt_bias(j, s, par, gains, bias, dt, mode, may_rise)
 
 
 @njit(cache=True)
