@@ -382,8 +382,9 @@ class LoopGains:
 
     ``tau_b`` (s) and ``b_max`` (m/s^2 for the position loops) are ours: the adaptive
     bias of ``quadlift.control.asm`` (b^' = (k^ s + q^ sat(s)) / tau_b inside the
-    boundary layer, |b^| <= b_max); ``tau_b = 0`` turns it off (the paper's law). Only
-    the payload loop has one (the formation and attitude loops' ``tau_b`` must be 0).
+    boundary layer, |b^| <= b_max); ``tau_b = 0`` turns it off (the paper's law). In the
+    formation loop it learns only across the cable; the onboard attitude loop has none
+    (its ``tau_b`` must be 0).
     """
 
     lam: Vec3
@@ -412,6 +413,7 @@ PAPER_PAYLOAD_GAINS = LoopGains(
 PAPER_FORMATION_GAINS = LoopGains(
     lam=(20.0, 20.0, 20.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.002, 0.002, 0.002),
     epsilon=(1.0, 1.0, 1.0), mu=(2.0, 2.0, 2.0), q_max=(3.0, 3.0, 3.0), k_max=(2.0, 2.0, 2.0),
+    tau_b=(3.0, 3.0, 3.0),
 )
 PAPER_ATTITUDE_GAINS = LoopGains(
     lam=(60.0, 60.0, 60.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.001, 0.001, 0.001),
@@ -449,6 +451,9 @@ class Controller:
     tension QP is infeasible the least-squares fallback weighs the vertical force
     error by this factor, so the tensions keep the horizontal force (which only they
     can carry) and the vertical shortfall goes to the quadrotors' thrust.
+    ``formation_heading_tau_s`` (ours; 0 = the measured heading each tick): the
+    formation follows the payload's heading (no twist) through a first-order filter
+    of this time constant.
     """
 
     kind: str = "asm"
@@ -456,6 +461,7 @@ class Controller:
     max_tilt_deg: float = 45.0
     rotor_lag_target_s: float = 0.01
     fallback_vertical_weight: float = 0.02
+    formation_heading_tau_s: float = 1.0
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -662,6 +668,7 @@ class Mission:
                 "max_tilt_deg": float(self.controller.max_tilt_deg),
                 "rotor_lag_target_s": float(self.controller.rotor_lag_target_s),
                 "fallback_vertical_weight": float(self.controller.fallback_vertical_weight),
+                "formation_heading_tau_s": float(self.controller.formation_heading_tau_s),
                 "payload": gains(self.controller.payload),
                 "formation": gains(self.controller.formation),
                 "attitude": gains(self.controller.attitude),
@@ -1176,15 +1183,15 @@ class _Parser:
                 if vals[cap][j] < vals[init][j]:
                     self.bad(f"{path}.{cap}[{j}]", vals[cap][j],
                              f"must be >= {path}.{init}[{j}] = {vals[init][j]:g}")
-        if not path.endswith("payload") and any(v != 0.0 for v in vals["tau_b"]):
+        if path.endswith("attitude") and any(v != 0.0 for v in vals["tau_b"]):
             self.bad(f"{path}.tau_b", list(vals["tau_b"]),
-                     "must be 0: only the payload loop has an adaptive bias")
+                     "must be 0: the onboard attitude loop has no adaptive bias")
         return LoopGains(**vals)
 
     def controller(self, data) -> Controller:
         t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "rotor_lag_target_s",
-                                            "fallback_vertical_weight", "payload", "formation",
-                                            "attitude"))
+                                            "fallback_vertical_weight", "formation_heading_tau_s",
+                                            "payload", "formation", "attitude"))
         b = Controller()
         return Controller(
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
@@ -1200,6 +1207,10 @@ class _Parser:
                 t.get("fallback_vertical_weight", b.fallback_vertical_weight),
                 "controller.fallback_vertical_weight", lo=0.0, hi=1.0,
                 what="must be a weight in (0, 1]"),
+            formation_heading_tau_s=self.number(
+                t.get("formation_heading_tau_s", b.formation_heading_tau_s),
+                "controller.formation_heading_tau_s", lo=0.0, lo_open=False, hi=100.0,
+                what="must be a time constant in [0, 100] s (0 = no filter)"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),

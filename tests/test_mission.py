@@ -88,14 +88,16 @@ def test_defaults_are_the_paper():
     ctl = m.controller
     assert ctl.kind == "asm" and ctl.yaw_rad == 0.0 and ctl.max_tilt_deg == 45.0
     # ours (README, Deviations): rotor-lag compensation, fallback weighting, caps, bias, k0
-    assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight) == (0.01, 0.02)
+    assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s) == (
+        0.01, 0.02, 1.0)
     assert ctl.payload == LoopGains(
         lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
         epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,
         q_max=(30.0,) * 3, k_max=(3.0,) * 3, tau_b=(1.0,) * 3, b_max=(30.0,) * 3)
     assert ctl.formation == LoopGains(
         lam=(20.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.002,) * 3, epsilon=(1.0,) * 3,
-        mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3, q_max=(3.0,) * 3, k_max=(2.0,) * 3)
+        mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3, q_max=(3.0,) * 3, k_max=(2.0,) * 3,
+        tau_b=(3.0,) * 3)
     assert ctl.attitude == LoopGains(
         lam=(60.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.001,) * 3, epsilon=(0.5,) * 3,
         mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(3.0,) * 3, q_max=(20.0,) * 3, k_max=(10.0,) * 3)
@@ -261,8 +263,8 @@ BAD_CASES = [
      "vehicles.rotor_speed_max_rad_s = 900"),
     ("gain cap below initial gain", "[controller.payload]\nk_max = 0.05\n",
      "controller.payload.k_max[0]: got 0.05; must be >= controller.payload.k0[0] = 0.1"),
-    ("bias outside the payload loop", "[controller.formation]\ntau_b = 1.0\n",
-     "controller.formation.tau_b: got [1.0, 1.0, 1.0]; must be 0: only the payload loop has an"
+    ("bias in the attitude loop", "[controller.attitude]\ntau_b = 1.0\n",
+     "controller.attitude.tau_b: got [1.0, 1.0, 1.0]; must be 0: the onboard attitude loop has no"
      " adaptive bias"),
     ("gain wrong type", '[controller.payload]\nlam = "fast"\n',
      'controller.payload.lam: got "fast" (str); must be a number or a list of 3 numbers'),

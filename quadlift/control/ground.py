@@ -58,6 +58,7 @@ class GroundController:
         self.gains_p = initial_gains(self.par_p)
         self.bias_p = np.zeros(3)  # adaptive bias b^ of the payload loop (m/s^2)
         self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
+        self.bias_f = np.zeros((n, 3))  # adaptive bias of each vehicle's formation loop (m/s^2)
         f = mission.formation
         self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
         self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
@@ -71,6 +72,8 @@ class GroundController:
         self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
             ref, 0.0)[0]
         self._payload_ok = True
+        self._heading_tau = float(ctl.formation_heading_tau_s)
+        self._heading = None  # filtered formation heading, set on the first update
         z3 = np.zeros(3)
         self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
                                np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
@@ -99,7 +102,7 @@ class GroundController:
         payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
                       self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
         r_p = quat_to_matrix(q_p)
-        heading = np.arctan2(r_p[1, 0], r_p[0, 0])
+        heading = self._formation_heading(np.arctan2(r_p[1, 0], r_p[0, 0]))
         rz = rot_z(heading)
         nd = self._nd_body @ rz.T
         # solved in the payload-heading frame, where the desired directions never change:
@@ -109,7 +112,7 @@ class GroundController:
         k.residual[:] = rz @ (u_local - self._d_body @ k.tension_d)
         formation_targets(p_p, v_p, ref_a, r_p, self.attach_body @ r_p.T, self.attach_body @ rz.T,
                           nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
-                          self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.mode,
+                          self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, self.mode,
                           self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
                           k.limited)
         # Anti-windup of the payload loop: its force reaches the payload through the tensions
@@ -117,6 +120,25 @@ class GroundController:
         # saturated only when the vehicles are (tilt or thrust limit).
         self._payload_ok = not k.limited.any()
         return k.targets
+
+    def _formation_heading(self, psi: float) -> float:
+        """The heading the formation is laid out in: the payload's, low-pass filtered.
+
+        The paper's formation has no twist (psi_C = psi_P). Following the measured
+        heading tick by tick couples the payload's fast yaw swings straight into the
+        desired quadrotor positions (1.77 m from the centre), and with -50 % parameters
+        that loop sustains a ~1.9 Hz yaw/cable-angle oscillation; a first-order filter
+        (``controller.formation_heading_tau_s``; 0 = no filter) keeps the no-twist
+        formation at low frequency and breaks that loop.
+        """
+        tau = self._heading_tau
+        if tau <= 0.0:
+            return psi
+        if self._heading is None:
+            self._heading = psi
+        d = (psi - self._heading + np.pi) % (2.0 * np.pi) - np.pi
+        self._heading += d * min(1.0, self.dt / tau)
+        return self._heading
 
     @property
     def qp_fallbacks(self) -> int:

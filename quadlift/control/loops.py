@@ -56,8 +56,8 @@ def thrust_attitude(ux, uy, uz, yaw, max_tilt):
 
 @njit(cache=True)
 def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, quad_v, t_d, residual,
-                      m_hat, g, yaw, max_tilt, t_max, par, gains, mode, dt, may_rise, targets, e_out,
-                      u_out, limited):
+                      m_hat, g, yaw, max_tilt, t_max, par, gains, bias, mode, dt, may_rise, targets,
+                      e_out, u_out, limited):
     """Attitude/thrust targets (roll, pitch, yaw, thrust) of every vehicle for one ground tick.
 
     Desired quadrotor position (eq. 52): r_Qd = r_P + Rz(psi_P) b_i + L_i n_di, i.e. the
@@ -74,6 +74,7 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
     """
     n = quad_p.shape[0]
     u = np.empty(3)
+    s_vec = np.empty(3)
     for i in range(n):
         dx = quad_p[i, 0] - (p_p[0] + attach[i, 0])
         dy = quad_p[i, 1] - (p_p[1] + attach[i, 1])
@@ -86,9 +87,18 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
             if j == 2:
                 val += g
             cable = (dx, dy, dz)[j] / length
-            u[j] = m_hat[i] * val + t_d[i] * cable + residual[j] / n
+            u[j] = m_hat[i] * (val + bias[i, j]) + t_d[i] * cable + residual[j] / n
             e_out[i, j] = e
+            s_vec[j] = s
             adapt(j, s, par, gains[i], dt, mode, may_rise[i])
+        # The bias learns only across the cable: along it the quadrotor's force balance is
+        # the tension's (the payload loop's), and the measured length leaves no error there.
+        sn = (s_vec[0] * dx + s_vec[1] * dy + s_vec[2] * dz) / (length * length)
+        s_vec[0] -= sn * dx
+        s_vec[1] -= sn * dy
+        s_vec[2] -= sn * dz
+        for j in range(3):
+            adapt_bias(j, s_vec[j], par, gains[i], bias[i], dt, mode, may_rise[i])
         roll, pitch, thrust, lim = thrust_attitude(u[0], u[1], u[2], yaw, max_tilt)
         if thrust > t_max:
             thrust, lim = t_max, True
