@@ -12,8 +12,8 @@ import numpy as np
 
 from quadlift.control.allocation import TensionAllocator
 from quadlift.control.asm import MODES, initial_gains, law_params
-from quadlift.control.loops import formation_targets, payload_force
-from quadlift.geometry import cable_directions, quat_to_matrix, rot_z
+from quadlift.control.loops import formation_frame, formation_targets, payload_force
+from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
 
@@ -72,8 +72,18 @@ class GroundController:
         self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
             ref, 0.0)[0]
         self._payload_ok = True
+        # The formation is laid out in the payload's heading (no twist, psi_C = psi_P), low-pass
+        # filtered (``controller.formation_heading_tau_s``; 0 = no filter): following the
+        # measured heading tick by tick couples the payload's fast yaw swings straight into
+        # the desired quadrotor positions (1.77 m from the centre), and with -50 % parameters
+        # that loop sustains a ~1.9 Hz yaw/cable-angle oscillation.
         self._heading_tau = float(ctl.formation_heading_tau_s)
-        self._heading = None  # filtered formation heading, set on the first update
+        self._heading = np.zeros(2)  # [initialised, filtered heading]
+        self._r_p = np.eye(3)
+        self._att_w = np.zeros((n, 3))
+        self._lvl_w = np.zeros((n, 3))
+        self._nd = np.zeros((n, 3))
+        self._u_local = np.zeros(3)
         z3 = np.zeros(3)
         self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
                                np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
@@ -101,16 +111,16 @@ class GroundController:
         k.ref[:] = ref_p
         payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
                       self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
-        r_p = quat_to_matrix(q_p)
-        heading = self._formation_heading(np.arctan2(r_p[1, 0], r_p[0, 0]))
-        rz = rot_z(heading)
-        nd = self._nd_body @ rz.T
-        # solved in the payload-heading frame, where the desired directions never change:
+        r_p, att_w, lvl_w, nd, u_local = self._r_p, self._att_w, self._lvl_w, self._nd, self._u_local
+        c, s = formation_frame(np.asarray(q_p, dtype=float), self.attach_body, self._nd_body,
+                               self._heading, self._heading_tau, self.dt, k.force, r_p, att_w, lvl_w,
+                               nd, u_local)
+        # solved in the formation-heading frame, where the desired directions never change:
         # the QP keeps its factorisation and only b is updated (tensions are frame-free)
-        u_local = rz.T @ k.force
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
-        k.residual[:] = rz @ (u_local - self._d_body @ k.tension_d)
-        formation_targets(p_p, v_p, ref_a, r_p, self.attach_body @ r_p.T, self.attach_body @ rz.T,
+        rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
+        k.residual[0], k.residual[1], k.residual[2] = c * rx - s * ry, s * rx + c * ry, rzz
+        formation_targets(p_p, v_p, ref_a, r_p, att_w, lvl_w,
                           nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
                           self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, self.mode,
                           self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
@@ -120,25 +130,6 @@ class GroundController:
         # saturated only when the vehicles are (tilt or thrust limit).
         self._payload_ok = not k.limited.any()
         return k.targets
-
-    def _formation_heading(self, psi: float) -> float:
-        """The heading the formation is laid out in: the payload's, low-pass filtered.
-
-        The paper's formation has no twist (psi_C = psi_P). Following the measured
-        heading tick by tick couples the payload's fast yaw swings straight into the
-        desired quadrotor positions (1.77 m from the centre), and with -50 % parameters
-        that loop sustains a ~1.9 Hz yaw/cable-angle oscillation; a first-order filter
-        (``controller.formation_heading_tau_s``; 0 = no filter) keeps the no-twist
-        formation at low frequency and breaks that loop.
-        """
-        tau = self._heading_tau
-        if tau <= 0.0:
-            return psi
-        if self._heading is None:
-            self._heading = psi
-        d = (psi - self._heading + np.pi) % (2.0 * np.pi) - np.pi
-        self._heading += d * min(1.0, self.dt / tau)
-        return self._heading
 
     @property
     def qp_fallbacks(self) -> int:

@@ -105,3 +105,46 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
         limited[i] = lim
         targets[i, 0], targets[i, 1], targets[i, 2], targets[i, 3] = roll, pitch, yaw, thrust
         u_out[i, 0], u_out[i, 1], u_out[i, 2] = u[0], u[1], u[2]
+
+
+@njit(cache=True)
+def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w, lvl_w, nd, u_local):
+    """Frames of one ground tick, compiled (the per-tick Python overhead matters).
+
+    From the payload quaternion ``q`` (scalar first): ``r_p`` = R_P; the formation heading
+    (the payload's yaw through a first-order filter of time constant ``tau``, state in
+    ``heading`` = [initialised flag, value]; ``tau`` <= 0: no filter); ``att_w`` = R_P b_i,
+    ``lvl_w`` = Rz b_i, ``nd`` = Rz n_di (rows); ``u_local`` = Rz^T ``force``. Returns the
+    heading's cosine and sine.
+    """
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    inv = 1.0 / np.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w * inv, x * inv, y * inv, z * inv
+    r_p[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    r_p[0, 1] = 2.0 * (x * y - w * z)
+    r_p[0, 2] = 2.0 * (x * z + w * y)
+    r_p[1, 0] = 2.0 * (x * y + w * z)
+    r_p[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    r_p[1, 2] = 2.0 * (y * z - w * x)
+    r_p[2, 0] = 2.0 * (x * z - w * y)
+    r_p[2, 1] = 2.0 * (y * z + w * x)
+    r_p[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    psi = np.arctan2(r_p[1, 0], r_p[0, 0])
+    if tau > 0.0:
+        if heading[0] == 0.0:
+            heading[0], heading[1] = 1.0, psi
+        d = (psi - heading[1] + np.pi) % (2.0 * np.pi) - np.pi
+        heading[1] += d * min(1.0, dt / tau)
+        psi = heading[1]
+    c, s = np.cos(psi), np.sin(psi)
+    for i in range(attach_body.shape[0]):
+        bx, by, bz = attach_body[i, 0], attach_body[i, 1], attach_body[i, 2]
+        for j in range(3):
+            att_w[i, j] = r_p[j, 0] * bx + r_p[j, 1] * by + r_p[j, 2] * bz
+        lvl_w[i, 0], lvl_w[i, 1], lvl_w[i, 2] = c * bx - s * by, s * bx + c * by, bz
+        nx, ny, nz = nd_body[i, 0], nd_body[i, 1], nd_body[i, 2]
+        nd[i, 0], nd[i, 1], nd[i, 2] = c * nx - s * ny, s * nx + c * ny, nz
+    u_local[0] = c * force[0] + s * force[1]
+    u_local[1] = -s * force[0] + c * force[1]
+    u_local[2] = force[2]
+    return c, s
