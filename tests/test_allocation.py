@@ -342,3 +342,68 @@ def test_accepts_strided_and_list_inputs():
     f = alloc.solve(big[:, ::2], [0.0, 0.0, M_P * G])
     assert alloc.last_status == "optimal"
     np.testing.assert_allclose(f, closed_form_tensions(D0, [0.0, 0.0, M_P * G]), atol=1e-6)
+
+
+def test_compiled_bounded_least_squares_equals_bvls_on_random_problems():
+    # The fallback's exact solver against an independent one (scipy's bvls), on random
+    # problems of 3-6 cables, feasible and not, with and without a vertical row weight.
+    from scipy.optimize import lsq_linear
+
+    from quadlift.control.allocation import bounded_lsq
+
+    rng = np.random.default_rng(7)
+    for trial in range(3000):
+        n = int(rng.integers(3, 7))
+        d = rng.normal(size=(3, n))
+        if trial % 2:
+            d[2] = np.abs(d[2]) + 0.3  # cables that pull up, as in the formation
+        d /= np.linalg.norm(d, axis=0)
+        u = rng.normal(size=3) * rng.choice([1.0, 30.0, 300.0])
+        lo = np.full(n, rng.choice([0.0, 5.0]))
+        hi = lo + rng.uniform(5.0, 200.0)
+        w = np.array([1.0, 1.0, rng.choice([1.0, 0.02])])
+        m = np.vstack([d * w[:, None], 1e-4 * np.eye(n)])
+        rhs = np.concatenate([u * w, np.zeros(n)])
+        x = np.clip(rng.uniform(-50.0, 250.0, n), lo, hi)  # any start
+        assert bounded_lsq(m, rhs, lo, hi, x) > 0
+        ref = lsq_linear(m, rhs, bounds=(lo, hi), method="bvls", tol=1e-14).x
+        cost, cost_ref = np.sum((m @ x - rhs) ** 2), np.sum((m @ ref - rhs) ** 2)
+        assert x.min() >= lo[0] and x.max() <= hi[0]
+        assert cost <= cost_ref * (1 + 1e-9) + 1e-9, trial
+        np.testing.assert_allclose(x, ref, atol=1e-5 * (1 + np.abs(ref).max()))
+
+
+def test_vertical_row_weight_keeps_the_horizontal_force_when_infeasible():
+    # Downward request (the payload after the drop with +50 % quadrotor masses): plain least
+    # squares trades the horizontal force for the impossible vertical one; the weighted
+    # fallback keeps the horizontal part, which only tensions can carry.
+    u = np.array([8.0, -5.0, -60.0])
+    plain = TensionAllocator(4, t_max=T_MAX, t_min=5.0)
+    weighted = TensionAllocator(4, t_max=T_MAX, t_min=5.0, row_weights=(1.0, 1.0, 0.02))
+    fp, fw = plain.solve(D0, u), weighted.solve(D0, u)
+    assert plain.last_status == weighted.last_status == "fallback:infeasible"
+    err_p, err_w = D0 @ fp - u, D0 @ fw - u
+    h_w, h_p = np.linalg.norm(err_w[:2]), np.linalg.norm(err_p[:2])
+    assert h_w < 0.02 * np.linalg.norm(u[:2]) and h_w < 0.1 * h_p
+    assert fw.min() >= 5.0 - 1e-12
+    # feasible requests are unaffected by the weights: still the QP optimum
+    u_ok = np.array([3.0, -2.0, M_P * G])
+    np.testing.assert_allclose(weighted.solve(D0, u_ok), brute_force_qp(D0, u_ok, 5.0, T_MAX), atol=1e-6)
+    assert weighted.last_status == "optimal"
+    with pytest.raises(ValueError):
+        TensionAllocator(4, t_max=T_MAX, row_weights=(1.0, 1.0, 0.0))
+
+
+def test_infeasible_requests_do_not_touch_proxsuite(monkeypatch):
+    # Feasibility is decided by the exact least squares first; proxsuite only sees feasible
+    # problems (and so never spins on one without an infeasibility certificate).
+    alloc = TensionAllocator(4, t_max=T_MAX, t_min=5.0)
+    calls = []
+    real = alloc._qp_solve
+    monkeypatch.setattr(alloc, "_qp_solve", lambda *a: calls.append(1) or real(*a))
+    for u in (np.array([0.0, 0.0, -50.0]), np.array([-30.0, 0.0, 40.0]), np.array([0.0, 0.0, 1e4])):
+        alloc.solve(D0, u)
+        assert alloc.last_status == "fallback:infeasible"
+    assert not calls
+    alloc.solve(D0, np.array([0.0, 0.0, M_P * G]))
+    assert calls and alloc.last_status == "optimal"

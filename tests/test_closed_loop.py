@@ -1,54 +1,99 @@
-"""Closed-loop outcomes of the paper's mission in process (60 s: start-up and the window before the drop).
+"""Closed-loop outcomes of the paper's mission in process, asserted at the bounds we measured.
 
-Figures measured on the full 100 s mission are in the README; these tests pin what
-holds today with the paper's +50% nominal error and gust seed 1.
+The default case is the paper's +50 % nominal error with gust seed 1 (the full 100 s,
+the payload drop included); -50 % is flown too. Three seeds of both signs are in the
+README (Results); these tests pin what holds here, with margin.
 """
+
+import dataclasses
 
 import numpy as np
 import pytest
 
+from quadlift.commands.run import mission_for
 from quadlift.inprocess import run_mission
 from quadlift.mission import PAPER_WINDOWS, load_mission
 
 
 @pytest.fixture(scope="module")
-def flights():
+def asm_flights():
+    return {e: run_mission(mission_for(None, e, 1), "asm") for e in (0.5, -0.5)}
+
+
+@pytest.fixture(scope="module")
+def baselines():
     m = load_mission(None).replace(duration_s=60.0, windows=PAPER_WINDOWS[:1], events=())
-    return {kind: run_mission(m, kind) for kind in ("asm", "sm", "fl")}
+    return {kind: run_mission(m, kind)[0] for kind in ("sm", "fl")}
 
 
-def before(summary) -> float:
-    return summary["windows"][0]["rms_m"]["norm"]
+def window(summary, name) -> float:
+    return next(w for w in summary["windows"] if w["name"] == name)["rms_m"]["norm"]
 
 
-def test_asm_tracks_the_paper_reference_before_the_drop(flights):
-    s, _ = flights["asm"]
+@pytest.mark.parametrize("e", [0.5, -0.5])
+def test_asm_tracks_within_20_cm_before_and_after_the_drop(asm_flights, e):
+    s, _ = asm_flights[e]
     assert s["finite"]
-    assert before(s) < 0.25  # measured 0.215 m (paper: 0.16 m)
-    assert s["slack_events_after_transient"] == 0
+    # measured (seed 1): +50 %: 0.051 / 0.089 m, -50 %: 0.118 / 0.068 m (paper: 0.16 / 0.15)
+    assert window(s, "before") < 0.20
+    assert window(s, "after") < 0.20
 
 
-def test_constant_gain_baselines_are_far_worse_than_asm(flights):
-    asm = before(flights["asm"][0])
-    for kind in ("sm", "fl"):
-        assert before(flights[kind][0]) > 10 * asm, kind
+@pytest.mark.parametrize("e", [0.5, -0.5])
+def test_cables_stay_taut_before_the_drop(asm_flights, e):
+    _, log = asm_flights[e]
+    a = log.arrays()
+    t, ten = a["t"], a["tension"]
+    assert ten[(t >= 10.0) & (t <= 60.0)].min() > 5.0  # measured >= 24 N
+    # After the drop (2.5 kg hanging on four cables, 10 N payload gusts) cables do go slack
+    # at times: measured 3.7 s (+50 %) and 0.4 s (-50 %) of the 30 s window.
+    slack_after = np.mean(ten[t >= 70.0].min(axis=1) <= 0.0) * 30.0
+    assert slack_after < (6.0 if e > 0 else 1.5)
 
 
-def test_asm_holds_the_formation_and_a_level_payload(flights):
-    _, log = flights["asm"]
+@pytest.mark.parametrize("e", [0.5, -0.5])
+def test_asm_holds_the_formation_and_a_level_payload(asm_flights, e):
+    _, log = asm_flights[e]
     a = log.arrays()
     sel = a["t"] >= 20.0
     roll_err = a["cable_roll"][sel] - a["desired_roll"]
     pitch_err = a["cable_pitch"][sel] - a["desired_pitch"]
-    assert np.degrees(np.sqrt(np.mean(roll_err**2 + pitch_err**2))) < 2.5
-    assert np.degrees(np.abs(a["payload_euler"][sel][:, :2])).max() < 10.0
+    # measured 1.80 deg (+50 %), 1.31 deg (-50 %)
+    assert np.degrees(np.sqrt(np.mean(roll_err**2 + pitch_err**2))) < 2.0
+    assert np.degrees(np.abs(a["payload_euler"][sel][:, :2])).max() < 20.0
 
 
-def test_payload_gains_adapted_on_the_start_up_error(flights):
-    _, log = flights["asm"]
-    g = log.arrays()["gains_payload"]
+@pytest.mark.parametrize("e", [0.5, -0.5])
+def test_payload_gains_adapt_on_the_climb_and_rise_after_the_drop(asm_flights, e):
+    _, log = asm_flights[e]
+    a = log.arrays()
+    t, g = a["t"], a["gains_payload"]
     q0 = load_mission(None).controller.payload.q0
     assert g[-1, 0, 2] > 10 * q0[2]
+    before = g[np.searchsorted(t, 59.9), 0]
+    after = g[t > 60.0, 0].max(axis=0)
+    assert np.all(after[:2] > before[:2] * 1.05)  # measured x1.4, x1.2 (+50 %), x1.14, x1.10 (-50 %)
+
+
+def test_constant_gain_baselines_are_far_worse_than_asm(asm_flights, baselines):
+    asm = window(asm_flights[0.5][0], "before")
+    for kind in ("sm", "fl"):
+        assert window(baselines[kind], "before") > 10 * asm, kind  # measured > 500x
+
+
+def test_tensions_equalise_when_nothing_asks_them_to_differ():
+    # The paper's trajectory accelerates the payload sideways (up to 0.47 m/s^2) and the
+    # gusts push it: with the fixed formation both need unequal tensions (a 26 % median
+    # spread for the reference alone). Hovering without wind they converge to equal.
+    m = load_mission(None)
+    m = m.replace(duration_s=40.0, events=(), windows=(),
+                  wind=dataclasses.replace(m.wind, enabled=False),
+                  reference=dataclasses.replace(m.reference, kind="hover"))
+    _, log = run_mission(m)
+    a = log.arrays()
+    ten = a["tension"][a["t"] >= 25.0]
+    spread = (ten.max(axis=1) - ten.min(axis=1)) / ten.mean(axis=1)
+    assert spread.max() < 0.02  # measured 0.3 %
 
 
 def test_same_seed_same_flight():

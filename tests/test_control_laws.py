@@ -73,3 +73,123 @@ def test_thrust_attitude_limits_tilt_and_refuses_to_point_down():
     assert limited and pitch == pytest.approx(np.radians(30))
     roll, pitch, thrust, limited = thrust_attitude(0.0, 0.0, -20.0, 0.0, np.radians(30))
     assert limited and abs(roll) < 1e-9 and abs(pitch) < 1e-9 and thrust > 0
+
+
+def test_adaptive_bias_learns_the_robust_term_inside_the_boundary_layer(payload_law):
+    from quadlift.control.asm import BMAX, MU, TAUB, adapt_bias
+
+    par, g = payload_law
+    g[:, 2] = (8.0, 0.5)  # q^, k^ on z
+    b = np.zeros(3)
+    mu, tau = par[MU, 2], par[TAUB, 2]
+    s = 0.3 * mu
+    adapt_bias(2, s, par, g, b, 0.01, ASM, True)
+    # b^' = (k^ s + q^ sat(s)) / tau_b
+    assert b[2] == pytest.approx((0.5 * s + 8.0 * s / mu) / tau * 0.01)
+    # held outside the boundary layer, for SM/FL, and (growing) while saturated
+    for args in ((2, 2.0 * mu, ASM, True), (2, s, SM, True), (2, s, FL, True), (2, s, ASM, False)):
+        before = b.copy()
+        adapt_bias(args[0], args[1], par, g, b, 0.01, args[2], args[3])
+        assert np.array_equal(b, before), args
+    adapt_bias(2, -s, par, g, b, 0.01, ASM, False)  # shrinking is allowed while saturated
+    assert 0.0 <= b[2] < before[2]
+    for _ in range(100000):
+        adapt_bias(2, s, par, g, b, 0.01, ASM, True)
+    assert b[2] == par[BMAX, 2]
+
+
+def test_adaptive_bias_is_off_with_tau_b_zero():
+    from quadlift.control.asm import adapt_bias
+
+    par = law_params(load_mission(None).controller.attitude)
+    g, b = initial_gains(par), np.zeros(3)
+    adapt_bias(0, 0.1, par, g, b, 0.01, ASM, True)
+    assert not b.any()
+
+
+def test_payload_bias_removes_a_constant_force_error():
+    # m x'' = u_P - m g with u_P from payload_force built on m^ = m / 2 (the -50 % case): the
+    # gravity compensation misses m g / 2, which the bias must end up carrying (b^ -> g), so
+    # that q^ need not stay high to hold |s| inside the dead band.
+    from quadlift.control.loops import payload_force
+
+    m, m_hat, g0, dt = 12.0, 6.0, 9.81, 0.005
+    par = law_params(load_mission(None).controller.payload)
+    gains, bias = initial_gains(par), np.zeros(3)
+    p, v = np.zeros(3), np.zeros(3)
+    e, s, u = np.zeros(3), np.zeros(3), np.zeros(3)
+    z3 = np.zeros(3)
+    for _ in range(int(60 / dt)):
+        payload_force(p, v, z3, z3, z3, m_hat, g0, par, gains, bias, ASM, dt, True, e, s, u)
+        acc = u / m - np.array([0.0, 0.0, g0])
+        v += acc * dt
+        p += v * dt
+    assert abs(p[2]) < 0.01
+    assert bias[2] == pytest.approx(g0, rel=0.05)
+
+
+def test_formation_frame_matches_numpy_geometry():
+    from quadlift.control.loops import formation_frame
+    from quadlift.geometry import cable_directions, quat_to_matrix, rot_z
+
+    m = load_mission(None)
+    attach = np.asarray(m.payload.attachments_m, float)
+    nd_body = cable_directions(m.formation.desired_roll_rad, m.formation.desired_pitch_rad).T.copy()
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=4)
+    r = quat_to_matrix(q)
+    psi = np.arctan2(r[1, 0], r[0, 0])
+    force = rng.normal(size=3)
+    out = [np.zeros((3, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.zeros(3)]
+    heading = np.zeros(2)
+    c, s = formation_frame(q, attach, nd_body, heading, 0.0, 0.005, force, *out)
+    rz = rot_z(psi)
+    np.testing.assert_allclose(out[0], r, atol=1e-12)
+    np.testing.assert_allclose(out[1], attach @ r.T, atol=1e-12)
+    np.testing.assert_allclose(out[2], attach @ rz.T, atol=1e-12)
+    np.testing.assert_allclose(out[3], nd_body @ rz.T, atol=1e-12)
+    np.testing.assert_allclose(out[4], rz.T @ force, atol=1e-12)
+    assert (c, s) == pytest.approx((np.cos(psi), np.sin(psi)))
+    # filtered heading: starts at the measured one, then follows a step at rate dt / tau
+    heading = np.zeros(2)
+    formation_frame(np.array([1.0, 0, 0, 0]), attach, nd_body, heading, 1.0, 0.01, force, *out)
+    assert heading[1] == 0.0
+    q90 = np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
+    formation_frame(q90, attach, nd_body, heading, 1.0, 0.01, force, *out)
+    assert heading[1] == pytest.approx(0.01 * np.pi / 2)
+
+
+def test_rotor_lag_compensation_speeds_up_the_rotor_response():
+    # One vehicle's firmware kernel on a plant whose rotors lag by 50 ms: with the
+    # compensation a thrust step settles about five times faster (10 ms target).
+    import dataclasses
+
+    from sim.fleet import Onboard
+    from sim.layout import ROTORS, quad_offset
+    from sim.model import PlantModel
+    from sim.simulator import Plant
+    from sim.state import initial_state
+
+    def rise_time(lead):
+        m = load_mission(None)
+        m = m.replace(wind=dataclasses.replace(m.wind, enabled=False), events=(), windows=(),
+                      duration_s=1.0,
+                      controller=dataclasses.replace(m.controller, rotor_lag_target_s=lead))
+        model = PlantModel.from_mission(m)
+        x0, w0, _ = initial_state(m, model)
+        plant = Plant(model, x0, m.rates.physics_dt_s, wcmd=w0)
+        thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
+        fw = Onboard(m, "asm", x0, thrust0)
+        w_start = x0[quad_offset(0) + ROTORS]
+        fw.targets[:, 3] = thrust0 * 1.5
+        w_goal = np.sqrt(thrust0[0] * 1.5 / (4 * model.quads[0, 5]))
+        for k in range(200):
+            fw.fly(plant, 1)
+            w = plant.x[quad_offset(0) + ROTORS:quad_offset(0) + ROTORS + 4].mean()
+            if w - w_start >= 0.9 * (w_goal - w_start):
+                return (k + 1) * m.rates.physics_dt_s
+        return np.inf
+
+    slow, fast = rise_time(0.0), rise_time(0.01)
+    assert 0.09 < slow < 0.14  # 2.3 tau for the bare 50 ms lag
+    assert fast < slow / 3
