@@ -79,6 +79,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             "payload": ctrl.gains_p.tolist(),
             "formation": ctrl.gains_f.tolist(),
             "attitude": onboard.gains.tolist(),
+            "payload_bias_m_s2": ctrl.bias_p.tolist(),
+            "formation_bias_m_s2": ctrl.bias_f.tolist(),
         },
     }
     finite = finite and bool(np.isfinite(x).all())
