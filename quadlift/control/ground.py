@@ -12,8 +12,8 @@ import numpy as np
 
 from quadlift.control.allocation import TensionAllocator
 from quadlift.control.asm import MODES, initial_gains, law_params
-from quadlift.control.loops import formation_targets, payload_force
-from quadlift.geometry import cable_directions, quat_to_matrix, rot_z
+from quadlift.control.loops import formation_frame, formation_targets, payload_force
+from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
 
@@ -56,19 +56,34 @@ class GroundController:
         self.par_p = law_params(ctl.payload)
         self.par_f = law_params(ctl.formation)
         self.gains_p = initial_gains(self.par_p)
+        self.bias_p = np.zeros(3)  # adaptive bias b^ of the payload loop (m/s^2)
         self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
+        self.bias_f = np.zeros((n, 3))  # adaptive bias of each vehicle's formation loop (m/s^2)
         f = mission.formation
         self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
         self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
         self._nd_body = self._d_body.T.copy()
         cab = mission.cables
-        self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n)
+        self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n,
+                                          row_weights=(1.0, 1.0, ctl.fallback_vertical_weight))
         ref = mission.reference
         self._ref = ref
         self._blend_s = float(ref.takeoff_blend_s)
         self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
             ref, 0.0)[0]
         self._payload_ok = True
+        # The formation is laid out in the payload's heading (no twist, psi_C = psi_P), low-pass
+        # filtered (``controller.formation_heading_tau_s``; 0 = no filter): following the
+        # measured heading tick by tick couples the payload's fast yaw swings straight into
+        # the desired quadrotor positions (1.77 m from the centre), and with -50 % parameters
+        # that loop sustains a ~1.9 Hz yaw/cable-angle oscillation.
+        self._heading_tau = float(ctl.formation_heading_tau_s)
+        self._heading = np.zeros(2)  # [initialised, filtered heading]
+        self._r_p = np.eye(3)
+        self._att_w = np.zeros((n, 3))
+        self._lvl_w = np.zeros((n, 3))
+        self._nd = np.zeros((n, 3))
+        self._u_local = np.zeros(3)
         z3 = np.zeros(3)
         self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
                                np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
@@ -95,23 +110,25 @@ class GroundController:
         ref_p, ref_v, ref_a = self.reference(t)
         k.ref[:] = ref_p
         payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
-                      self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
-        r_p = quat_to_matrix(q_p)
-        heading = np.arctan2(r_p[1, 0], r_p[0, 0])
-        rz = rot_z(heading)
-        nd = self._nd_body @ rz.T
-        # solved in the payload-heading frame, where the desired directions never change:
+                      self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
+        r_p, att_w, lvl_w, nd, u_local = self._r_p, self._att_w, self._lvl_w, self._nd, self._u_local
+        c, s = formation_frame(np.asarray(q_p, dtype=float), self.attach_body, self._nd_body,
+                               self._heading, self._heading_tau, self.dt, k.force, r_p, att_w, lvl_w,
+                               nd, u_local)
+        # solved in the formation-heading frame, where the desired directions never change:
         # the QP keeps its factorisation and only b is updated (tensions are frame-free)
-        u_local = rz.T @ k.force
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
-        at_max = np.any(k.tension_d >= self.allocator.t_max - 1e-9)
-        self._payload_ok = self.allocator.last_status == "optimal" and not at_max
-        k.residual[:] = rz @ (u_local - self._d_body @ k.tension_d)
-        formation_targets(p_p, v_p, ref_a, r_p, self.attach_body @ r_p.T, self.attach_body @ rz.T,
+        rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
+        k.residual[0], k.residual[1], k.residual[2] = c * rx - s * ry, s * rx + c * ry, rzz
+        formation_targets(p_p, v_p, ref_a, r_p, att_w, lvl_w,
                           nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
-                          self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.mode,
+                          self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, self.mode,
                           self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
                           k.limited)
+        # Anti-windup of the payload loop: its force reaches the payload through the tensions
+        # and, for what bounded tensions cannot carry, through the residual thrust; it is
+        # saturated only when the vehicles are (tilt or thrust limit).
+        self._payload_ok = not k.limited.any()
         return k.targets
 
     @property

@@ -7,22 +7,26 @@ overhead stays at a few calls; the gains are integrated in place.
 import numpy as np
 from numba import njit
 
-from quadlift.control.asm import adapt, bracket
+from quadlift.control.asm import adapt, adapt_bias, bracket
 
 
 @njit(cache=True)
-def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, mode, dt, may_rise, e_out, s_out,
-                  u_out):
-    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) - g)."""
+def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, bias, mode, dt, may_rise, e_out,
+                  s_out, u_out):
+    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) + b^ - g).
+
+    b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0).
+    """
     for j in range(3):
         e = ref_p[j] - p[j]
         val, s = bracket(j, e, ref_v[j] - v[j], ref_a[j], par, gains, mode)
         if j == 2:
             val += g
-        u_out[j] = m_hat * val
+        u_out[j] = m_hat * (val + bias[j])
         e_out[j] = e
         s_out[j] = s
         adapt(j, s, par, gains, dt, mode, may_rise)
+        adapt_bias(j, s, par, gains, bias, dt, mode, may_rise)
 
 
 @njit(cache=True)
@@ -52,8 +56,8 @@ def thrust_attitude(ux, uy, uz, yaw, max_tilt):
 
 @njit(cache=True)
 def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, quad_v, t_d, residual,
-                      m_hat, g, yaw, max_tilt, t_max, par, gains, mode, dt, may_rise, targets, e_out,
-                      u_out, limited):
+                      m_hat, g, yaw, max_tilt, t_max, par, gains, bias, mode, dt, may_rise, targets,
+                      e_out, u_out, limited):
     """Attitude/thrust targets (roll, pitch, yaw, thrust) of every vehicle for one ground tick.
 
     Desired quadrotor position (eq. 52): r_Qd = r_P + Rz(psi_P) b_i + L_i n_di, i.e. the
@@ -70,6 +74,7 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
     """
     n = quad_p.shape[0]
     u = np.empty(3)
+    s_vec = np.empty(3)
     for i in range(n):
         dx = quad_p[i, 0] - (p_p[0] + attach[i, 0])
         dy = quad_p[i, 1] - (p_p[1] + attach[i, 1])
@@ -82,12 +87,64 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
             if j == 2:
                 val += g
             cable = (dx, dy, dz)[j] / length
-            u[j] = m_hat[i] * val + t_d[i] * cable + residual[j] / n
+            u[j] = m_hat[i] * (val + bias[i, j]) + t_d[i] * cable + residual[j] / n
             e_out[i, j] = e
+            s_vec[j] = s
             adapt(j, s, par, gains[i], dt, mode, may_rise[i])
+        # The bias learns only across the cable: along it the quadrotor's force balance is
+        # the tension's (the payload loop's), and the measured length leaves no error there.
+        sn = (s_vec[0] * dx + s_vec[1] * dy + s_vec[2] * dz) / (length * length)
+        s_vec[0] -= sn * dx
+        s_vec[1] -= sn * dy
+        s_vec[2] -= sn * dz
+        for j in range(3):
+            adapt_bias(j, s_vec[j], par, gains[i], bias[i], dt, mode, may_rise[i])
         roll, pitch, thrust, lim = thrust_attitude(u[0], u[1], u[2], yaw, max_tilt)
         if thrust > t_max:
             thrust, lim = t_max, True
         limited[i] = lim
         targets[i, 0], targets[i, 1], targets[i, 2], targets[i, 3] = roll, pitch, yaw, thrust
         u_out[i, 0], u_out[i, 1], u_out[i, 2] = u[0], u[1], u[2]
+
+
+@njit(cache=True)
+def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w, lvl_w, nd, u_local):
+    """Frames of one ground tick, compiled (the per-tick Python overhead matters).
+
+    From the payload quaternion ``q`` (scalar first): ``r_p`` = R_P; the formation heading
+    (the payload's yaw through a first-order filter of time constant ``tau``, state in
+    ``heading`` = [initialised flag, value]; ``tau`` <= 0: no filter); ``att_w`` = R_P b_i,
+    ``lvl_w`` = Rz b_i, ``nd`` = Rz n_di (rows); ``u_local`` = Rz^T ``force``. Returns the
+    heading's cosine and sine.
+    """
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    inv = 1.0 / np.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w * inv, x * inv, y * inv, z * inv
+    r_p[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    r_p[0, 1] = 2.0 * (x * y - w * z)
+    r_p[0, 2] = 2.0 * (x * z + w * y)
+    r_p[1, 0] = 2.0 * (x * y + w * z)
+    r_p[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    r_p[1, 2] = 2.0 * (y * z - w * x)
+    r_p[2, 0] = 2.0 * (x * z - w * y)
+    r_p[2, 1] = 2.0 * (y * z + w * x)
+    r_p[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    psi = np.arctan2(r_p[1, 0], r_p[0, 0])
+    if tau > 0.0:
+        if heading[0] == 0.0:
+            heading[0], heading[1] = 1.0, psi
+        d = (psi - heading[1] + np.pi) % (2.0 * np.pi) - np.pi
+        heading[1] += d * min(1.0, dt / tau)
+        psi = heading[1]
+    c, s = np.cos(psi), np.sin(psi)
+    for i in range(attach_body.shape[0]):
+        bx, by, bz = attach_body[i, 0], attach_body[i, 1], attach_body[i, 2]
+        for j in range(3):
+            att_w[i, j] = r_p[j, 0] * bx + r_p[j, 1] * by + r_p[j, 2] * bz
+        lvl_w[i, 0], lvl_w[i, 1], lvl_w[i, 2] = c * bx - s * by, s * bx + c * by, bz
+        nx, ny, nz = nd_body[i, 0], nd_body[i, 1], nd_body[i, 2]
+        nd[i, 0], nd[i, 1], nd[i, 2] = c * nx - s * ny, s * nx + c * ny, nz
+    u_local[0] = c * force[0] + s * force[1]
+    u_local[1] = -s * force[0] + c * force[1]
+    u_local[2] = force[2]
+    return c, s
