@@ -221,7 +221,7 @@ class GroundStation:
     def fly(self) -> str:
         """Fly until the mission's end (or a stop request); returns the end status."""
         cfg = self.cfg
-        self._wall0 = time.perf_counter()
+        self._wall0 = self._last_tick_wall = time.perf_counter()
         stale_since = None
         wait_note = time.perf_counter() + 2.0
         while not self.stop:
@@ -247,9 +247,14 @@ class GroundStation:
                     self.engage()
                     continue
             if self.latest is None or not newer and not self._pending():
-                if cfg.lockstep and now > wait_note:
-                    self._say(f"lockstep: waiting for the state of sim time {self._next_us() * 1e-6:.3f} s")
-                    wait_note = now + 5.0
+                if cfg.lockstep:
+                    if now - self._last_tick_wall > cfg.give_up_s:
+                        self._say(f"lockstep: no state for sim time {self._next_us() * 1e-6:.3f} s in "
+                                  f"{cfg.give_up_s:g} s: giving up")
+                        return "lost"
+                    if now > wait_note:
+                        self._say(f"lockstep: waiting for the state of sim time {self._next_us() * 1e-6:.3f} s")
+                        wait_note = now + 5.0
                 continue
             t_us = self.latest.t_us
             if t_us == self.answered_us and self.last_targets is not None:
@@ -283,7 +288,7 @@ class GroundStation:
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
         sent = time.perf_counter()
         self.latencies.append(sent - self.latest_wall)
-        if self._last_tick_wall is not None:
+        if self.counters["ticks"]:
             self.periods.append(now - self._last_tick_wall)
         self._last_tick_wall = now
         if self.answered_us >= 0 and t_us - self.answered_us > self.tick_us:

@@ -42,6 +42,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.plot:register",  # quadlift plot DIR       figures 3-12
     "quadlift.commands.gcs:register",  # quadlift gcs MISSION    the ground station
     "quadlift.commands.fly:register",  # quadlift fly MISSION    sitl + gcs, one command
+    "quadlift.commands.telemetry:register",  # quadlift telemetry   the payload stream, live
 ]
 
 
@@ -180,4 +181,8 @@ def format_mission(m: Mission) -> str:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # run the imported module's main: under ``python -m quadlift.cli`` this file is also
+    # ``__main__``, whose CliError is not the one the command modules raise
+    from quadlift.cli import main as _main
+
+    raise SystemExit(_main())

@@ -130,8 +130,9 @@ def cmd_fly(args) -> int:
         print(f"quadlift fly: the ground station wrote no summary (exit {code}); see {out / 'gcs.out'}",
               file=sys.stderr)
         return code or 4
-    print(format_summary(summary))
-    print(format_table1([summary]))
+    if summary["ticks"]:
+        print(format_summary(summary))
+        print(format_table1([summary]))
     print(f"quadlift fly: {wall:.1f} s wall for both processes; files in {out}/")
     if sitl_code not in (0, None) and code == 0:
         print(f"quadlift fly: the simulator exited with {sitl_code}; see {out / 'sitl.out'}", file=sys.stderr)

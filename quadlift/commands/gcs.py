@@ -115,8 +115,11 @@ def cmd_gcs(args) -> int:
             st.flog.save(out / "flight.npz")
         finally:
             st.close()
-    print(format_summary(summary))
-    print(format_table1([summary]))
+    if summary["ticks"]:
+        print(format_summary(summary))
+        print(format_table1([summary]))
+    else:
+        print("quadlift gcs: no control tick was flown")
     print(f"wrote {out / 'summary.json'}, {out / 'flight.npz'} and {out / 'gcs.tlog'}")
     if status == "stopped":
         return EXIT_INTERRUPTED

@@ -1,0 +1,313 @@
+"""The ground station through the protocol boundary: real `quadlift sitl` and `quadlift gcs` processes.
+
+Lockstep flights must agree with the in-process run (one controller code path) and with
+each other (determinism); in real time the station must survive its own death and a
+frozen simulator; bad input gets the exact error a user sees.
+"""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+import mavlink_bridge  # noqa: F401
+from mavlink_bridge import payload_wire, px4
+from mavlink_bridge.gcs_link import GcsLink
+from quadlift.commands.run import mission_for
+from quadlift.inprocess import run_mission
+from tests.sitl_proc import ROOT, SitlProc
+
+ENV = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT))
+WALL_FIELDS = {"wall_s", "realtime_factor", "loop_jitter_p99_ms", "loop_period_median_ms",
+               "latency_median_ms", "latency_p99_ms", "fly_wall_s", "sim", "mission_source"}
+
+
+def short_paper(tmp_path, duration=14.0):
+    """The paper's scenario cut to ``duration`` s: no payload drop, one window 8 s .. end."""
+    keep, skipping = ["events = []"], False
+    for line in (ROOT / "missions" / "paper.toml").read_text().splitlines():
+        if line.startswith("["):
+            skipping = line.startswith(("[[events]]", "[[windows]]"))
+        if not skipping:
+            keep.append(line.replace("duration_s = 100.0", f"duration_s = {duration}"))
+    keep += ["[[windows]]", 'name = "short"', "t0_s = 8.0", f"t1_s = {duration}"]
+    path = tmp_path / "short.toml"
+    path.write_text("\n".join(keep) + "\n")
+    return path
+
+
+def fly(mission, out, *args, offset=0, timeout=240):
+    cmd = [sys.executable, "-m", "quadlift.cli", "fly", str(mission), "--out", str(out), "--quiet",
+           "--port-offset", str(offset), *args]
+    return subprocess.run(cmd, cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=timeout)
+
+
+def gcs_proc(mission, out, base, endpoint, *args):
+    """A `quadlift gcs` against a SitlProc(base) (its API links are base+200+i, from base+300+i)."""
+    cmd = [sys.executable, "-m", "quadlift.cli", "gcs", str(mission), "--out", str(out), "--quiet",
+           "--api-base", str(base + 200), "--vehicle-base", str(base + 300), "--zenoh", endpoint, *args]
+    return subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def control_numbers(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in WALL_FIELDS}
+
+
+def rms(summary: dict) -> list[float]:
+    return [w["rms_m"]["norm"] for w in summary["windows"]]
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def test_lockstep_fly_matches_the_in_process_run(tmp_path):
+    """missions/paper.toml, seed 1: both windows within 10% (or 0.02 m) of `quadlift run`."""
+    r = fly(ROOT / "missions" / "paper.toml", tmp_path / "fly", "--lockstep", offset=1100)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "fly" / "summary.json").read_text())
+    ref, _ = run_mission(mission_for(ROOT / "missions" / "paper.toml"))
+    for got, want in zip(rms(s), rms(ref), strict=True):
+        assert abs(got - want) <= max(0.1 * want, 0.02), (rms(s), rms(ref))
+    assert s["clock"] == "lockstep" and s["status"] == "completed" and s["finite"]
+    assert s["ticks"] == 20000 and s["missed_ticks"] == 0
+    assert s["control_start_s"] == 0.0
+    assert s["sim"]["sim_time_s"] >= 100.0 and s["saturation_s"] is not None
+    for key in ("loop_jitter_p99_ms", "latency_median_ms"):
+        assert s[key] > 0.0
+    out = tmp_path / "fly"
+    for name in ("flight.npz", "gcs.tlog", "vehicle1.tlog", "vehicle4.tlog", "sitl_summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    log = np.load(out / "flight.npz")
+    assert log["fast_payload_pos"].shape == (20000, 3)
+    assert np.isfinite(log["tension"]).all() and np.isfinite(log["rotor_mean"][5:]).all()
+    assert np.isfinite(log["gains_attitude"][5:]).all()
+    assert "| ASM | before" in r.stdout
+
+
+def test_two_lockstep_flights_give_identical_numbers(tmp_path):
+    mission = short_paper(tmp_path)
+    a = fly(mission, tmp_path / "a", "--lockstep", offset=1200)
+    b = fly(mission, tmp_path / "b", "--lockstep", offset=1300)
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr[-2000:], b.stderr[-2000:])
+    sa = json.loads((tmp_path / "a" / "summary.json").read_text())
+    sb = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert control_numbers(sa) == control_numbers(sb)
+    pa, pb = (np.load(tmp_path / d / "flight.npz")["fast_payload_pos"] for d in "ab")
+    np.testing.assert_array_equal(pa, pb)
+
+
+class PayloadWatch:
+    """A third-party Zenoh subscriber of the payload (what the test judges the flight by)."""
+
+    def __init__(self, fleet, endpoint):
+        import zenoh
+
+        self.samples = []
+        self.session = None
+        for _ in range(50):
+            try:
+                self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(connect=[endpoint])))
+                break
+            except Exception:  # noqa: BLE001  the simulator's listener may not be up yet
+                time.sleep(0.1)
+        self.sub = self.session.declare_subscriber(
+            payload_wire.payload_key(fleet), lambda s: self.samples.append(payload_wire.decode(bytes(s.payload))))
+
+    def latest(self):
+        return self.samples[-1]
+
+    def since(self, t):
+        return [s for s in list(self.samples) if s.t >= t]
+
+    def close(self):
+        self.sub.undeclare()
+        self.session.close()
+
+
+def wait_modes(link, mode, n=4, timeout=10.0):
+    """sysids whose HEARTBEAT showed ``mode`` within ``timeout`` s."""
+    seen = set()
+    end = time.monotonic() + timeout
+    while len(seen) < n and time.monotonic() < end:
+        hb = link.recv_match("HEARTBEAT", None, lambda m: m.custom_mode == mode, 0.5)
+        if hb is not None:
+            seen.add(hb.get_srcSystem())
+    return seen
+
+
+def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
+    base, endpoint = 31550, "tcp/127.0.0.1:31447"
+    mission = ROOT / "missions" / "paper.toml"
+    sitl = SitlProc(base, "--speedup", "2", "--zenoh", endpoint, "--fleet", "k", mission="missions/paper.toml")
+    gcs = gcs2 = watch = link = None
+    try:
+        sitl.wait_ready()
+        link = GcsLink(sitl.gcs_port)
+        watch = PayloadWatch("k", endpoint)
+        gcs = gcs_proc(mission, tmp_path / "g1", base, endpoint, "--fleet", "k")
+        assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}
+        t_on = watch.latest().t
+        while watch.latest().t < t_on + 16.0:  # fly ~16 s sim (8 s wall): past the climb
+            time.sleep(0.2)
+            assert gcs.poll() is None, gcs.stderr.read()
+        os.kill(gcs.pid, signal.SIGKILL)
+        gcs.wait()
+        kill = watch.latest()
+        link.drain()
+        held = wait_modes(link, px4.HOLD, timeout=3.0)  # COM_OF_LOSS_T 1 s sim = 0.5 s wall
+        assert held == {1, 2, 3, 4}
+        while watch.latest().t < kill.t + 20.0:
+            time.sleep(0.2)
+        after = watch.since(kill.t)
+        dev = max(np.linalg.norm(s.position - kill.position) for s in after)
+        assert dev < 1.0, dev
+        assert all(np.isfinite(s.position).all() for s in after)
+        gcs2 = gcs_proc(mission, tmp_path / "g2", base, endpoint, "--fleet", "k")
+        assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}
+        t_back = watch.latest().t
+        while watch.latest().t < t_back + 6.0:
+            time.sleep(0.2)
+            assert gcs2.poll() is None, gcs2.stderr.read()
+        os.kill(gcs2.pid, signal.SIGTERM)  # a clean stop: files written, exit 130
+        assert gcs2.wait(20) == 130
+        s = json.loads((tmp_path / "g2" / "summary.json").read_text())
+        assert s["status"] == "stopped" and s["ticks"] > 1000 and s["control_start_s"] > kill.t
+        assert np.isfinite([x.position for x in watch.since(t_back)]).all()
+        assert sitl.alive()
+    finally:
+        for p in (gcs, gcs2):
+            if p is not None and p.poll() is None:
+                p.kill()
+        if watch:
+            watch.close()
+        if link:
+            link.close()
+        assert sitl.stop() == 0
+
+
+def test_a_frozen_simulator_makes_the_station_hold_then_resume(tmp_path):
+    """SIGSTOP the simulator: the station sees stale data, commands Hold, and re-engages after SIGCONT."""
+    base, endpoint = 32550, "tcp/127.0.0.1:32447"
+    mission = short_paper(tmp_path, duration=16.0)
+    sitl = SitlProc(base, "--speedup", "2", "--zenoh", endpoint, "--fleet", "f", mission=str(mission))
+    gcs = None
+    try:
+        sitl.wait_ready()
+        gcs = gcs_proc(mission, tmp_path / "g", base, endpoint, "--fleet", "f")
+        err = []
+        while True:
+            line = gcs.stderr.readline()
+            err.append(line)
+            assert line, "".join(err)
+            if "OFFBOARD at sim time" in line:
+                break
+        time.sleep(2.0)
+        os.kill(sitl.p.pid, signal.SIGSTOP)
+        time.sleep(1.5)
+        os.kill(sitl.p.pid, signal.SIGCONT)
+        out, rest = gcs.communicate(timeout=60)
+        err.append(rest)
+        assert gcs.returncode == 0, "".join(err)
+        text = "".join(err)
+        assert "payload stream silent" in text and "commanding Hold" in text
+        assert "data fresh again: re-engaging OFFBOARD" in text
+        s = json.loads((tmp_path / "g" / "summary.json").read_text())
+        assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed"
+    finally:
+        if gcs is not None and gcs.poll() is None:
+            gcs.kill()
+        if sitl.p.poll() is None:
+            os.kill(sitl.p.pid, signal.SIGCONT)
+        sitl.stop()
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input and missing peers: the exact message
+
+
+def run_cli(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "quadlift.cli", *args], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["gcs", "--stale", "0"], "error: --stale: got 0.0; must be a positive number"),
+    (["gcs", "--api-base", "70000"], "error: --api-base: 70000 must be in 1..65531 (4 vehicles)"),
+    (["fly", "--speedup", "-2"], "error: --speedup: got -2.0; must be a positive number"),
+    (["fly", "--port-offset", "50000"], "error: --port-offset: got 50000; must be in 0..40000"),
+    (["telemetry", "--hz", "0"], "error: --hz: got 0.0; must be a positive number"),
+])
+def test_bad_flags_exit_2_with_the_message(args, message):
+    r = run_cli(*args)
+    assert r.returncode == 2 and r.stderr.strip().endswith(message), r.stderr
+
+
+def test_no_vehicles_is_reported_and_files_are_still_written(tmp_path):
+    r = run_cli("gcs", "--api-base", "33540", "--connect-timeout", "1", "--out", str(tmp_path), "--quiet")
+    assert r.returncode == 3
+    assert ("gcs: no HEARTBEAT from vehicle(s) [1, 2, 3, 4] on UDP 127.0.0.1:33540+i within 1 s"
+            in r.stderr), r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["status"] == "lost" and s["ticks"] == 0
+
+
+def test_a_vehicle_that_is_not_px4_is_refused(tmp_path):
+    """Four ArduPilot-looking heartbeats: the station names the vehicle and what it expected."""
+    gcs = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "gcs", "--api-base", "33640",
+                            "--connect-timeout", "20", "--out", str(tmp_path), "--quiet"],
+                           cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    socks = []
+    try:
+        for i in range(4):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind(("127.0.0.1", 0))
+            socks.append((s, M.MAVLink(None, srcSystem=i + 1, srcComponent=1)))
+        end = time.monotonic() + 30
+        while gcs.poll() is None and time.monotonic() < end:
+            for i, (s, mav) in enumerate(socks):
+                hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                 0, 0, M.MAV_STATE_ACTIVE, 3)
+                s.sendto(hb.pack(mav), ("127.0.0.1", 33640 + i))
+            time.sleep(0.2)
+        _, err = gcs.communicate(timeout=10)
+    finally:
+        if gcs.poll() is None:
+            gcs.kill()
+        for s, _ in socks:
+            s.close()
+    assert gcs.returncode == 3
+    assert "gcs: vehicle 1: autopilot 3, type 2; this ground station flies PX4 (12) quadrotors (2)" in err
+
+
+def test_the_ground_station_never_imports_the_simulator():
+    code = ("import sys, gcs.station, gcs.fleet_link, gcs.payload_sub, quadlift.commands.gcs, "
+            "quadlift.commands.fly, quadlift.commands.telemetry; "
+            "bad = sorted(m for m in sys.modules if m == 'sim' or m.startswith('sim.')); "
+            "assert not bad, bad")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_telemetry_prints_the_live_payload_stream():
+    endpoint = "tcp/127.0.0.1:33747"
+    sitl = SitlProc(33750, "--speedup", "2", "--zenoh", endpoint, "--fleet", "tl")
+    try:
+        sitl.wait_ready()
+        r = run_cli("telemetry", "--zenoh", endpoint, "--fleet", "tl", "--count", "3", "--hz", "20")
+    finally:
+        sitl.stop()
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines[0].startswith("# quadlift/tl/payload/state via tcp/127.0.0.1:33747")
+    rows = [[float(x) for x in ln.replace("|", " ").split()] for ln in lines[1:]]
+    assert len(rows) == 3 and all(len(r) == 1 + 3 + 3 + 3 + 4 for r in rows)
+    assert rows[0][0] < rows[1][0] < rows[2][0]
+    assert all(abs(r[3] - 5.0) < 0.5 for r in rows)  # hover.toml: payload at z = 5 m
