@@ -132,6 +132,13 @@ class PayloadWatch:
         self.session.close()
 
 
+def _dead(p) -> str:
+    """What a station that should be flying said, for the assertion message."""
+    if p.poll() is None:
+        return "station still running"
+    return f"station exited {p.returncode}: {p.stderr.read()[-3000:]}"
+
+
 def wait_modes(link, mode, n=4, timeout=10.0):
     """sysids whose HEARTBEAT showed ``mode`` within ``timeout`` s."""
     seen = set()
@@ -153,11 +160,11 @@ def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
         link = GcsLink(sitl.gcs_port)
         watch = PayloadWatch("k", endpoint)
         gcs = gcs_proc(mission, tmp_path / "g1", base, endpoint, "--fleet", "k")
-        assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}
-        t_on = watch.latest().t
-        while watch.latest().t < t_on + 16.0:  # fly ~16 s sim (8 s wall): past the climb
-            time.sleep(0.2)
-            assert gcs.poll() is None, gcs.stderr.read()
+        assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}, _dead(gcs)
+        assert watch.latest().t < 14.0
+        while watch.latest().t < 20.0:  # past the climb; the reference moves at ~0.75 m/s here
+            time.sleep(0.05)
+            assert gcs.poll() is None, _dead(gcs)
         os.kill(gcs.pid, signal.SIGKILL)
         gcs.wait()
         kill = watch.latest()
