@@ -25,8 +25,11 @@ from quadlift.inprocess import run_mission
 from tests.sitl_proc import ROOT, SitlProc
 
 ENV = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT))
+# wall-clock measurements and transport counts (heartbeats go out at 1 Hz of wall time):
+# everything else in summary.json must be identical between two lockstep flights
 WALL_FIELDS = {"wall_s", "realtime_factor", "loop_jitter_p99_ms", "loop_period_median_ms",
-               "latency_median_ms", "latency_p99_ms", "fly_wall_s", "sim", "mission_source"}
+               "latency_median_ms", "latency_p99_ms", "fly_wall_s", "sim", "mission_source",
+               "link_counters", "payload_counters", "resent_ticks"}
 
 
 def short_paper(tmp_path, duration=14.0):
