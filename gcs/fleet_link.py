@@ -178,12 +178,12 @@ class FleetLink:
 
     def send_attitude_targets(self, boot_ms: int, targets: np.ndarray, max_thrust: np.ndarray) -> None:
         """SET_ATTITUDE_TARGET to every vehicle: targets (N, 4) roll, pitch, yaw ENU (rad), thrust N."""
-        for i in range(self.n):
-            roll, pitch, yaw, thrust = (float(c) for c in targets[i])
-            q = frames.quat_enu_flu_to_ned_frd(frames.euler_to_quat(roll, pitch, yaw))
+        stamp = boot_ms & 0xFFFFFFFF
+        for i, (roll, pitch, yaw, thrust) in enumerate(targets.tolist()):
+            q = frames.euler_to_quat(*frames.euler_enu_to_ned(roll, pitch, yaw))
             norm = min(1.0, max(0.0, thrust / max_thrust[i]))
-            self.send(i, M.MAVLink_set_attitude_target_message(
-                boot_ms & 0xFFFFFFFF, i + 1, 1, ATT_ONLY, [float(c) for c in q], 0.0, 0.0, 0.0, norm))
+            self.links[i].send(M.MAVLink_set_attitude_target_message(
+                stamp, i + 1, 1, ATT_ONLY, q.tolist(), 0.0, 0.0, 0.0, norm))
 
     # ------------------------------------------------------------------ health
     def link_counters(self) -> Counter:

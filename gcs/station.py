@@ -253,7 +253,8 @@ class GroundStation:
                                   f"{cfg.give_up_s:g} s: giving up")
                         return "lost"
                     if now > wait_note:
-                        self._say(f"lockstep: waiting for the state of sim time {self._next_us() * 1e-6:.3f} s")
+                        self._say(f"lockstep: waiting for the state of sim time "
+                                  f"{self._next_us() * 1e-6:.3f} s")
                         wait_note = now + 5.0
                 continue
             t_us = self.latest.t_us

@@ -57,6 +57,7 @@ class ParamTable:
     def __init__(self):
         self._list: list[Param] = []
         self._by_name: dict[str, Param] = {}
+        self.version = 0  # bumped on every change, so readers can cache derived values
 
     def add(self, name, ptype, default, lo=-math.inf, hi=math.inf, doc="", readonly=False,
             on_set=None) -> Param:
@@ -107,6 +108,7 @@ class ParamTable:
         if not math.isfinite(v) or not (p.lo <= v <= p.hi):
             return False
         p.value = v
+        self.version += 1
         if p.on_set is not None:
             p.on_set(v)
         return True
@@ -114,6 +116,7 @@ class ParamTable:
     def set_value(self, name: str, v: float) -> None:
         """Set a native value (not a wire float) without validation hooks, e.g. at start-up."""
         self._by_name[name].value = float(v)
+        self.version += 1
 
     def as_dict(self) -> dict[str, float]:
         return {p.name: p.value for p in self._list}

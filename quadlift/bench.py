@@ -166,6 +166,39 @@ def sitl(args) -> dict:
     return sitl_rtf(args)
 
 
+@benchmark("fly_lockstep")
+def fly_lockstep(args) -> dict:
+    """The 100 s ASM paper mission through the protocol boundary: `quadlift fly --lockstep`.
+
+    Two processes (simulator and ground station, MAVLink over UDP and Zenoh on loopback),
+    allowed on every CPU (the bench itself is pinned to one). ``fly_lockstep_rtf`` is the
+    flight phase's real-time factor (100 s of sim time over the station's wall time from
+    OFFBOARD to the last tick); ``fly_lockstep_total_s`` adds start-up (imports, kernels,
+    connecting). Median of ``fly_runs`` (default 3) runs.
+    """
+    import json
+    import subprocess
+    import sys
+    import tempfile
+
+    cpus = getattr(args, "all_cpus", None) or os.sched_getaffinity(0)
+    rtf, total = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(max(1, getattr(args, "fly_runs", 3))):
+            out = os.path.join(tmp, f"run{k}")
+            r = subprocess.run([sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet",
+                                "--out", out, "--port-offset", str(2000 + 10 * k)],
+                               capture_output=True, text=True,
+                               preexec_fn=lambda: os.sched_setaffinity(0, cpus))
+            if r.returncode != 0:
+                raise RuntimeError(f"quadlift fly failed ({r.returncode}): {r.stderr[-2000:]}")
+            s = json.loads(open(os.path.join(out, "summary.json")).read())
+            rtf.append(s["realtime_factor"])
+            total.append(s["fly_wall_s"])
+    return {**summarize("fly_lockstep_rtf", rtf), **summarize("fly_lockstep_total_s", total),
+            "fly_lockstep_cpus": len(cpus)}
+
+
 # --------------------------------------------------------------------------------------
 # running, environment, output
 
@@ -214,6 +247,7 @@ def run_benchmarks(names: Sequence[str], args) -> dict:
         raise CliError(f"--only: unknown benchmark {unknown[0]!r}; known: {', '.join(BENCHMARKS)}")
     results = environment()
     cpu, before = pin_to_one_cpu()
+    args.all_cpus = before  # for benchmarks of several processes (fly_lockstep)
     results["pinned_cpu"] = cpu
     results["benchmarks"] = list(names)
     results["repeat"], results["steps"] = args.repeat, args.steps

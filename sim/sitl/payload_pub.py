@@ -14,7 +14,8 @@ class PayloadPublisher:
 
         self.key = payload_wire.payload_key(fleet)
         self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(listen=[endpoint])))
-        self.pub = self.session.declare_publisher(self.key)
+        # express: no batching, each sample leaves at once (lockstep waits for it every tick)
+        self.pub = self.session.declare_publisher(self.key, express=True)
         self.seq = 0
         self.errors = 0
 

@@ -52,10 +52,13 @@ _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
 
 
 class Snapshot:
-    """One vehicle's state at sim time ``t_us`` in MAVLink frames (plain floats)."""
+    """One vehicle's state at sim time ``t_us`` in MAVLink frames (plain floats).
 
-    __slots__ = ("t_us", "boot_ms", "ned", "vel_ned", "q_ned", "euler_ned", "rate_frd",
-                 "lat", "lon", "alt")
+    Euler angles and the geodetic position are computed on first use: most ticks only
+    send LOCAL_POSITION_NED.
+    """
+
+    __slots__ = ("t_us", "boot_ms", "ned", "vel_ned", "q_ned", "rate_frd", "origin", "_euler", "_geo")
 
     def __init__(self, t_us, pos_enu, vel_enu, q_enu, rate_flu, origin):
         self.t_us = int(t_us)
@@ -65,9 +68,32 @@ class Snapshot:
         self.vel_ned = (float(vel_enu[1]), float(vel_enu[0]), -float(vel_enu[2]))
         q = frames.quat_enu_flu_to_ned_frd(q_enu)
         self.q_ned = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
-        self.euler_ned = frames.quat_to_euler(self.q_ned)
         self.rate_frd = (float(rate_flu[0]), -float(rate_flu[1]), -float(rate_flu[2]))
-        self.lat, self.lon, self.alt = frames.ned_to_geodetic(self.ned, *origin)
+        self.origin = origin
+        self._euler = self._geo = None
+
+    @property
+    def euler_ned(self) -> tuple[float, float, float]:
+        if self._euler is None:
+            self._euler = frames.quat_to_euler(self.q_ned)
+        return self._euler
+
+    @property
+    def lat(self) -> float:
+        return self._geodetic()[0]
+
+    @property
+    def lon(self) -> float:
+        return self._geodetic()[1]
+
+    @property
+    def alt(self) -> float:
+        return self._geodetic()[2]
+
+    def _geodetic(self):
+        if self._geo is None:
+            self._geo = frames.ned_to_geodetic(self.ned, *self.origin)
+        return self._geo
 
 
 def _deg7(a):
@@ -134,12 +160,18 @@ def _i16(x: float) -> int:
 
 
 class Schedule:
-    """Per-link stream intervals (microseconds; 0 = off) and next due times."""
+    """Per-link stream intervals (microseconds; 0 = off) and next due times.
+
+    Intervals are cached and rebuilt when a parameter or an override changes: ``due`` runs
+    for every link of every vehicle at every tick.
+    """
 
     def __init__(self, params):
         self.params = params
         self.override: dict[str, int] = {}
         self.next_due: dict[str, int] = {}
+        self._cache: list[tuple[str, int]] | None = None
+        self._version = -1
 
     def interval_us(self, name: str) -> int:
         if name in self.override:
@@ -154,14 +186,18 @@ class Schedule:
         else:
             self.override[name] = max(0, int(us))
         self.next_due.pop(name, None)
+        self._cache = None
+
+    def _active(self) -> list[tuple[str, int]]:
+        if self._cache is None or self._version != self.params.version:
+            self._cache = [(n, iv) for n in STREAMS if (iv := self.interval_us(n)) > 0]
+            self._version = self.params.version
+        return self._cache
 
     def due(self, now_us: int) -> list[str]:
         out = []
         nd = self.next_due
-        for name in STREAMS:
-            iv = self.interval_us(name)
-            if iv <= 0:
-                continue
+        for name, iv in self._active():
             t = nd.get(name)
             if t is None or now_us >= t:
                 out.append(name)
