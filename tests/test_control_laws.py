@@ -193,3 +193,19 @@ def test_rotor_lag_compensation_speeds_up_the_rotor_response():
     slow, fast = rise_time(0.0), rise_time(0.01)
     assert 0.09 < slow < 0.14  # 2.3 tau for the bare 50 ms lag
     assert fast < slow / 3
+
+
+def test_adaptive_bias_unwinds_but_never_grows_outside_the_boundary_layer(payload_law):
+    from quadlift.control.asm import MU, adapt_bias
+
+    par, g = payload_law
+    g[:, 0] = (2.0, 0.1)  # q^, k^ on x
+    mu = par[MU, 0]
+    b = np.array([-2.0, 0.0, 0.0])  # learned from a gust pushing +x
+    adapt_bias(0, -2.0 * mu, par, g, b, 0.01, ASM, True)  # would grow: held
+    assert b[0] == -2.0
+    adapt_bias(0, 2.0 * mu, par, g, b, 0.01, ASM, True)  # opposes it: unwinds at (k s + q) / tau
+    assert b[0] == pytest.approx(-2.0 + (0.1 * 2.0 * mu + 2.0) / par[9, 0] * 0.01)
+    for _ in range(10000):
+        adapt_bias(0, 2.0 * mu, par, g, b, 0.01, ASM, True)
+    assert b[0] == 0.0  # stops at zero, never changes sign outside the layer

@@ -21,9 +21,13 @@ Our additions, each a named parameter (see README, "Deviations"):
   otherwise has to be carried by q^ sat(s) alone, which needs q^ ~ mu * error / eps
   (a very stiff loop that chatters against the rotor lag); with b^ carrying the
   mean, q^ and k^ only handle what changes. Outside the boundary layer (the
-  start-up climb, the payload drop) b^ holds and the adaptive gains act as in the
-  paper. Integrating the robust term rather than s itself gives the bias the same
-  time constant tau_b whatever q^ has adapted to.
+  start-up climb, the payload drop) b^ may only unwind, toward zero and never
+  through it, at the rate (k^ s + q^ sign(s)) / tau_b; it never grows there, and the
+  adaptive gains act as in the paper. (Holding it there instead froze whatever a
+  passing gust had taught it: after a 10 N gust on the dropped 2.5 kg payload the
+  held b^ cancelled q^ sat(s) and the payload sat ~1 m off for 5 s.) Integrating the
+  robust term rather than s itself gives the bias the same time constant tau_b
+  whatever q^ has adapted to.
 
 Baselines share the same code (``mode``):
 - ASM: the law as above.
@@ -95,20 +99,23 @@ def adapt(j, s, par, gains, dt, mode, may_rise):
 
 @njit(cache=True)
 def adapt_bias(j, s, par, gains, bias, dt, mode, may_rise):
-    """Integrate axis j's adaptive bias over dt: b^' = (k^ s + q^ sat(s)) / tau_b inside |s| < mu.
+    """Integrate axis j's adaptive bias over dt: b^' = (k^ s + q^ sat(s)) / tau_b.
 
-    ASM only, and only with ``tau_b`` > 0. While the actuator is saturated
-    (``may_rise`` False) |b^| may shrink but not grow. |b^| <= b_max.
+    ASM only, and only with ``tau_b`` > 0. Inside the boundary layer (|s| < mu) b^
+    follows the law; outside it, and while the actuator is saturated (``may_rise``
+    False), |b^| may shrink but not grow, and outside the layer it stops at zero
+    (unwinds, never changes sign). |b^| <= b_max.
     """
     tau = par[TAUB, j]
     if mode != ASM or tau <= 0.0:
         return
     mu = par[MU, j]
-    if abs(s) >= mu:
-        return
-    d = (gains[1, j] * s + gains[0, j] * s / mu) / tau * dt
+    inside = abs(s) < mu
+    d = (gains[1, j] * s + gains[0, j] * sat(s, mu)) / tau * dt
     b = bias[j]
-    if not may_rise and d * b > 0.0:
+    if (not may_rise or not inside) and d * b >= 0.0:
         return
+    if not inside and abs(d) > abs(b):
+        d = -b  # outside the layer the bias unwinds toward zero, never through it
     cap = par[BMAX, j]
     bias[j] = min(max(b + d, -cap), cap)
