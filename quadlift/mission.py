@@ -410,7 +410,7 @@ class LoopGains:
 PAPER_PAYLOAD_GAINS = LoopGains(
     lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001, 0.001, 0.001),
     epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q_max=(30.0, 30.0, 30.0),
-    k_max=(3.0, 3.0, 3.0), tau_b=(1.0, 1.0, 1.0), b_max=(30.0, 30.0, 30.0),
+    k_max=(3.0, 3.0, 3.0), tau_b=(5.0, 5.0, 1.0), b_max=(30.0, 30.0, 30.0),
 )
 PAPER_FORMATION_GAINS = LoopGains(
     lam=(20.0, 20.0, 20.0), gamma_q=(0.1, 0.1, 0.1), gamma_k=(0.002, 0.002, 0.002),
@@ -455,7 +455,11 @@ class Controller:
     can carry) and the vertical shortfall goes to the quadrotors' thrust.
     ``formation_heading_tau_s`` (ours; 0 = the measured heading each tick): the
     formation follows the payload's heading (no twist) through a first-order filter
-    of this time constant.
+    of this time constant. ``feedforward_mass_tau_s`` (ours; 0 = off): time constant of
+    the payload loop's feedforward mass adaptation (``quadlift.control.asm.
+    adapt_feedforward_mass``): the mass on its horizontal reference-acceleration
+    feedforward is learned, m^ (1 + theta), from the part of the robust term in phase
+    with r_d''.
     """
 
     kind: str = "asm"
@@ -464,6 +468,7 @@ class Controller:
     rotor_lag_target_s: float = 0.01
     fallback_vertical_weight: float = 0.02
     formation_heading_tau_s: float = 1.0
+    feedforward_mass_tau_s: float = 5.0
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -688,6 +693,7 @@ class Mission:
                 "rotor_lag_target_s": float(self.controller.rotor_lag_target_s),
                 "fallback_vertical_weight": float(self.controller.fallback_vertical_weight),
                 "formation_heading_tau_s": float(self.controller.formation_heading_tau_s),
+                "feedforward_mass_tau_s": float(self.controller.feedforward_mass_tau_s),
                 "payload": gains(self.controller.payload),
                 "formation": gains(self.controller.formation),
                 "attitude": gains(self.controller.attitude),
@@ -1211,7 +1217,8 @@ class _Parser:
     def controller(self, data) -> Controller:
         t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "rotor_lag_target_s",
                                             "fallback_vertical_weight", "formation_heading_tau_s",
-                                            "payload", "formation", "attitude"))
+                                            "feedforward_mass_tau_s", "payload", "formation",
+                                            "attitude"))
         b = Controller()
         return Controller(
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
@@ -1231,6 +1238,10 @@ class _Parser:
                 t.get("formation_heading_tau_s", b.formation_heading_tau_s),
                 "controller.formation_heading_tau_s", lo=0.0, lo_open=False, hi=100.0,
                 what="must be a time constant in [0, 100] s (0 = no filter)"),
+            feedforward_mass_tau_s=self.number(
+                t.get("feedforward_mass_tau_s", b.feedforward_mass_tau_s),
+                "controller.feedforward_mass_tau_s", lo=0.0, lo_open=False, hi=1000.0,
+                what="must be a time constant in [0, 1000] s (0 = no adaptation)"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),

@@ -196,7 +196,7 @@ def test_rotor_lag_compensation_speeds_up_the_rotor_response():
 
 
 def test_adaptive_bias_unwinds_but_never_grows_outside_the_boundary_layer(payload_law):
-    from quadlift.control.asm import MU, adapt_bias
+    from quadlift.control.asm import MU, TAUB, adapt_bias
 
     par, g = payload_law
     g[:, 0] = (2.0, 0.1)  # q^, k^ on x
@@ -205,7 +205,38 @@ def test_adaptive_bias_unwinds_but_never_grows_outside_the_boundary_layer(payloa
     adapt_bias(0, -2.0 * mu, par, g, b, 0.01, ASM, True)  # would grow: held
     assert b[0] == -2.0
     adapt_bias(0, 2.0 * mu, par, g, b, 0.01, ASM, True)  # opposes it: unwinds at (k s + q) / tau
-    assert b[0] == pytest.approx(-2.0 + (0.1 * 2.0 * mu + 2.0) / par[9, 0] * 0.01)
+    assert b[0] == pytest.approx(-2.0 + (0.1 * 2.0 * mu + 2.0) / par[TAUB, 0] * 0.01)
     for _ in range(10000):
         adapt_bias(0, 2.0 * mu, par, g, b, 0.01, ASM, True)
     assert b[0] == 0.0  # stops at zero, never changes sign outside the layer
+
+
+@pytest.mark.parametrize("m_hat, expect", [(6.0, 1.0), (18.0, -1.0 / 3.0)])
+def test_feedforward_mass_ratio_learns_the_mass_error_on_the_reference_acceleration(m_hat, expect):
+    # m x'' = u on x, y, tracking the paper's sinusoids with a feedforward mass m^ != m: theta
+    # must converge to m / m^ - 1 (its regressor is r_d''), the horizontal bias switched off.
+    from quadlift.control.asm import TAUB, adapt_feedforward_mass
+    from quadlift.control.loops import payload_force
+
+    m, g0, dt = 12.0, 9.81, 0.005
+    par = law_params(load_mission(None).controller.payload)
+    par[TAUB, :2] = 0.0
+    gains, bias, theta = initial_gains(par), np.zeros(3), np.zeros(1)
+    p, v = np.array([0.0, 4.2, 0.0]), np.zeros(3)
+    e, s, u = np.zeros(3), np.zeros(3), np.zeros(3)
+    w1, w2 = 0.2 * np.pi, 0.1 * np.pi
+    for i in range(int(300 / dt)):
+        t = i * dt
+        rp = np.array([1.2 * np.sin(w1 * t), 4.2 * np.cos(w2 * t), 0.0])
+        rv = np.array([1.2 * w1 * np.cos(w1 * t), -4.2 * w2 * np.sin(w2 * t), 0.0])
+        ra = np.array([-1.2 * w1**2 * np.sin(w1 * t), -4.2 * w2**2 * np.cos(w2 * t), 0.0])
+        payload_force(p, v, rp, rv, ra, m_hat, g0, par, gains, bias, ASM, dt, True, e, s, u)
+        adapt_feedforward_mass(ra, s, par, gains, theta, m_hat, 5.0, dt, ASM, True, u)
+        v += (u / m - np.array([0.0, 0.0, g0])) * dt
+        p += v * dt
+    assert theta[0] == pytest.approx(expect, abs=0.1)
+    for mode, may_rise in ((SM, True), (FL, True), (ASM, False)):  # frozen: baselines, saturated
+        th = theta.copy()
+        adapt_feedforward_mass(ra, np.array([0.1, 0.1, 0.0]), par, gains, th, m_hat, 5.0, dt, mode,
+                               may_rise, u)
+        assert th[0] == theta[0]

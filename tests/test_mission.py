@@ -88,12 +88,12 @@ def test_defaults_are_the_paper():
     ctl = m.controller
     assert ctl.kind == "asm" and ctl.yaw_rad == 0.0 and ctl.max_tilt_deg == 45.0
     # ours (README, Deviations): rotor-lag compensation, fallback weighting, caps, bias, k0
-    assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s) == (
-        0.01, 0.02, 1.0)
+    assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s,
+            ctl.feedforward_mass_tau_s) == (0.01, 0.02, 1.0, 5.0)
     assert ctl.payload == LoopGains(
         lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
         epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,
-        q_max=(30.0,) * 3, k_max=(3.0,) * 3, tau_b=(1.0,) * 3, b_max=(30.0,) * 3)
+        q_max=(30.0,) * 3, k_max=(3.0,) * 3, tau_b=(5.0, 5.0, 1.0), b_max=(30.0,) * 3)
     assert ctl.formation == LoopGains(
         lam=(20.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.002,) * 3, epsilon=(1.0,) * 3,
         mu=(2.0,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3, q_max=(3.0,) * 3, k_max=(2.0,) * 3,

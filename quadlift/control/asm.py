@@ -29,6 +29,9 @@ Our additions, each a named parameter (see README, "Deviations"):
   robust term rather than s itself gives the bias the same time constant tau_b
   whatever q^ has adapted to.
 
+- feedforward mass adaptation of the payload loop (``adapt_feedforward_mass``; the
+  mission's ``controller.feedforward_mass_tau_s`` > 0): see that function.
+
 Baselines share the same code (``mode``):
 - ASM: the law as above.
 - SM: the same law with adaptation frozen at q^(0), k^(0).
@@ -119,3 +122,40 @@ def adapt_bias(j, s, par, gains, bias, dt, mode, may_rise):
         d = -b  # outside the layer the bias unwinds toward zero, never through it
     cap = par[BMAX, j]
     bias[j] = min(max(b + d, -cap), cap)
+
+
+# Feedforward mass adaptation (payload loop): normalising acceleration (about the paper
+# trajectory's peak reference acceleration, 0.47 m/s^2) and the bounds of the ratio.
+FF_ACC_N = 0.5
+FF_THETA_MIN, FF_THETA_MAX = -3.0, 3.0
+
+
+@njit(cache=True)
+def adapt_feedforward_mass(ref_a, s, par, gains, theta, m_hat, tau, dt, mode, may_rise, u_out):
+    """Add the learned feedforward m^ theta r_d'' (x, y) to ``u_out``, then adapt theta (ASM only).
+
+    The payload loop's horizontal force moves the payload *and* the quadrotors held in
+    formation around it, whose true mass the ground station does not know (nominal masses
+    off by 50 %, the payload dropped): its feedforward m^ r_d'' is wrong by a fixed ratio
+    that the robust term then has to supply in phase with r_d''. theta is that ratio,
+    learned by the gradient law (Slotine-Li, regressor r_d'')
+
+        theta' = sum_j r_dj'' (k^_j s_j + q^_j sat(s_j)) / (tau a_n^2),  j = x, y, |s_j| < mu_j,
+
+    a_n = ``FF_ACC_N``; held while the actuators are saturated (``may_rise`` False);
+    theta in [FF_THETA_MIN, FF_THETA_MAX]. Unlike a bias it integrates only the part of
+    the robust term correlated with the reference acceleration, so zero-mean gusts
+    (1-4 s) average out instead of being learned and then released when they end.
+    """
+    th = theta[0]
+    u_out[0] += m_hat * th * ref_a[0]
+    u_out[1] += m_hat * th * ref_a[1]
+    if mode != ASM or tau <= 0.0 or not may_rise:
+        return
+    r = 0.0
+    for j in range(2):
+        mu = par[MU, j]
+        if abs(s[j]) < mu:
+            r += ref_a[j] * (gains[1, j] * s[j] + gains[0, j] * s[j] / mu)
+    th += r * dt / (tau * FF_ACC_N * FF_ACC_N)
+    theta[0] = min(max(th, FF_THETA_MIN), FF_THETA_MAX)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadlift.control.allocation import TensionAllocator
-from quadlift.control.asm import MODES, initial_gains, law_params
+from quadlift.control.asm import MODES, adapt_feedforward_mass, initial_gains, law_params
 from quadlift.control.loops import formation_frame, formation_targets, payload_force
 from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
@@ -57,6 +57,9 @@ class GroundController:
         self.par_f = law_params(ctl.formation)
         self.gains_p = initial_gains(self.par_p)
         self.bias_p = np.zeros(3)  # adaptive bias b^ of the payload loop (m/s^2)
+        # learned ratio theta of the payload loop's feedforward mass (m^ (1 + theta) r_d'', x/y)
+        self.ff_mass = np.zeros(1)
+        self._ff_tau = float(ctl.feedforward_mass_tau_s)
         self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
         self.bias_f = np.zeros((n, 3))  # adaptive bias of each vehicle's formation loop (m/s^2)
         f = mission.formation
@@ -111,6 +114,9 @@ class GroundController:
         k.ref[:] = ref_p
         payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
                       self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
+        if self._ff_tau > 0.0:
+            adapt_feedforward_mass(ref_a, k.s, self.par_p, self.gains_p, self.ff_mass, self.m_p_hat,
+                                   self._ff_tau, self.dt, self.mode, self._payload_ok, k.force)
         r_p, att_w, lvl_w, nd, u_local = self._r_p, self._att_w, self._lvl_w, self._nd, self._u_local
         c, s = formation_frame(np.asarray(q_p, dtype=float), self.attach_body, self._nd_body,
                                self._heading, self._heading_tau, self.dt, k.force, r_p, att_w, lvl_w,
