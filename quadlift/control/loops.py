@@ -2,6 +2,10 @@
 
 Each function handles one tick for all axes / vehicles so the per-tick Python
 overhead stays at a few calls; the gains are integrated in place.
+
+numba's on-disk cache (``cache=True``) is keyed on this file, not on the ``asm`` functions
+compiled into these kernels: after changing ``quadlift/control/asm.py`` delete
+``quadlift/control/__pycache__/*.nb[ic]`` (or touch this file), or the old law runs.
 """
 
 import numpy as np
@@ -15,7 +19,9 @@ def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, bias, mode, d
                   s_out, u_out):
     """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) + b^ - g).
 
-    b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0).
+    b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0; it
+    unwinds toward zero outside the boundary layer). The feedforward mass adaptation
+    (``asm.adapt_feedforward_mass``) is added to ``u_out`` by the caller.
     """
     for j in range(3):
         e = ref_p[j] - p[j]
