@@ -20,10 +20,11 @@ import time
 
 import pytest
 
-from tests.sitl_proc import SitlProc
+from tests.sitl_proc import ROOT, SitlProc
+from tests.test_sitl_vehicle import make_vehicle
 
 TARGET = 4
-N_PARAMS = 48
+N_PARAMS = len(make_vehicle(ROOT / "missions" / "hover.toml").params)  # the table the SITL serves
 
 
 def _reader(stream, q):

@@ -28,9 +28,9 @@ class ListLink:
         return [m.get_type() for m in self.out]
 
 
-@pytest.fixture
-def veh(repo_root):
-    mission = load_mission(repo_root / "missions" / "hover.toml")
+def make_vehicle(mission_path):
+    """Vehicle 1 of the mission, on list links, holding at its start state."""
+    mission = load_mission(mission_path)
     model = PlantModel.from_mission(mission)
     x0, w0, _ = initial_state(mission, model)
     arr = Onboard(mission, mission.controller.kind, x0, 4.0 * model.quads[:, 5] * w0[:, 0] ** 2)
@@ -43,6 +43,11 @@ def veh(repo_root):
                                    x0[o + 10:o + 13], 0.005)
     v.step(0)
     return v
+
+
+@pytest.fixture
+def veh(repo_root):
+    return make_vehicle(repo_root / "missions" / "hover.toml")
 
 
 def _msg(m, src=245):
