@@ -191,8 +191,7 @@ class GroundStation:
     def _pump(self, timeout: float) -> bool:
         """Read MAVLink and Zenoh; True if a newer payload sample arrived."""
         extra = [self.payload.fileno()] if self.payload else []
-        self.fleet.poll(timeout, extra)
-        if self.payload is None:
+        if not self.fleet.poll(timeout, extra):  # nothing from Zenoh (MAVLink is handled)
             return False
         newer = False
         for s in self.payload.take():

@@ -43,6 +43,7 @@ from sim.state import initial_state
 from sim.wind import gusts_for
 
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
+GCS, API = 0, 1  # each vehicle's links, in this order
 
 
 @dataclass
@@ -181,14 +182,16 @@ class FleetProcess:
             v.rotor_speeds = self.plant.x[o + ROTORS:o + ROTORS + 4]
 
     def publish(self, force_payload: bool = False) -> None:
-        """The payload sample first (its path through Zenoh is the slowest), then MAVLink."""
+        """The payload sample first (its path through Zenoh is the slowest), then every API link
+        (what a lockstep ground station waits for), then the GCS links while it computes."""
         if self.zpub is not None and (force_payload or self.now_us >= self._next_payload_us):
             x = self.plant.x
             self.zpub.publish(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
                               x[RATE:RATE + 3], self.plant.tension)
             self._next_payload_us = self.now_us + self.payload_every_us
-        for v in self.vehicles:
-            v.emit_telemetry(self.now_us)
+        for k in (API, GCS):
+            for v in self.vehicles:
+                v.emit_telemetry(self.now_us, (k,))
 
     def republish_lockstep(self) -> None:
         for v in self.vehicles:
@@ -222,6 +225,25 @@ class FleetProcess:
         boot_ms = self.now_us // 1000
         return all(v.last_sp_boot_ms == boot_ms for v in self.vehicles)
 
+    def _lockstep_wait(self) -> bool:
+        """Poll for this tick's setpoints; True once every vehicle has its own.
+
+        After 0.5 s of waiting the tick's state is published again (a lost datagram, a
+        station that joins late). Polling on for the rest of a tick's answers instead of
+        sleeping in select was measured: no faster here.
+        """
+        self.poll(0.0)
+        if not self.lockstep_ready():
+            self.poll(0.05)
+        now = time.perf_counter()
+        if self.lockstep_ready():
+            self._last_republish = now
+            return True
+        if now - self._last_republish > 0.5:
+            self.republish_lockstep()
+            self._last_republish = now
+        return False
+
     # ------------------------------------------------------------------ the loop
     def run(self, ready_cb=None) -> int:
         cfg = self.cfg
@@ -231,7 +253,7 @@ class FleetProcess:
         if ready_cb is not None:
             ready_cb(self)
         next_status = time.perf_counter() + cfg.status_s
-        last_republish = time.perf_counter()
+        self._last_republish = time.perf_counter()
         end_us = None if cfg.duration_s is None else int(round(cfg.duration_s * 1e6))
         self.wall_start = time.perf_counter()
         try:
@@ -239,17 +261,9 @@ class FleetProcess:
                 if end_us is not None and self.now_us >= end_us:
                     break
                 if cfg.lockstep:
-                    self.poll(0.0)
-                    if not self.lockstep_ready():
-                        self.poll(0.05)
-                        now = time.perf_counter()
-                        if not self.lockstep_ready() and now - last_republish > 0.5:
-                            self.republish_lockstep()
-                            last_republish = now
-                        if not self.lockstep_ready():
-                            next_status = self._status(next_status)
-                            continue
-                    last_republish = time.perf_counter()
+                    if not self._lockstep_wait():
+                        next_status = self._status(next_status)
+                        continue
                 else:
                     w = clock.wait_s(self.t)
                     self.poll(min(w, 0.05) if w > 0 else 0.0)

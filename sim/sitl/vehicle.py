@@ -206,11 +206,12 @@ class Vehicle:
         for link in self.links:
             link.send(msg)
 
-    def emit_telemetry(self, now_us: int | None = None) -> int:
-        """Send every stream due at ``now_us`` on every link; returns the number sent."""
+    def emit_telemetry(self, now_us: int | None = None, links=None) -> int:
+        """Send every stream due at ``now_us`` on the links (indices; default all); returns the count."""
         now = self.now_us if now_us is None else now_us
         sent = 0
-        for link, sched in zip(self.links, self.schedules, strict=True):
+        for k in range(len(self.links)) if links is None else links:
+            link, sched = self.links[k], self.schedules[k]
             names = sched.due(now)
             if not names:
                 continue
