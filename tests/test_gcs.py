@@ -326,3 +326,34 @@ def test_telemetry_prints_the_live_payload_stream():
     assert len(rows) == 3 and all(len(r) == 1 + 3 + 3 + 3 + 4 for r in rows)
     assert rows[0][0] < rows[1][0] < rows[2][0]
     assert all(abs(r[3] - 5.0) < 0.5 for r in rows)  # hover.toml: payload at z = 5 m
+
+
+def test_ctrl_c_stops_both_processes_and_keeps_the_logs(tmp_path):
+    """SIGINT to `quadlift fly`: both children stop cleanly, summary and .tlogs are readable."""
+    from pymavlink import mavutil
+
+    mission = short_paper(tmp_path, duration=60.0)
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "fly", str(mission), "--lockstep",
+                          "--out", str(out), "--port-offset", "1400"],
+                         cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 60
+        sitl_out = out / "sitl.out"
+        while time.monotonic() < end and not (sitl_out.exists() and "ready" in sitl_out.read_text()):
+            time.sleep(0.2)
+        time.sleep(8.0)  # the station connects and flies a few seconds
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, stderr[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "stopped" and s["ticks"] > 0 and s["duration_s"] < 60.0 and s["sim"]["finite"]
+    for name in ("gcs.tlog", "vehicle1.tlog"):
+        log = mavutil.mavlink_connection(str(out / name))
+        types = set()
+        while (m := log.recv_match()) is not None:
+            types.add(m.get_type())
+        assert {"HEARTBEAT", "LOCAL_POSITION_NED", "SET_ATTITUDE_TARGET"} <= types, (name, types)
