@@ -70,6 +70,7 @@ class GroundStation:
         self.kind = kind or mission.controller.kind
         self.n = mission.vehicle_count
         self.ctrl = GroundController(mission, self.kind)
+        self._warm_up()
         self.tick_us = int(round(1e6 / mission.rates.ground_hz))
         self.end_us = int(round(mission.duration_s * 1e6))
         self.n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))
@@ -108,6 +109,16 @@ class GroundStation:
         self._wall0 = None
 
     # ------------------------------------------------------------------ setup
+    def _warm_up(self) -> None:
+        """Compile (or load) the controller's kernels on a throwaway copy, before connecting:
+        a first compile takes seconds, which a lockstep simulator would wait out tick 0 for
+        and a real-time fleet would fly without its ground station."""
+        m, ctl = self.mission, GroundController(self.mission, self.kind)
+        p0 = np.asarray(m.initial.payload_position_m, float)
+        quads = (p0 + np.asarray(m.payload.attachments_m, float)
+                 + np.asarray(m.formation.desired_directions()) * m.cables.rest_length_m)
+        ctl.update(0.0, p0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), quads, np.zeros((self.n, 3)))
+
     def _say(self, text: str) -> None:
         sys.stderr.write(f"\rgcs: {text}\n")
         sys.stderr.flush()

@@ -247,6 +247,7 @@ class FleetProcess:
     # ------------------------------------------------------------------ the loop
     def run(self, ready_cb=None) -> int:
         cfg = self.cfg
+        self.arr.fly(self.plant, 0)  # compile (or load) the fleet kernel before anyone connects
         clock = Clock(cfg.speedup)
         self._refresh()
         self.publish(force_payload=True)
