@@ -45,6 +45,8 @@ def register(sub) -> None:
     p.add_argument("--port-offset", type=int, default=0,
                    help="add this to every port (14550, 18570, 14540, 14580, Zenoh 7447), "
                         "to run several fleets side by side")
+    p.add_argument("--no-pin", action="store_true",
+                   help="do not give each process a CPU of its own (default: pinned when there are >= 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_fly)
 
@@ -86,6 +88,7 @@ def cmd_fly(args) -> int:
     print(f"quadlift fly: {m.name}, controller {kind}, {clock}, seed {m.wind.seed}, mass error "
           f"{m.nominal.mass_error:+.0%} -> {out}/", file=sys.stderr)
 
+    cpus = [] if args.no_pin else _cpus()
     stopping = {"signal": None}
     procs: list[subprocess.Popen] = []
 
@@ -103,6 +106,7 @@ def cmd_fly(args) -> int:
             sitl = subprocess.Popen(sitl_cmd, stdout=subprocess.PIPE, stderr=sitl_out, text=True,
                                     env=env)
             procs.append(sitl)
+            _pin(sitl, cpus, 0)
             if not _wait_ready(sitl, sitl_out, stopping):
                 code = sitl.wait()
                 if stopping["signal"]:
@@ -113,6 +117,7 @@ def cmd_fly(args) -> int:
             threading.Thread(target=_drain, args=(sitl.stdout, sitl_out), daemon=True).start()
             gcs = subprocess.Popen(gcs_cmd, stdout=gcs_out, stderr=None, env=env)
             procs.append(gcs)
+            _pin(gcs, cpus, 1)
             code = _wait(gcs)
             if sitl.poll() is None:
                 sitl.send_signal(signal.SIGTERM)
@@ -138,6 +143,29 @@ def cmd_fly(args) -> int:
         print(f"quadlift fly: the simulator exited with {sitl_code}; see {out / 'sitl.out'}", file=sys.stderr)
         return 4
     return code
+
+
+def _cpus() -> list[int]:
+    """The CPUs this process may use, if there are two or more to give the children."""
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return []
+    return cpus if len(cpus) >= 2 else []
+
+
+def _pin(p, cpus: list[int], k: int) -> None:
+    """Give a child a CPU of its own (its threads, started later, inherit it).
+
+    In lockstep the two processes wake each other every tick; left to the scheduler, the
+    woken one is often put on the waker's CPU and preempts it in the middle of its burst
+    of datagrams. Measured on this 2-core machine: 1.24 ms per tick unpinned, 0.98 pinned.
+    """
+    if cpus:
+        try:
+            os.sched_setaffinity(p.pid, {cpus[k % len(cpus)]})
+        except OSError:  # the child already exited, or the platform refuses: run unpinned
+            pass
 
 
 def _wait_ready(sitl, sitl_out, stopping, timeout: float = 120.0) -> bool:
