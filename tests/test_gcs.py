@@ -244,6 +244,47 @@ def test_a_frozen_simulator_makes_the_station_hold_then_resume(tmp_path):
         sitl.stop()
 
 
+def test_a_vehicle_that_stops_talking_is_named_and_the_flight_resumes(tmp_path):
+    """Another peer turns off vehicle 3's LOCAL_POSITION_NED on its API link for 1.5 s: the
+    station names the silent vehicle, holds, and re-engages when the stream is back."""
+    base, endpoint = 34550, "tcp/127.0.0.1:34447"
+    mission = short_paper(tmp_path, duration=16.0)
+    sitl = SitlProc(base, "--speedup", "2", "--zenoh", endpoint, "--fleet", "v", mission=str(mission))
+    gcs = None
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.1", 0))
+    mav = M.MAVLink(None, srcSystem=200, srcComponent=190)
+
+    def lpn_interval(us):
+        cmd = M.MAVLink_command_long_message(3, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, us, 0, 0, 0, 0, 0)
+        other.sendto(cmd.pack(mav), ("127.0.0.1", sitl.api_local + 2))
+
+    try:
+        sitl.wait_ready()
+        gcs = gcs_proc(mission, tmp_path / "g", base, endpoint, "--fleet", "v")
+        err = []
+        while "OFFBOARD at sim time" not in (line := gcs.stderr.readline()):
+            err.append(line)
+            assert line, "".join(err)
+        time.sleep(2.0)
+        lpn_interval(-1)
+        time.sleep(1.5)
+        lpn_interval(5000)
+        _, rest = gcs.communicate(timeout=60)
+        text = "".join(err) + rest
+        assert gcs.returncode == 0, text
+        assert "vehicle 3 silent for" in text and "commanding Hold" in text, text
+        assert "data fresh again: re-engaging OFFBOARD" in text
+        s = json.loads((tmp_path / "g" / "summary.json").read_text())
+        assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed"
+    finally:
+        other.close()
+        if gcs is not None and gcs.poll() is None:
+            gcs.kill()
+        sitl.stop()
+
+
 # ---------------------------------------------------------------------------------------------
 # bad input and missing peers: the exact message
 
