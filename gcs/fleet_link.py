@@ -35,23 +35,13 @@ class VehicleState:
         self.boot_ms = -1  # time_boot_ms of the newest LOCAL_POSITION_NED
         self.pos = np.full(3, np.nan)
         self.vel = np.full(3, np.nan)
-        self.heard_wall = None  # perf_counter of the newest valid frame
         self.pos_wall = None  # perf_counter of the newest LOCAL_POSITION_NED
         self.heartbeat = None
         self.rotor_speeds = np.full(4, np.nan)
         self.gains = np.full((2, 3), np.nan)
         self.acks: dict[int, int] = {}  # command -> result of the newest COMMAND_ACK
         self.params: dict[str, float] = {}
-        self.statustexts: deque = deque(maxlen=50)
-
-    @property
-    def mode(self) -> int | None:
-        return None if self.heartbeat is None else int(self.heartbeat.custom_mode)
-
-    @property
-    def armed(self) -> bool:
-        hb = self.heartbeat
-        return hb is not None and bool(hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        self.statustexts: deque = deque(maxlen=50)  # the station reports and clears them
 
 
 class FleetLink:
@@ -96,8 +86,6 @@ class FleetLink:
         if msg.get_srcSystem() != v.sysid or msg.get_srcComponent() != 1:
             self.counters["other_system"] += 1
             return
-        now = time.perf_counter()
-        v.heard_wall = now
         t = msg.get_type()
         if t == "LOCAL_POSITION_NED":
             p = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
@@ -110,7 +98,7 @@ class FleetLink:
             v.boot_ms = msg.time_boot_ms
             v.pos[:] = (p[1], p[0], -p[2])
             v.vel[:] = (p[4], p[3], -p[5])
-            v.pos_wall = now
+            v.pos_wall = time.perf_counter()
         elif t == "HEARTBEAT":
             v.heartbeat = msg
         elif t == "COMMAND_ACK":

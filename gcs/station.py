@@ -149,7 +149,6 @@ class GroundStation:
             if not (np.isfinite(p["QL_MAX_THRUST"]) and p["QL_MAX_THRUST"] > 0):
                 raise GcsError(f"vehicle {i + 1}: QL_MAX_THRUST = {p['QL_MAX_THRUST']}; must be > 0 N")
             self.max_thrust[i] = p["QL_MAX_THRUST"]
-        self.offboard_loss_s = [p["COM_OF_LOSS_T"] for p in params]
         ground_hz = self.mission.rates.ground_hz
         for mid, hz in ((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ground_hz),
                         (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, cfg.log_hz),
@@ -238,6 +237,7 @@ class GroundStation:
             newer = self._pump(0.05)
             now = time.perf_counter()
             self._heartbeat()
+            self._relay_statustexts()
             if not cfg.lockstep:
                 why = self._stale(now)
                 if why:
@@ -281,6 +281,12 @@ class GroundStation:
             if cfg.progress and self.counters["ticks"] % 400 == 0:
                 self._progress(t_us * 1e-6)
         return "stopped"
+
+    def _relay_statustexts(self) -> None:
+        """The vehicles' own words (failsafes, refusals) go to the user as they come."""
+        for v in self.fleet.vehicles:
+            while v.statustexts:
+                self._say(f"vehicle {v.sysid} says: {v.statustexts.popleft()}")
 
     def _pending(self) -> bool:
         """Lockstep: the newest sample is still unanswered (its vehicle states came later)."""
