@@ -162,7 +162,8 @@ class FleetLink:
                             (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub), vehicles)
 
     def set_interval(self, msg_id: int, hz: float) -> dict:
-        return self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, int(round(1e6 / hz))))
+        """SET_MESSAGE_INTERVAL on every vehicle's API link; hz = 0 turns the stream off."""
+        return self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, int(round(1e6 / hz)) if hz else -1))
 
     def send_attitude_targets(self, boot_ms: int, targets: np.ndarray, max_thrust: np.ndarray) -> None:
         """SET_ATTITUDE_TARGET to every vehicle: targets (N, 4) roll, pitch, yaw ENU (rad), thrust N."""

@@ -38,6 +38,9 @@ from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
 
+UNUSED_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                  M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT,
+                  M.MAVLINK_MSG_ID_ATTITUDE_TARGET)
 PX4 = M.MAV_AUTOPILOT_PX4
 QUAD = M.MAV_TYPE_QUADROTOR
 
@@ -150,9 +153,13 @@ class GroundStation:
                 raise GcsError(f"vehicle {i + 1}: QL_MAX_THRUST = {p['QL_MAX_THRUST']}; must be > 0 N")
             self.max_thrust[i] = p["QL_MAX_THRUST"]
         ground_hz = self.mission.rates.ground_hz
-        for mid, hz in ((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ground_hz),
-                        (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, cfg.log_hz),
-                        (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, cfg.log_hz)):
+        # what the station reads, at the rates it needs; on its own link, off what it never
+        # reads (the GCS links, where QGroundControl listens, keep their defaults)
+        streams = [(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ground_hz),
+                   (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, cfg.log_hz),
+                   (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, cfg.log_hz)]
+        streams += [(mid, 0) for mid in UNUSED_STREAMS]
+        for mid, hz in streams:
             res = fl.set_interval(mid, hz)
             bad = {i + 1: r for i, r in res.items() if r != M.MAV_RESULT_ACCEPTED}
             if bad:
