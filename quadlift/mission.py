@@ -459,7 +459,14 @@ class Controller:
     the payload loop's feedforward mass adaptation (``quadlift.control.asm.
     adapt_feedforward_mass``): the mass on its horizontal reference-acceleration
     feedforward is learned, m^ (1 + theta), from the part of the robust term in phase
-    with r_d''.
+    with r_d''. ``formation_command_feedforward`` (ours; 0 = the paper's r_Pd''): the
+    formation loop's horizontal feedforward acceleration is r_Pd'' plus this factor times
+    the payload loop's feedback acceleration (lam e' + k^ s + q^ sat(s)), so the vehicles
+    move with the payload as commanded instead of being dragged along by the cables.
+    ``cable_hold_omega_rad_s`` (ours; 0 = off): a cable measured shorter than
+    ``cables.rest_length_m`` is slack; its vehicle then aims at the rest length and
+    pushes outward along the cable with a PD of this natural frequency
+    (``quadlift.control.loops.formation_targets``).
     """
 
     kind: str = "asm"
@@ -469,6 +476,8 @@ class Controller:
     fallback_vertical_weight: float = 0.02
     formation_heading_tau_s: float = 1.0
     feedforward_mass_tau_s: float = 5.0
+    formation_command_feedforward: float = 1.0
+    cable_hold_omega_rad_s: float = 20.0
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -694,6 +703,8 @@ class Mission:
                 "fallback_vertical_weight": float(self.controller.fallback_vertical_weight),
                 "formation_heading_tau_s": float(self.controller.formation_heading_tau_s),
                 "feedforward_mass_tau_s": float(self.controller.feedforward_mass_tau_s),
+                "formation_command_feedforward": float(self.controller.formation_command_feedforward),
+                "cable_hold_omega_rad_s": float(self.controller.cable_hold_omega_rad_s),
                 "payload": gains(self.controller.payload),
                 "formation": gains(self.controller.formation),
                 "attitude": gains(self.controller.attitude),
@@ -1217,7 +1228,8 @@ class _Parser:
     def controller(self, data) -> Controller:
         t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "rotor_lag_target_s",
                                             "fallback_vertical_weight", "formation_heading_tau_s",
-                                            "feedforward_mass_tau_s", "payload", "formation",
+                                            "feedforward_mass_tau_s", "formation_command_feedforward",
+                                            "cable_hold_omega_rad_s", "payload", "formation",
                                             "attitude"))
         b = Controller()
         return Controller(
@@ -1242,6 +1254,14 @@ class _Parser:
                 t.get("feedforward_mass_tau_s", b.feedforward_mass_tau_s),
                 "controller.feedforward_mass_tau_s", lo=0.0, lo_open=False, hi=1000.0,
                 what="must be a time constant in [0, 1000] s (0 = no adaptation)"),
+            formation_command_feedforward=self.number(
+                t.get("formation_command_feedforward", b.formation_command_feedforward),
+                "controller.formation_command_feedforward", lo=0.0, lo_open=False, hi=2.0,
+                what="must be a factor in [0, 2] (0 = the reference acceleration only)"),
+            cable_hold_omega_rad_s=self.number(
+                t.get("cable_hold_omega_rad_s", b.cable_hold_omega_rad_s),
+                "controller.cable_hold_omega_rad_s", lo=0.0, lo_open=False, hi=200.0,
+                what="must be a natural frequency in [0, 200] rad/s (0 = off)"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),

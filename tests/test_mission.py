@@ -89,7 +89,8 @@ def test_defaults_are_the_paper():
     assert ctl.kind == "asm" and ctl.yaw_rad == 0.0 and ctl.max_tilt_deg == 45.0
     # ours (README, Deviations): rotor-lag compensation, fallback weighting, caps, bias, k0
     assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s,
-            ctl.feedforward_mass_tau_s) == (0.01, 0.02, 1.0, 5.0)
+            ctl.feedforward_mass_tau_s, ctl.formation_command_feedforward,
+            ctl.cable_hold_omega_rad_s) == (0.01, 0.02, 1.0, 5.0, 1.0, 20.0)
     assert ctl.payload == LoopGains(
         lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
         epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,

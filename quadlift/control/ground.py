@@ -75,6 +75,14 @@ class GroundController:
         self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
             ref, 0.0)[0]
         self._payload_ok = True
+        # The formation's feedforward acceleration: r_Pd'' plus ``formation_command_feedforward``
+        # times the payload loop's feedback acceleration (x, y; see ``update``).
+        self._cmd_ff = float(ctl.formation_command_feedforward)
+        self._a_form = np.zeros(3)
+        self._bias_prev = np.zeros(3)
+        # Slack-cable hold (``controller.cable_hold_omega_rad_s``; see loops.formation_targets).
+        self._rest_length = float(cab.rest_length_m)
+        self._hold_w = float(ctl.cable_hold_omega_rad_s)
         # The formation is laid out in the payload's heading (no twist, psi_C = psi_P), low-pass
         # filtered (``controller.formation_heading_tau_s``; 0 = no filter): following the
         # measured heading tick by tick couples the payload's fast yaw swings straight into
@@ -112,8 +120,21 @@ class GroundController:
         k = self.tick
         ref_p, ref_v, ref_a = self.reference(t)
         k.ref[:] = ref_p
+        self._bias_prev[:] = self.bias_p
         payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
                       self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
+        # The quadrotors accelerate with the payload the payload loop commands, not only with its
+        # reference: horizontally the formation's feedforward is r_Pd'' + c (lam e' + k^ s +
+        # q^ sat(s)), the payload loop's bracket (u_P / m^_P - b^; without the bias and the
+        # learned feedforward mass, which correct forces, not the motion). Along a cable the
+        # formation loop has no position error, so with r_Pd'' alone the vehicles were dragged
+        # along by the cable tensions whenever the payload moved off its reference (gusts,
+        # corrections): the payload loop then had to ask for tension spreads far beyond what the
+        # 2.5 kg payload's weight can hold taut, and the cables on the other side went slack.
+        a_f = self._a_form
+        a_f[2] = ref_a[2]
+        for j in range(2):
+            a_f[j] = ref_a[j] + self._cmd_ff * (k.force[j] / self.m_p_hat - self._bias_prev[j] - ref_a[j])
         if self._ff_tau > 0.0:
             adapt_feedforward_mass(ref_a, k.s, self.par_p, self.gains_p, self.ff_mass, self.m_p_hat,
                                    self._ff_tau, self.dt, self.mode, self._payload_ok, k.force)
@@ -126,11 +147,11 @@ class GroundController:
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
         rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
         k.residual[0], k.residual[1], k.residual[2] = c * rx - s * ry, s * rx + c * ry, rzz
-        formation_targets(p_p, v_p, ref_a, r_p, att_w, lvl_w,
+        formation_targets(p_p, v_p, a_f, r_p, att_w, lvl_w,
                           nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
                           self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, self.mode,
                           self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
-                          k.limited)
+                          k.limited, self._rest_length, self._hold_w)
         # Anti-windup of the payload loop: its force reaches the payload through the tensions
         # and, for what bounded tensions cannot carry, through the residual thrust; it is
         # saturated only when the vehicles are (tilt or thrust limit).

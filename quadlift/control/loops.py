@@ -63,7 +63,7 @@ def thrust_attitude(ux, uy, uz, yaw, max_tilt):
 @njit(cache=True)
 def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, quad_v, t_d, residual,
                       m_hat, g, yaw, max_tilt, t_max, par, gains, bias, mode, dt, may_rise, targets,
-                      e_out, u_out, limited):
+                      e_out, u_out, limited, rest_length, hold_w):
     """Attitude/thrust targets (roll, pitch, yaw, thrust) of every vehicle for one ground tick.
 
     Desired quadrotor position (eq. 52): r_Qd = r_P + Rz(psi_P) b_i + L_i n_di, i.e. the
@@ -77,6 +77,16 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
     measured. r = u_P - D_d T_d is the part of the payload's force request the bounded
     tensions cannot carry (saturation-aware allocation): an equal share of it on every
     vehicle reaches the payload through the taut, stiff cables.
+
+    ``a_pd`` is the formation's feedforward acceleration (the caller passes r_Pd'' plus the
+    payload loop's commanded feedback acceleration, see ``GroundController``).
+
+    Slack-cable hold (``hold_w`` > 0, rad/s; ``rest_length`` = L0): a cable measured shorter
+    than its rest length is slack (taut it is longer: L0 + T / k_C). Along the cable the
+    formation loop has no position error (the measured length is used), so nothing brings
+    a vehicle that has drifted toward the payload back out. While slack, the desired
+    position uses L0 and the vehicle adds an outward push along the cable,
+    m^_Q (w^2 (L0 - L) - 2 w L'), never inward; a taut cable is not touched.
     """
     n = quad_p.shape[0]
     u = np.empty(3)
@@ -86,8 +96,10 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
         dy = quad_p[i, 1] - (p_p[1] + attach[i, 1])
         dz = quad_p[i, 2] - (p_p[2] + attach[i, 2])
         length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        slack = hold_w > 0.0 and length < rest_length
+        l_ref = rest_length if slack else length
         for j in range(3):
-            rqd = p_p[j] + level_attach[i, j] + length * nd[i, j]
+            rqd = p_p[j] + level_attach[i, j] + l_ref * nd[i, j]
             e = rqd - quad_p[i, j]
             val, s = bracket(j, e, v_p[j] - quad_v[i, j], a_pd[j], par, gains[i], mode)
             if j == 2:
@@ -97,6 +109,14 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
             e_out[i, j] = e
             s_vec[j] = s
             adapt(j, s, par, gains[i], dt, mode, may_rise[i])
+        if slack:
+            ldot = ((quad_v[i, 0] - v_p[0]) * dx + (quad_v[i, 1] - v_p[1]) * dy
+                    + (quad_v[i, 2] - v_p[2]) * dz) / length
+            push = m_hat[i] * (hold_w * hold_w * (rest_length - length) - 2.0 * hold_w * ldot)
+            if push > 0.0:
+                u[0] += push * dx / length
+                u[1] += push * dy / length
+                u[2] += push * dz / length
         # The bias learns only across the cable: along it the quadrotor's force balance is
         # the tension's (the payload loop's), and the measured length leaves no error there.
         sn = (s_vec[0] * dx + s_vec[1] * dy + s_vec[2] * dz) / (length * length)
