@@ -44,8 +44,8 @@ def window(summary, name) -> float:
 def test_asm_tracks_within_20_cm_before_and_after_the_drop(flights, case):
     s, _ = flights[case]
     assert s["finite"]
-    # measured: +50 % seed 1 0.044 / 0.109 m, seed 2 0.063 / 0.100 m; -50 % seed 1 0.096 /
-    # 0.113 m, seed 2 0.127 / 0.113 m (paper: 0.16 / 0.15; criterion 0.20 in both windows)
+    # measured: +50 % seed 1 0.036 / 0.083 m, seed 2 0.052 / 0.077 m; -50 % seed 1 0.074 /
+    # 0.101 m, seed 2 0.099 / 0.100 m (paper: 0.16 / 0.15; criterion 0.20 in both windows)
     assert window(s, "before") <= 0.20
     assert window(s, "after") <= 0.20
 
@@ -57,10 +57,11 @@ def test_cables_stay_taut_before_the_drop(asm_flights, e):
     t, ten = a["t"], a["tension"]
     assert ten[(t >= 10.0) & (t <= 60.0)].min() > 5.0  # measured >= 24 N
     # After the drop (2.5 kg hanging on four cables, 10 N payload gusts) cables do go slack
-    # at times: measured 10.7 s (+50 %) and 2.3 s (-50 %) of the 30 s window (27.1 s and
-    # 1.7 s before the bias and feedforward-mass changes).
+    # at times: measured 3.7 s (+50 %) and 0.7 s (-50 %) of the 30 s window (10.7 s and 2.3 s
+    # before the formation's commanded-acceleration feedforward and the slack-cable hold;
+    # perfect rejection of these gusts with the fixed formation would need 0.44 s).
     slack_after = np.mean(ten[t >= 70.0].min(axis=1) <= 0.0) * 30.0
-    assert slack_after < (14.0 if e > 0 else 3.5)
+    assert slack_after < (5.0 if e > 0 else 1.5)
 
 
 @pytest.mark.parametrize("e", [0.5, -0.5])
@@ -70,7 +71,7 @@ def test_asm_holds_the_formation_and_a_level_payload(asm_flights, e):
     sel = a["t"] >= 20.0
     roll_err = a["cable_roll"][sel] - a["desired_roll"]
     pitch_err = a["cable_pitch"][sel] - a["desired_pitch"]
-    # measured 1.90 deg (+50 %), 1.50 deg (-50 %)
+    # measured 1.88 deg (+50 %), 1.70 deg (-50 %)
     assert np.degrees(np.sqrt(np.mean(roll_err**2 + pitch_err**2))) < 2.0
     assert np.degrees(np.abs(a["payload_euler"][sel][:, :2])).max() < 20.0
 

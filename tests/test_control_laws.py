@@ -240,3 +240,67 @@ def test_feedforward_mass_ratio_learns_the_mass_error_on_the_reference_accelerat
         adapt_feedforward_mass(ra, np.array([0.1, 0.1, 0.0]), par, gains, th, m_hat, 5.0, dt, mode,
                                may_rise, u)
         assert th[0] == theta[0]
+
+
+def _formation_case(length_scale, hold_w, quad_v_along=0.0):
+    """One vehicle above a level payload at the desired direction, at length_scale x L0."""
+    from quadlift.control.loops import formation_targets
+    from quadlift.geometry import cable_directions
+
+    m = load_mission(None)
+    par = law_params(m.controller.formation)
+    n_d = cable_directions(m.formation.desired_roll_rad, m.formation.desired_pitch_rad).T[:1].copy()
+    attach = np.asarray(m.payload.attachments_m, float)[:1].copy()
+    l0 = m.cables.rest_length_m
+    p_p, v_p = np.zeros(3), np.zeros(3)
+    quad_p = (attach + length_scale * l0 * n_d).copy()
+    quad_v = quad_v_along * n_d
+    out = [np.zeros((1, 4)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, dtype=np.bool_)]
+    formation_targets(p_p, v_p, np.zeros(3), np.eye(3), attach, attach, n_d, quad_p, quad_v,
+                      np.array([10.0]), np.zeros(3), np.array([4.0]), 9.81, 0.0, np.radians(45.0), 400.0,
+                      par, initial_gains(par)[None].copy(), np.zeros((1, 3)), ASM, 0.005,
+                      np.ones(1, dtype=np.bool_), *out, l0, hold_w)
+    return out[2][0], n_d[0]
+
+
+def test_slack_cable_hold_pushes_out_along_the_cable_only_while_slack():
+    # taut (longer than the rest length): the hold changes nothing
+    taut_on, _ = _formation_case(1.0001, 20.0)
+    taut_off, _ = _formation_case(1.0001, 0.0)
+    assert np.allclose(taut_on, taut_off)
+    # 4 cm short (slack): outward along the cable, about m^ w^2 dL plus the desired position's share
+    slack_on, n = _formation_case(1.0 - 0.04 / 2.5, 20.0)
+    slack_off, _ = _formation_case(1.0 - 0.04 / 2.5, 0.0)
+    extra = slack_on - slack_off
+    assert extra @ n > 4.0 * 20.0**2 * 0.04 * 0.99
+    assert np.linalg.norm(extra - (extra @ n) * n) < 1e-6 * np.linalg.norm(extra) + 1e-9
+    # moving outward fast: the damping cancels the push, and it never pulls the vehicle in
+    fast_on, _ = _formation_case(1.0 - 0.04 / 2.5, 20.0, quad_v_along=5.0)
+    fast_off, _ = _formation_case(1.0 - 0.04 / 2.5, 0.0, quad_v_along=5.0)
+    assert (fast_on - fast_off) @ n >= 0.0
+
+
+def test_formation_feedforward_is_the_payload_loops_commanded_acceleration():
+    # The vehicles' horizontal feedforward is r_Pd'' + c (the payload loop's feedback
+    # acceleration): with the payload 1 m off in x, the formation's thrust leans toward it.
+    import dataclasses
+
+    from quadlift.control.ground import GroundController
+    from quadlift.geometry import cable_directions
+    from quadlift.reference import reference_state
+
+    m = load_mission(None)
+    p, v, _ = reference_state(m.reference, 0.0)
+    off = np.asarray(p, float) - [1.0, 0.0, 0.0]
+    n_d = cable_directions(m.formation.desired_roll_rad, m.formation.desired_pitch_rad).T
+    quad_p = off + np.asarray(m.payload.attachments_m, float) + m.cables.rest_length_m * n_d
+    ux = {}
+    for c in (0.0, 1.0):
+        mc = m.replace(controller=dataclasses.replace(m.controller, formation_command_feedforward=c))
+        gc = GroundController(mc)
+        gc.update(0.0, off, np.asarray(v, float), np.array([1.0, 0, 0, 0]), quad_p, np.zeros((4, 3)))
+        ux[c] = gc.tick.thrust_vector[:, 0].copy()
+    a_cmd_x = gc.tick.force[0] / gc.m_p_hat  # bias is zero on the first tick
+    ref_ax = reference_state(m.reference, 0.0)[2][0]
+    assert np.allclose(ux[1.0] - ux[0.0], gc.m_q_hat * (a_cmd_x - ref_ax))
+    assert np.all(ux[1.0] > ux[0.0])
