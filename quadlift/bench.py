@@ -186,12 +186,15 @@ def fly_lockstep(args) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(max(1, getattr(args, "fly_runs", 3))):
             out = os.path.join(tmp, f"run{k}")
-            r = subprocess.run([sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet",
-                                "--out", out, "--port-offset", str(2000 + 10 * k)],
-                               capture_output=True, text=True,
-                               preexec_fn=lambda: os.sched_setaffinity(0, cpus))
-            if r.returncode != 0:
-                raise RuntimeError(f"quadlift fly failed ({r.returncode}): {r.stderr[-2000:]}")
+            p = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet",
+                                  "--out", out, "--port-offset", str(2000 + 10 * k)],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            # undo the bench's own pinning before fly reads its CPUs (it imports for ~0.5 s
+            # first); not a preexec_fn: this process may have threads (Zenoh) by now
+            os.sched_setaffinity(p.pid, cpus)
+            _, err = p.communicate()
+            if p.returncode != 0:
+                raise RuntimeError(f"quadlift fly failed ({p.returncode}): {err[-2000:]}")
             s = json.loads(open(os.path.join(out, "summary.json")).read())
             rtf.append(s["realtime_factor"])
             total.append(s["fly_wall_s"])
