@@ -108,13 +108,16 @@ def cmd_fly(args) -> int:
             procs.append(sitl)
             _pin(sitl, cpus, 0)
             if not _wait_ready(sitl, sitl_out, stopping):
-                code = sitl.wait()
+                if sitl.poll() is None:  # alive but never ready (timeout or a signal)
+                    sitl.terminate()
+                code = _wait(sitl, 15.0)
                 if stopping["signal"]:
                     return 130
                 print(f"quadlift fly: the simulator exited ({code}) before it was ready; see "
                       f"{out / 'sitl.out'}:\n{(out / 'sitl.out').read_text()[-2000:]}", file=sys.stderr)
                 return 4
-            threading.Thread(target=_drain, args=(sitl.stdout, sitl_out), daemon=True).start()
+            drain = threading.Thread(target=_drain, args=(sitl.stdout, sitl_out), daemon=True)
+            drain.start()
             gcs = subprocess.Popen(gcs_cmd, stdout=gcs_out, stderr=None, env=env)
             procs.append(gcs)
             _pin(gcs, cpus, 1)
@@ -122,6 +125,7 @@ def cmd_fly(args) -> int:
             if sitl.poll() is None:
                 sitl.send_signal(signal.SIGTERM)
             sitl_code = _wait(sitl, 15.0)
+            drain.join(5.0)  # its last lines, before the file closes
     finally:
         for p in procs:
             if p.poll() is None:
