@@ -168,6 +168,13 @@ def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
         gcs = gcs_proc(mission, tmp_path / "g1", base, endpoint, "--fleet", "k")
         assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}, _dead(gcs)
         assert watch.latest().t < 14.0
+        # the payload never moves slower than 0.75 m/s on the paper's path, and a vehicle keeps
+        # its last setpoint for the whole timeout (PX4's rule): at the default 1.0 s the coast
+        # alone is 0.75-1.0 m, measured 0.2-1.05 m in all; the test flies a 0.5 s timeout
+        for i in range(1, 5):
+            link.send(i, M.MAVLink_param_set_message(i, 1, b"COM_OF_LOSS_T", 0.5, M.MAV_PARAM_TYPE_REAL32))
+            echo = link.recv_match("PARAM_VALUE", i, lambda m: m.param_id == "COM_OF_LOSS_T", 3.0)
+            assert echo is not None and abs(echo.param_value - 0.5) < 1e-6
         while watch.latest().t < 20.0:  # past the climb; the reference moves at ~0.75 m/s here
             time.sleep(0.05)
             assert gcs.poll() is None, _dead(gcs)
