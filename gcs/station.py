@@ -37,6 +37,7 @@ from quadlift.control.ground import GroundController
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
+from quadlift.progress import show as show_progress
 
 UNUSED_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                   M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT,
@@ -349,12 +350,7 @@ class GroundStation:
         return min(x.t0_s for x in w) if w else 0.0
 
     def _progress(self, t: float) -> None:
-        total = self.mission.duration_s
-        frac = min(t / total, 1.0)
-        wall = time.perf_counter() - self._wall0
-        sys.stderr.write(f"\r  [{'#' * int(30 * frac):<30}] {t:6.1f}/{total:.0f} s sim, "
-                         f"{wall:5.1f} s wall")
-        sys.stderr.flush()
+        show_progress(t, self.mission.duration_s, f", {time.perf_counter() - self._wall0:5.1f} s wall")
 
     # ------------------------------------------------------------------ the end
     def finish(self, status: str) -> None:

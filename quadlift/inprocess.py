@@ -4,7 +4,6 @@ Fast and deterministic, for Table 1 and Monte Carlo. The ground controller is th
 same object the MAVLink ground station drives; here it reads the plant state directly.
 """
 
-import sys
 import time
 
 import numpy as np
@@ -13,6 +12,7 @@ from quadlift.control.ground import GroundController
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
+from quadlift.progress import show as show_progress
 from sim.fleet import Onboard
 from sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
 from sim.model import PlantModel
@@ -60,10 +60,10 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             finite = False
             break
         if progress and tick % 2000 == 0:
-            _progress(t, mission.duration_s)
+            show_progress(t, mission.duration_s)
     wall = time.perf_counter() - wall0
     if progress:
-        _progress(mission.duration_s, mission.duration_s, end="\n")
+        show_progress(mission.duration_s, mission.duration_s, end="\n")
     dt = plant.dt
     slack_total = int(plant.slack_events.sum())
     counters = {
@@ -97,9 +97,4 @@ def _record(log, tick, t, x, plant, ctrl, onboard, qo):
                ctrl, onboard.gains)
 
 
-def _progress(t: float, total: float, end: str = "") -> None:
-    frac = min(t / total, 1.0)
-    bar = "#" * int(30 * frac)
-    sys.stderr.write(f"\r  [{bar:<30}] {t:6.1f}/{total:.0f} s sim{end}")
-    sys.stderr.flush()
 

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from quadlift.cli import CliError
-from quadlift.commands.run import CONTROLLERS, add_overrides, format_summary, format_table1, mission_for
+from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
 SITL_READY = "quadlift sitl: ready"
 
@@ -38,8 +38,7 @@ def register(sub) -> None:
                             "arrived: deterministic, as fast as both processes go")
     clock.add_argument("--speedup", type=float, default=1.0,
                        help="sim seconds per wall second (default 1 = real time)")
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="asm (paper), sm (constant gains), fl (feedback linearisation)")
+    add_controller(p)
     add_overrides(p)
     p.add_argument("--out", default=None, help="output folder (default runs/<mission>-fly)")
     p.add_argument("--port-offset", type=int, default=0,
@@ -139,9 +138,8 @@ def cmd_fly(args) -> int:
         print(f"quadlift fly: the ground station wrote no summary (exit {code}); see {out / 'gcs.out'}",
               file=sys.stderr)
         return code or 4
-    if summary["ticks"]:
-        print(format_summary(summary))
-        print(format_table1([summary]))
+    if (report := format_flight(summary)) is not None:
+        print(report)
     print(f"quadlift fly: {wall:.1f} s wall for both processes; files in {out}/")
     if sitl_code not in (0, None) and code == 0:
         print(f"quadlift fly: the simulator exited with {sitl_code}; see {out / 'sitl.out'}", file=sys.stderr)

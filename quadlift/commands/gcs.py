@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from quadlift.cli import CliError
-from quadlift.commands.run import CONTROLLERS, add_overrides, format_summary, format_table1, mission_for
+from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
 #: exit statuses besides 0 (completed) and 2 (bad input)
 EXIT_NONFINITE, EXIT_LOST, EXIT_INTERRUPTED = 1, 3, 130
@@ -37,8 +37,7 @@ def register(sub) -> None:
         "completed, 1 the payload state went non-finite, 2 bad input, 3 vehicles or payload "
         "lost / refused, 130 interrupted (files are still written).")
     p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="asm (paper), sm (constant gains), fl (feedback linearisation)")
+    add_controller(p)
     add_overrides(p)
     p.add_argument("--lockstep", action="store_true",
                    help="answer every tick of a `quadlift sitl --lockstep` simulator")
@@ -115,11 +114,7 @@ def cmd_gcs(args) -> int:
             st.flog.save(out / "flight.npz")
         finally:
             st.close()
-    if summary["ticks"]:
-        print(format_summary(summary))
-        print(format_table1([summary]))
-    else:
-        print("quadlift gcs: no control tick was flown")
+    print(format_flight(summary) or "quadlift gcs: no control tick was flown")
     print(f"wrote {out / 'summary.json'}, {out / 'flight.npz'} and {out / 'gcs.tlog'}")
     if status == "stopped":
         return EXIT_INTERRUPTED

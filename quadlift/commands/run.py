@@ -19,6 +19,18 @@ def add_overrides(p) -> None:
     p.add_argument("--seed", type=int, default=None, help="gust seed (default: the mission's)")
 
 
+def add_controller(p) -> None:
+    """--controller, as every flying command takes it."""
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="asm (paper), sm (constant gains), fl (feedback linearisation); "
+                        "default: the mission's")
+
+
+def format_flight(s: dict) -> str | None:
+    """The summary and its Table 1 row, or None if no control tick was flown."""
+    return f"{format_summary(s)}\n{format_table1([s])}" if s["ticks"] else None
+
+
 def mission_for(path, mass_error=None, seed=None):
     """The mission with command-line overrides applied (and validated again)."""
     m = load_mission(path)
@@ -32,9 +44,7 @@ def mission_for(path, mass_error=None, seed=None):
 def register(sub) -> None:
     p = sub.add_parser("run", help="fly a mission in process (no sockets) and write its summary")
     p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="asm (paper), sm (constant gains), fl (feedback linearisation); "
-                        "default: the mission's")
+    add_controller(p)
     add_overrides(p)
     p.add_argument("--out", default=None, help="output folder (default: runs/<mission>-<controller>)")
     p.add_argument("--log-hz", type=float, default=50.0, help="time-series log rate (default 50)")
