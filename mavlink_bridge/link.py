@@ -15,6 +15,8 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from mavlink_bridge import hotcodec
+
 MAX_DATAGRAM = 1400  # bytes of frames per datagram: fits an Ethernet MTU with IP/UDP headers
 
 
@@ -105,8 +107,17 @@ class UdpLink:
             self.stats["tx_error" if e.errno != errno.ECONNREFUSED else "tx_refused"] += frames
 
     def send(self, msg) -> None:
-        """Encode and send a pymavlink message object (sequence numbers per link)."""
-        self.mav.send(msg)
+        """Encode and send a pymavlink message object (sequence numbers per link).
+
+        The per-tick messages go through :mod:`mavlink_bridge.hotcodec` (same bytes, a
+        fraction of the time); the link's one sequence counter numbers both kinds."""
+        mav = self.mav
+        codec = hotcodec.HOT.get(msg.id)
+        if codec is None or mav.signing.sign_outgoing:
+            mav.send(msg)
+            return
+        self._emit(codec.pack(msg, mav.seq, mav.srcSystem, mav.srcComponent))
+        mav.seq = (mav.seq + 1) % 256
 
     # ---- receiving
     def receive(self, max_datagrams: int = 256) -> list:
@@ -128,18 +139,17 @@ class UdpLink:
         return out
 
     def parse_datagram(self, data: bytes) -> list:
-        p = self._parser
+        """The valid messages of one datagram: leading per-tick frames by the hot codec, the
+        rest (anything else, malformed or not) by pymavlink, which classifies what is bad."""
+        msgs, pos = [], 0
+        while True:
+            m, pos = hotcodec.parse_hot(data, pos)
+            if m is None:
+                break
+            msgs.append(m)
+        if pos < len(data):
+            msgs.extend(self._parse_slow(data[pos:] if pos else data))
         good = []
-        try:
-            msgs = p.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001  pymavlink may raise on pathological input
-            self.stats["parser_error"] += 1
-            msgs = []
-        if p.buf_len() > 0:
-            self.stats["truncated"] += 1
-        p.buf = bytearray()
-        p.buf_index = 0
-        p.expected_length = mavlink.HEADER_LEN_V1 + 2
         for m in msgs:
             t = m.get_type()
             if t == "BAD_DATA":
@@ -156,6 +166,20 @@ class UdpLink:
                     pass
             good.append(m)
         return good
+
+    def _parse_slow(self, data: bytes) -> list:
+        p = self._parser
+        try:
+            msgs = p.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001  pymavlink may raise on pathological input
+            self.stats["parser_error"] += 1
+            msgs = []
+        if p.buf_len() > 0:
+            self.stats["truncated"] += 1
+        p.buf = bytearray()
+        p.buf_index = 0
+        p.expected_length = mavlink.HEADER_LEN_V1 + 2
+        return msgs
 
     def fileno(self) -> int:
         return self.sock.fileno()

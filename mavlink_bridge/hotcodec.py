@@ -1,0 +1,114 @@
+"""MAVLink 2 framing of the messages every lockstep tick carries, without pymavlink's parser.
+
+Each tick the simulator sends four LOCAL_POSITION_NED and reads four SET_ATTITUDE_TARGET,
+the ground station the reverse. pymavlink packs a frame through a generic header object
+and parses it byte-state by byte-state; in situ, with caches gone cold between ticks, that
+was ~35-45 us a frame (docs/GCS.md). Here a frame is one ``struct`` call and one CRC each
+way. The layouts (wire field order, struct format, CRC extra) are read from pymavlink's own
+message classes, so the bytes are identical to pymavlink's (tests check both directions).
+
+Anything these codecs do not handle exactly like pymavlink (signed frames, MAVLink 1,
+longer payloads from newer dialects, a bad CRC) is left to pymavlink, which counts it.
+"""
+
+import struct
+
+from fastcrc import crc16
+from pymavlink.dialects.v20 import common as M
+
+MAGIC_V2 = 0xFD
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, msgid lo, hi
+HEADER_LEN = _HEADER.size  # 10
+_CRC = struct.Struct("<H")
+_mcrf4xx = crc16.mcrf4xx
+
+
+class HotMessage:
+    """A decoded frame with pymavlink's message interface as far as this project uses it."""
+
+    __slots__ = ("_src", "_buf")
+    msgname = ""
+
+    def get_type(self) -> str:
+        return self.msgname
+
+    def get_srcSystem(self) -> int:  # noqa: N802  pymavlink's spelling
+        return self._src[0]
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self._src[1]
+
+    def get_seq(self) -> int:
+        return self._src[2]
+
+    def get_msgbuf(self) -> bytes:
+        return self._buf
+
+
+class Codec:
+    """Pack and parse one message type (a pymavlink message class) in MAVLink 2."""
+
+    def __init__(self, cls):
+        self.cls = cls
+        self.msgid = cls.id
+        self.wire = cls.unpacker  # struct of the full payload in wire order
+        self.size = cls.unpacker.size
+        self.extra = bytes([cls.crc_extra])
+        # (name, array length or 0) in wire order
+        self.fields = list(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        self.message = type(f"Hot{cls.msgname.title().replace('_', '')}", (HotMessage,),
+                            {"__slots__": tuple(cls.fieldnames), "msgname": cls.msgname})
+
+    def pack(self, msg, seq: int, sysid: int, compid: int) -> bytes:
+        """The frame of a pymavlink message object, byte for byte as ``msg.pack`` makes it."""
+        values = []
+        for name, n in self.fields:
+            v = getattr(msg, name)
+            if n:
+                values.extend(v)
+            else:
+                values.append(v)
+        payload = self.wire.pack(*values).rstrip(b"\0") or b"\0"  # MAVLink 2 trims trailing zeros
+        head = _HEADER.pack(MAGIC_V2, len(payload), 0, 0, seq, sysid, compid,
+                            self.msgid & 0xFFFF, self.msgid >> 16)
+        body = head + payload
+        return body + _CRC.pack(_mcrf4xx(body[1:] + self.extra, 0xFFFF))
+
+    def parse(self, body: memoryview | bytes, mlen: int, src: tuple, frame: bytes) -> HotMessage:
+        """The message of a checked frame's payload (``body`` = the ``mlen`` payload bytes)."""
+        payload = bytes(body)
+        if mlen < self.size:
+            payload += bytes(self.size - mlen)  # MAVLink 2: trimmed trailing zeros
+        values = self.wire.unpack(payload)
+        m = self.message()
+        m._src, m._buf = src, frame
+        i = 0
+        for name, n in self.fields:
+            if n:
+                setattr(m, name, list(values[i:i + n]))
+                i += n
+            else:
+                setattr(m, name, values[i])
+                i += 1
+        return m
+
+
+HOT = {c.id: Codec(c) for c in (M.MAVLink_local_position_ned_message, M.MAVLink_set_attitude_target_message)}
+
+
+def parse_hot(data: bytes, pos: int):
+    """(message, end) of the frame at ``data[pos:]`` if it is a hot message this module parses
+    exactly as pymavlink would (unsigned MAVLink 2, known length, good CRC); else (None, pos)."""
+    n = len(data)
+    if n - pos < HEADER_LEN + 2 or data[pos] != MAGIC_V2:
+        return None, pos
+    _, mlen, incompat, _, seq, sysid, compid, lo, hi = _HEADER.unpack_from(data, pos)
+    codec = HOT.get(lo | hi << 16)
+    end = pos + HEADER_LEN + mlen + 2
+    if codec is None or incompat or mlen > codec.size or mlen == 0 or end > n:
+        return None, pos
+    body = data[pos + 1:end - 2]
+    (crc,) = _CRC.unpack_from(data, end - 2)
+    if _mcrf4xx(body + codec.extra, 0xFFFF) != crc:
+        return None, pos
+    return codec.parse(body[HEADER_LEN - 1:], mlen, (sysid, compid, seq), data[pos:end]), end
