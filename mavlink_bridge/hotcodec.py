@@ -1,7 +1,8 @@
 """MAVLink 2 framing of the messages every lockstep tick carries, without pymavlink's parser.
 
 Each tick the simulator sends four LOCAL_POSITION_NED and reads four SET_ATTITUDE_TARGET,
-the ground station the reverse. pymavlink packs a frame through a generic header object
+the ground station the reverse (plus, at the log rate, the rotor speeds and onboard gains
+of ACTUATOR_OUTPUT_STATUS and DEBUG_FLOAT_ARRAY). pymavlink packs a frame through a generic header object
 and parses it byte-state by byte-state; in situ, with caches gone cold between ticks, that
 was ~35-45 us a frame (docs/GCS.md). Here a frame is one ``struct`` call and one CRC each
 way. The layouts (wire field order, struct format, CRC extra) are read from pymavlink's own
@@ -21,6 +22,7 @@ _HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys,
 HEADER_LEN = _HEADER.size  # 10
 _CRC = struct.Struct("<H")
 _mcrf4xx = crc16.mcrf4xx
+SCALAR, ARRAY, TEXT = range(3)
 
 
 class HotMessage:
@@ -54,20 +56,24 @@ class Codec:
         self.wire = cls.unpacker  # struct of the full payload in wire order
         self.size = cls.unpacker.size
         self.extra = bytes([cls.crc_extra])
-        # (name, array length or 0) in wire order
-        self.fields = list(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        # (name, kind, array length) in wire order; kind: SCALAR, ARRAY or TEXT (char[n], one
+        # struct item: pymavlink packs the raw bytes and shows the text up to the first NUL)
+        types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+        self.fields = [(name, TEXT if types[name] == "char" and n else ARRAY if n else SCALAR, n)
+                       for name, n in zip(cls.ordered_fieldnames, cls.array_lengths, strict=True)]
         self.message = type(f"Hot{cls.msgname.title().replace('_', '')}", (HotMessage,),
                             {"__slots__": tuple(cls.fieldnames), "msgname": cls.msgname})
 
     def pack(self, msg, seq: int, sysid: int, compid: int) -> bytes:
         """The frame of a pymavlink message object, byte for byte as ``msg.pack`` makes it."""
         values = []
-        for name, n in self.fields:
-            v = getattr(msg, name)
-            if n:
-                values.extend(v)
+        for name, kind, _ in self.fields:
+            if kind == SCALAR:
+                values.append(getattr(msg, name))
+            elif kind == ARRAY:
+                values.extend(getattr(msg, name))
             else:
-                values.append(v)
+                values.append(getattr(msg, f"_{name}_raw"))
         payload = self.wire.pack(*values).rstrip(b"\0") or b"\0"  # MAVLink 2 trims trailing zeros
         head = _HEADER.pack(MAGIC_V2, len(payload), 0, 0, seq, sysid, compid,
                             self.msgid & 0xFFFF, self.msgid >> 16)
@@ -83,17 +89,21 @@ class Codec:
         m = self.message()
         m._src, m._buf = src, frame
         i = 0
-        for name, n in self.fields:
-            if n:
+        for name, kind, n in self.fields:
+            if kind == SCALAR:
+                setattr(m, name, values[i])
+                i += 1
+            elif kind == ARRAY:
                 setattr(m, name, list(values[i:i + n]))
                 i += n
             else:
-                setattr(m, name, values[i])
+                setattr(m, name, values[i].split(b"\0", 1)[0].decode("ascii", errors="replace"))
                 i += 1
         return m
 
 
-HOT = {c.id: Codec(c) for c in (M.MAVLink_local_position_ned_message, M.MAVLink_set_attitude_target_message)}
+HOT = {c.id: Codec(c) for c in (M.MAVLink_local_position_ned_message, M.MAVLink_set_attitude_target_message,
+                                M.MAVLink_actuator_output_status_message, M.MAVLink_debug_float_array_message)}
 
 
 def parse_hot(data: bytes, pos: int):

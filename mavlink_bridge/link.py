@@ -88,14 +88,19 @@ class UdpLink:
             chunk += f
             n += 1
         self._sendto(chunk, n)
+        if self.on_frame is not None:
+            for f in frames:
+                self.on_frame(f, True)
 
     def _emit(self, buf: bytes) -> None:
-        if self.on_frame is not None:
-            self.on_frame(buf, True)
+        """Send (or batch) one frame; the .tlog sees it after it left: logging is off the
+        path a lockstep peer waits on."""
         if self._batch is not None:
             self._batch.append(buf)
             return
         self._sendto(buf)
+        if self.on_frame is not None:
+            self.on_frame(buf, True)
 
     def _sendto(self, buf: bytes, frames: int = 1) -> None:
         """One datagram; ``stats`` counts frames (tx) and datagrams (tx_datagrams)."""

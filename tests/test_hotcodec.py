@@ -21,6 +21,9 @@ def _random_messages(rng, n):
         yield M.MAVLink_set_attitude_target_message(t, int(rng.integers(0, 256)), int(rng.integers(0, 256)),
                                                     int(rng.integers(0, 256)) if rng.random() < 0.8 else 0,
                                                     q, f[4], f[5], f[6], f[7] if rng.random() < 0.8 else 0.0)
+        yield M.MAVLink_actuator_output_status_message(t, 15, f[:4] + [0.0] * 28)
+        name = bytes(rng.integers(65, 91, int(rng.integers(0, 11))).astype(np.uint8))
+        yield M.MAVLink_debug_float_array_message(t, name, int(rng.integers(0, 2**16)), f[:6] + [0.0] * 52)
 
 
 def test_pack_is_byte_identical_to_pymavlink():
