@@ -115,6 +115,7 @@ def cmd_fly(args) -> int:
                 print(f"quadlift fly: the simulator exited ({code}) before it was ready; see "
                       f"{out / 'sitl.out'}:\n{(out / 'sitl.out').read_text()[-2000:]}", file=sys.stderr)
                 return 4
+            _pin_helper_threads(sitl, cpus, 1)
             drain = threading.Thread(target=_drain, args=(sitl.stdout, sitl_out), daemon=True)
             drain.start()
             gcs = subprocess.Popen(gcs_cmd, stdout=gcs_out, stderr=None, env=env)
@@ -167,6 +168,28 @@ def _pin(p, cpus: list[int], k: int) -> None:
         try:
             os.sched_setaffinity(p.pid, {cpus[k % len(cpus)]})
         except OSError:  # the child already exited, or the platform refuses: run unpinned
+            pass
+
+
+def _pin_helper_threads(p, cpus: list[int], k: int) -> None:
+    """Move every thread of a ready child but its main one (Zenoh's I/O runtime) to CPU k.
+
+    A Zenoh put wakes the session's I/O thread; on the publisher's own CPU that thread
+    preempted the main thread for the whole TCP send. On the ground station's CPU, idle
+    while it waits for the tick, the send runs beside the simulator's telemetry. Measured:
+    put 100 -> 47 us, mean lockstep tick 1.09 -> 0.86 ms. (The station's own Zenoh threads
+    on the simulator's CPU were measured too: worse, 1.26 ms.)
+    """
+    if not cpus:
+        return
+    try:
+        tids = [int(t) for t in os.listdir(f"/proc/{p.pid}/task") if int(t) != p.pid]
+    except OSError:  # exited, or no /proc
+        return
+    for tid in tids:
+        try:
+            os.sched_setaffinity(tid, {cpus[k % len(cpus)]})
+        except OSError:  # the thread ended meanwhile
             pass
 
 
