@@ -43,6 +43,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.gcs:register",  # quadlift gcs MISSION    the ground station
     "quadlift.commands.fly:register",  # quadlift fly MISSION    sitl + gcs, one command
     "quadlift.commands.telemetry:register",  # quadlift telemetry   the payload stream, live
+    "quadlift.commands.health:register",  # quadlift health DIR...  slack, tension spread, cable angles
 ]
 
 

@@ -53,3 +53,51 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
         "finite": bool(finite),
         **counters,
     }
+
+
+def _in(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    return (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+
+
+def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
+           spread_windows=((20.0, 60.0), (70.0, 100.0)), angle_from_s: float = 20.0) -> dict:
+    """The "Health" numbers of README's Results, from one flight.npz (``arrays``: a mapping).
+
+    All from the decimated log (50 Hz by default), each row standing for one log period:
+
+    * ``slack_s`` per window [t0, t1): time with *any* cable at zero simulated tension;
+    * ``tension_spread`` per window: median over the rows of (max - min) / mean of the four
+      simulated tensions;
+    * ``cable_angle_rms_deg`` / ``cable_angle_max_deg`` from ``angle_from_s`` on: per cable and
+      row the deviation sqrt(d_roll^2 + d_pitch^2) of the measured cable angles (payload-yaw
+      frame) from the *commanded* desired ones (``cable_roll_d``/``cable_pitch_d``, logged per
+      row, which a tilting formation changes), or from the static ``desired_roll``/
+      ``desired_pitch`` for logs without them; RMS over cables and rows, and the largest.
+    """
+    t = np.asarray(arrays["t"])
+    tension = np.asarray(arrays["tension"])
+    period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    slack = (tension <= 0.0).any(axis=1)
+    mean = tension.mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spread = np.where(mean > 0.0, (tension.max(axis=1) - tension.min(axis=1)) / mean, np.nan)
+    if "cable_roll_d" in arrays:
+        roll_d, pitch_d = np.asarray(arrays["cable_roll_d"]), np.asarray(arrays["cable_pitch_d"])
+    else:
+        roll_d, pitch_d = arrays["desired_roll"][None, :], arrays["desired_pitch"][None, :]
+    dev = np.hypot(np.asarray(arrays["cable_roll"]) - roll_d, np.asarray(arrays["cable_pitch"]) - pitch_d)
+    sel = t >= angle_from_s - 1e-9
+    dev = dev[sel]
+    dev = dev[np.isfinite(dev).all(axis=1)]
+    out = {
+        "log_period_s": period,
+        "slack_s": [{"t0": a, "t1": b, "s": float(slack[_in(t, a, b)].sum() * period)}
+                    for a, b in slack_windows],
+        "tension_spread": [{"t0": a, "t1": b, "median": float(np.nanmedian(spread[_in(t, a, b)]))
+                            if _in(t, a, b).any() else None} for a, b in spread_windows],
+        "cable_angle_from_s": angle_from_s,
+        "cable_angle_rms_deg": float(np.degrees(np.sqrt(np.mean(dev**2)))) if dev.size else None,
+        "cable_angle_max_deg": float(np.degrees(dev.max())) if dev.size else None,
+        "commanded_desired_angles": "cable_roll_d" in arrays,
+    }
+    return out

@@ -1,0 +1,65 @@
+"""``quadlift health DIR...``: README's "Health" table (slack, tension spread, cable angles).
+
+One markdown row per run folder (its summary.json and flight.npz), computed by
+``quadlift.metrics.health``; ``--json FILE`` also writes the numbers.
+"""
+
+import json
+from pathlib import Path
+
+from quadlift.cli import CliError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "health", help="slack, tension spread and cable-angle numbers of run folders (markdown)",
+        description="Print one markdown table row per run folder: RMS before/after (from "
+        "summary.json), slack seconds 20-60 / 70-100 s (any cable at zero tension), median "
+        "tension spread (max - min) / mean over 20-60 / 70-100 s, and the cable angles' RMS and "
+        "largest deviation from the commanded desired ones after 20 s (quadlift.metrics.health).")
+    p.add_argument("dirs", nargs="+", metavar="DIR", help="run folders written by quadlift run --out")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
+    p.set_defaults(func=cmd_health)
+
+
+def _rms(summary: dict, name: str):
+    for w in summary.get("windows", []):
+        if w["name"] == name:
+            return w["rms_m"]["norm"]
+    return None
+
+
+def cmd_health(args) -> int:
+    import numpy as np
+
+    from quadlift.metrics import health
+
+    runs = []
+    for d in args.dirs:
+        path = Path(d)
+        if not (path / "flight.npz").is_file():
+            raise CliError(f"{path}: no flight.npz")
+        summary = json.loads((path / "summary.json").read_text()) if (path / "summary.json").is_file() else {}
+        with np.load(path / "flight.npz") as z:
+            h = health({k: z[k] for k in z.files})
+        runs.append({"dir": str(path), "summary": summary, "health": h})
+    print("| run | E | seed | before (m) | after (m) | slack s 20-60 / 70-100 | median tension spread "
+          "20-60 / 70-100 s | cable-angle RMS after 20 s (deg) | max (deg) |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+
+    def f(x, fmt):
+        return "-" if x is None else format(x, fmt)
+
+    for r in runs:
+        s, h = r["summary"], r["health"]
+        e = s.get("mass_error")
+        slack = " / ".join(f(w["s"], ".1f") for w in h["slack_s"])
+        spread = " / ".join("-" if w["median"] is None else f"{100 * w['median']:.0f}%"
+                            for w in h["tension_spread"])
+        print(f"| {Path(r['dir']).name} | {'-' if e is None else f'{100 * e:+.0f}%'} | "
+              f"{s.get('seed', '-')} | {f(_rms(s, 'before'), '.3f')} | {f(_rms(s, 'after'), '.3f')} | "
+              f"{slack} | {spread} | {f(h['cable_angle_rms_deg'], '.2f')} | "
+              f"{f(h['cable_angle_max_deg'], '.1f')} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(runs, indent=1))
+    return 0
