@@ -12,6 +12,9 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
     quad_pos          (K, N, 3) m
     cable_roll        (K, N)    rad, phi_C of the measured cable direction (payload-yaw frame)
     cable_pitch       (K, N)    rad, theta_C
+    cable_roll_d      (K, N)    rad, phi_C of the desired cable direction the controller commanded
+                                this tick (same frame; a tilting formation changes it)
+    cable_pitch_d     (K, N)    rad, theta_C of it
     tension           (K, N)    N, simulated (for logs and plots only)
     tension_d         (K, N)    N, desired by the tension distribution
     rotor_mean        (K, N)    rad/s, mean rotor speed of each vehicle
@@ -32,6 +35,14 @@ from quadlift.reference import reference_track
 SCHEMA_VERSION = 1
 
 
+def _cable_angles(d: np.ndarray, yaw: float):
+    """(phi_C, theta_C) of unit directions ``d`` (N, 3) in the frame of heading ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    local_x = c * d[:, 0] + s * d[:, 1]
+    local_y = -s * d[:, 0] + c * d[:, 1]
+    return np.arcsin(np.clip(-local_y, -1.0, 1.0)), np.arctan2(local_x, d[:, 2])
+
+
 class FlightLog:
     """Preallocated arrays filled tick by tick; ``save`` writes them as one .npz."""
 
@@ -49,7 +60,8 @@ class FlightLog:
         }
         shapes = {
             "t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_euler": (3,),
-            "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "tension": (n,),
+            "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "cable_roll_d": (n,),
+            "cable_pitch_d": (n,), "tension": (n,),
             "tension_d": (n,), "rotor_mean": (n,), "force_cmd": (3,), "gains_payload": (2, 3),
             "gains_formation": (n, 2, 3), "gains_attitude": (n, 2, 3),
         }
@@ -86,11 +98,8 @@ class FlightLog:
         a["quad_pos"][r] = quad_pos
         d = quad_pos - attach
         d /= np.linalg.norm(d, axis=1)[:, None]
-        c, s = np.cos(euler[2]), np.sin(euler[2])
-        local_x = c * d[:, 0] + s * d[:, 1]
-        local_y = -s * d[:, 0] + c * d[:, 1]
-        a["cable_roll"][r] = np.arcsin(np.clip(-local_y, -1.0, 1.0))
-        a["cable_pitch"][r] = np.arctan2(local_x, d[:, 2])
+        a["cable_roll"][r], a["cable_pitch"][r] = _cable_angles(d, euler[2])
+        a["cable_roll_d"][r], a["cable_pitch_d"][r] = _cable_angles(ctrl.desired_directions, euler[2])
         a["tension"][r] = tension
         a["tension_d"][r] = ctrl.tick.tension_d
         a["rotor_mean"][r] = rotor_mean

@@ -72,7 +72,8 @@ def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
       row the deviation sqrt(d_roll^2 + d_pitch^2) of the measured cable angles (payload-yaw
       frame) from the *commanded* desired ones (``cable_roll_d``/``cable_pitch_d``, logged per
       row, which a tilting formation changes), or from the static ``desired_roll``/
-      ``desired_pitch`` for logs without them; RMS over cables and rows, and the largest.
+      ``desired_pitch`` for logs without them; RMS over cables and rows, and the largest
+      (``cable_angle_rms_static_deg``: the RMS against the static ones, for comparison).
     """
     t = np.asarray(arrays["t"])
     tension = np.asarray(arrays["tension"])
@@ -85,10 +86,14 @@ def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
         roll_d, pitch_d = np.asarray(arrays["cable_roll_d"]), np.asarray(arrays["cable_pitch_d"])
     else:
         roll_d, pitch_d = arrays["desired_roll"][None, :], arrays["desired_pitch"][None, :]
-    dev = np.hypot(np.asarray(arrays["cable_roll"]) - roll_d, np.asarray(arrays["cable_pitch"]) - pitch_d)
     sel = t >= angle_from_s - 1e-9
-    dev = dev[sel]
-    dev = dev[np.isfinite(dev).all(axis=1)]
+
+    def deviation(rd, pd):
+        dev = np.hypot(np.asarray(arrays["cable_roll"]) - rd, np.asarray(arrays["cable_pitch"]) - pd)[sel]
+        return dev[np.isfinite(dev).all(axis=1)]
+
+    dev = deviation(roll_d, pitch_d)
+    static = deviation(arrays["desired_roll"][None, :], arrays["desired_pitch"][None, :])
     out = {
         "log_period_s": period,
         "slack_s": [{"t0": a, "t1": b, "s": float(slack[_in(t, a, b)].sum() * period)}
@@ -99,5 +104,7 @@ def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
         "cable_angle_rms_deg": float(np.degrees(np.sqrt(np.mean(dev**2)))) if dev.size else None,
         "cable_angle_max_deg": float(np.degrees(dev.max())) if dev.size else None,
         "commanded_desired_angles": "cable_roll_d" in arrays,
+        # against the mission's fixed desired angles (the paper's square), whatever was commanded
+        "cable_angle_rms_static_deg": float(np.degrees(np.sqrt(np.mean(static**2)))) if static.size else None,
     }
     return out

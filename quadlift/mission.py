@@ -467,6 +467,16 @@ class Controller:
     ``cables.rest_length_m`` is slack; its vehicle then aims at the rest length and
     pushes outward along the cable with a PD of this natural frequency
     (``quadlift.control.loops.formation_targets``).
+
+    Tilting formation (ours; in the mission file ``[controller.formation]`` keys ``tilt``,
+    ``tilt_tau_s``, ``tilt_max_deg``): with ``formation_tilt`` the whole set of desired cable
+    directions (and the level payload's attachment points) is rotated by the rotation that
+    takes the vertical onto the direction of the payload's reference acceleration minus
+    gravity, r_Pd'' - g (mass-free), bounded to
+    ``formation_tilt_max_deg`` (in (0, 45] degrees), through a critically damped second-order
+    filter of time constant ``formation_tilt_tau_s`` (in (0, 10] s; natural frequency 1 / tau;
+    with a lead that cancels its lag) (``quadlift.control.loops.formation_tilt``,
+    ``GroundController``). Off: the paper's fixed formation.
     """
 
     kind: str = "asm"
@@ -478,6 +488,9 @@ class Controller:
     feedforward_mass_tau_s: float = 5.0
     formation_command_feedforward: float = 1.0
     cable_hold_omega_rad_s: float = 20.0
+    formation_tilt: bool = True
+    formation_tilt_tau_s: float = 0.1
+    formation_tilt_max_deg: float = 25.0
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -507,6 +520,9 @@ class Rates:
     def ground_steps(self) -> int:
         return self.steps(self.ground_hz)
 
+
+#: Keys of ``[controller.formation]`` that are not loop gains: the tilting formation.
+_TILT_KEYS = ("tilt", "tilt_tau_s", "tilt_max_deg")
 
 PAPER_EVENTS = (Event(t_s=60.0, payload_mass_kg=2.5, payload_inertia_kgm2=(0.15, 0.15, 0.32)),)
 @dataclass(frozen=True)
@@ -706,7 +722,10 @@ class Mission:
                 "formation_command_feedforward": float(self.controller.formation_command_feedforward),
                 "cable_hold_omega_rad_s": float(self.controller.cable_hold_omega_rad_s),
                 "payload": gains(self.controller.payload),
-                "formation": gains(self.controller.formation),
+                "formation": {**gains(self.controller.formation),
+                              "tilt": bool(self.controller.formation_tilt),
+                              "tilt_tau_s": float(self.controller.formation_tilt_tau_s),
+                              "tilt_max_deg": float(self.controller.formation_tilt_max_deg)},
                 "attitude": gains(self.controller.attitude),
             },
             "rates": {
@@ -1200,9 +1219,10 @@ class _Parser:
                                    NOMINAL_APPLIES_TO),
         )
 
-    def gains(self, data, path: str, base: LoopGains) -> LoopGains:
+    def gains(self, data, path: str, base: LoopGains, extra_keys: tuple[str, ...] = ()) -> LoopGains:
+        """A loop's gains; ``extra_keys`` are also allowed in its table (read by the caller)."""
         keys = tuple(f.name for f in dataclasses.fields(LoopGains))
-        t = self.table(data, path, keys)
+        t = self.table(data, path, keys + extra_keys)
         checks = {"lam": self.positive, "gamma_q": self.nonneg, "gamma_k": self.nonneg,
                   "epsilon": self.nonneg, "mu": self.positive, "q0": self.nonneg,
                   "k0": self.nonneg, "tau_b": self.nonneg}
@@ -1232,7 +1252,17 @@ class _Parser:
                                             "cable_hold_omega_rad_s", "payload", "formation",
                                             "attitude"))
         b = Controller()
+        form = t.get("formation", {})
+        gains_f = self.gains(form, "controller.formation", b.formation, _TILT_KEYS)
+        tilt = form
         return Controller(
+            formation_tilt=self.boolean(tilt.get("tilt", b.formation_tilt), "controller.formation.tilt"),
+            formation_tilt_tau_s=self.number(
+                tilt.get("tilt_tau_s", b.formation_tilt_tau_s), "controller.formation.tilt_tau_s",
+                lo=0.0, hi=10.0, what="must be a time constant in (0, 10] s"),
+            formation_tilt_max_deg=self.number(
+                tilt.get("tilt_max_deg", b.formation_tilt_max_deg), "controller.formation.tilt_max_deg",
+                lo=0.0, hi=45.0, what="must be a tilt in (0, 45] degrees"),
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
             max_tilt_deg=self.number(t.get("max_tilt_deg", b.max_tilt_deg),
@@ -1263,7 +1293,7 @@ class _Parser:
                 "controller.cable_hold_omega_rad_s", lo=0.0, lo_open=False, hi=200.0,
                 what="must be a natural frequency in [0, 200] rad/s (0 = off)"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
-            formation=self.gains(t.get("formation", {}), "controller.formation", b.formation),
+            formation=gains_f,
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),
         )
 

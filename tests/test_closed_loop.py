@@ -57,9 +57,10 @@ def test_cables_stay_taut_before_the_drop(asm_flights, e):
     t, ten = a["t"], a["tension"]
     assert ten[(t >= 10.0) & (t <= 60.0)].min() > 5.0  # measured >= 24 N
     # After the drop (2.5 kg hanging on four cables, 10 N payload gusts) cables do go slack
-    # at times: measured 3.7 s (+50 %) and 0.7 s (-50 %) of the 30 s window (10.7 s and 2.3 s
-    # before the formation's commanded-acceleration feedforward and the slack-cable hold;
-    # perfect rejection of these gusts with the fixed formation would need 0.44 s).
+    # at times: measured 3.7 s (+50 %) and 1.2 s (-50 %) of the 30 s window (the fixed
+    # formation: 3.7 s and 0.7 s; 10.7 s and 2.3 s before the formation's commanded-acceleration
+    # feedforward and the slack-cable hold; perfect rejection of these gusts with the fixed
+    # formation would need 0.44 s).
     slack_after = np.mean(ten[t >= 70.0].min(axis=1) <= 0.0) * 30.0
     assert slack_after < (5.0 if e > 0 else 1.5)
 
@@ -69,9 +70,11 @@ def test_asm_holds_the_formation_and_a_level_payload(asm_flights, e):
     _, log = asm_flights[e]
     a = log.arrays()
     sel = a["t"] >= 20.0
-    roll_err = a["cable_roll"][sel] - a["desired_roll"]
-    pitch_err = a["cable_pitch"][sel] - a["desired_pitch"]
-    # measured 1.88 deg (+50 %), 1.70 deg (-50 %)
+    # against the desired angles commanded each tick (the tilting formation turns them)
+    roll_err = a["cable_roll"][sel] - a["cable_roll_d"][sel]
+    pitch_err = a["cable_pitch"][sel] - a["cable_pitch_d"][sel]
+    # measured 1.49 deg (+50 %), 1.63 deg (-50 %); the fixed formation 1.52 / 1.62 (against
+    # the mission's static angles, which ignore the heading filter: 1.88 / 1.70)
     assert np.degrees(np.sqrt(np.mean(roll_err**2 + pitch_err**2))) < 2.0
     assert np.degrees(np.abs(a["payload_euler"][sel][:, :2])).max() < 20.0
 
@@ -115,3 +118,51 @@ def test_same_seed_same_flight():
     b, _ = run_mission(m)
     drop = ("wall_s", "realtime_factor")
     assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+
+def _circle_without_wind(tilt: bool):
+    """True parameters, no wind, no drop: the payload circles at 1.18 m/s^2 (r 3 m, 10 s).
+
+    ``tilt`` switches the tilting formation (``controller.formation_tilt``) on or off.
+    """
+    m = load_mission(None)
+    w = 2.0 * np.pi / 10.0
+    m = m.replace(duration_s=40.0, events=(), windows=(),
+                  nominal=dataclasses.replace(m.nominal, mass_error=0.0),
+                  wind=dataclasses.replace(m.wind, enabled=False),
+                  reference=dataclasses.replace(m.reference, kind="circle", center_m=(0.0, 0.0, 15.0),
+                                                radius_m=3.0, period_s=10.0),
+                  initial=dataclasses.replace(m.initial, payload_position_m=(3.0, 0.0, 15.0),
+                                              payload_velocity_m_s=(0.0, 3.0 * w, 0.0)),
+                  controller=dataclasses.replace(m.controller, formation_tilt=tilt))
+    _, log = run_mission(m)
+    a = log.arrays()
+    sel = a["t"] >= 25.0
+    ten = a["tension"][sel]
+    return m, a, sel, (ten.max(axis=1) - ten.min(axis=1)) / ten.mean(axis=1)
+
+
+def test_a_tilted_formation_carries_a_sideways_acceleration_with_equal_tensions():
+    # The fixed square formation makes the centripetal force (1.18 m/s^2) by tension
+    # differences: its spread is about the closed-form one for m_P (r'' - g) (with the
+    # payload's heading as flown); tilting the formation's axis onto r'' - g (6.9 deg)
+    # lets the tensions be (near) equal.
+    from quadlift.control.allocation import closed_form_tensions
+    from quadlift.geometry import cable_directions
+    from quadlift.reference import reference_track
+
+    m, a, sel, fixed = _circle_without_wind(False)
+    acc = reference_track(m.reference, a["t"][sel])[2]
+    d = cable_directions(m.formation.desired_roll_rad, m.formation.desired_pitch_rad)
+    closed = []
+    for acc_k, yaw in zip(acc, a["payload_euler"][sel][:, 2], strict=True):
+        c, s = np.cos(yaw), np.sin(yaw)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        f = closed_form_tensions(rz @ d, m.payload.mass_kg * (acc_k + [0.0, 0.0, m.gravity_m_s2]))
+        closed.append((f.max() - f.min()) / f.mean())
+    closed = np.median(closed)
+    assert 0.55 < closed < 0.75  # 0.645
+    assert abs(np.median(fixed) - closed) < 0.2 * closed  # measured 0.572
+    _, _, _, tilted = _circle_without_wind(True)
+    assert np.median(tilted) < 0.04  # measured 0.023 (9 % without the filter's lead, 13 % with
+    assert tilted.max() < 0.05  # the level attachment points untilted); max 0.030

@@ -256,7 +256,8 @@ def _formation_case(length_scale, hold_w, quad_v_along=0.0):
     quad_p = (attach + length_scale * l0 * n_d).copy()
     quad_v = quad_v_along * n_d
     out = [np.zeros((1, 4)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, dtype=np.bool_)]
-    formation_targets(p_p, v_p, np.zeros(3), np.eye(3), attach, attach, n_d, quad_p, quad_v,
+    formation_targets(p_p, v_p, np.zeros(3), np.eye(3), attach, attach, np.zeros((1, 3)),
+                      np.zeros((1, 3)), n_d, np.zeros((1, 3)), np.zeros((1, 3)), quad_p, quad_v,
                       np.array([10.0]), np.zeros(3), np.array([4.0]), 9.81, 0.0, np.radians(45.0), 400.0,
                       par, initial_gains(par)[None].copy(), np.zeros((1, 3)), ASM, 0.005,
                       np.ones(1, dtype=np.bool_), *out, l0, hold_w)
@@ -304,3 +305,46 @@ def test_formation_feedforward_is_the_payload_loops_commanded_acceleration():
     ref_ax = reference_state(m.reference, 0.0)[2][0]
     assert np.allclose(ux[1.0] - ux[0.0], gc.m_q_hat * (a_cmd_x - ref_ax))
     assert np.all(ux[1.0] > ux[0.0])
+
+
+def test_formation_tilt_rotates_the_formation_onto_the_target_with_consistent_derivatives():
+    from quadlift.control.loops import formation_tilt
+    from quadlift.geometry import cable_directions
+
+    m = load_mission(None)
+    nd0 = cable_directions(m.formation.desired_roll_rad, m.formation.desired_pitch_rad).T.copy()
+    lvl0 = np.asarray(m.payload.attachments_m, float)
+    dt, omega = 0.005, 10.0
+
+    def run(target_of, ticks):
+        max_tilt = np.radians(25.0)
+        state = np.zeros(9)
+        out = []
+        for k in range(ticks):
+            nd, lvl = nd0.copy(), lvl0.copy()
+            arrs = [np.zeros((4, 3)) for _ in range(4)]
+            rot, u_bal = np.eye(3), np.zeros(3)
+            force = np.array([3.0, -2.0, 100.0])
+            formation_tilt(target_of(k * dt), force, state, omega, max_tilt, dt, lvl, arrs[0], arrs[1],
+                           nd, arrs[2], arrs[3], rot, 1.0, 0.0, u_bal)
+            out.append((nd, arrs[2], arrs[3], lvl, arrs[0], rot.copy(), u_bal.copy(), force))
+        return out
+
+    # a constant target: the formation's axis converges onto it, the square turned rigidly
+    target = np.array([2.0, -1.0, 9.81])
+    nd, _, _, lvl, _, rot, u_bal, force = run(lambda t: target, 400)[-1]
+    assert np.allclose(rot[:, 2], target / np.linalg.norm(target), atol=1e-6)
+    assert np.allclose(nd, nd0 @ rot.T) and np.allclose(lvl, lvl0 @ rot.T)
+    assert np.allclose(u_bal, rot.T @ force)  # heading 0: Rz = I
+    assert np.allclose(rot @ rot.T, np.eye(3))
+    # the bound: a target 60 deg off vertical is held at 25 deg
+    rot = run(lambda t: np.array([np.sqrt(3.0), 0.0, 1.0]), 400)[-1][5]
+    assert np.degrees(np.arccos(rot[2, 2])) == pytest.approx(25.0, abs=1e-3)
+    # a moving target: the analytic derivatives match the differences of the directions
+    seq = run(lambda t: np.array([np.sin(0.6 * t), 0.8 * np.cos(0.9 * t), 9.81]), 600)
+    for k in (300, 450):
+        d1 = (seq[k + 1][0] - seq[k - 1][0]) / (2 * dt)
+        d2 = (seq[k + 1][0] - 2 * seq[k][0] + seq[k - 1][0]) / dt**2
+        assert np.allclose(seq[k][1], d1, atol=2e-4)
+        assert np.allclose(seq[k][2], d2, atol=2e-3)
+        assert np.allclose(seq[k][4], (seq[k + 1][3] - seq[k - 1][3]) / (2 * dt), atol=2e-4)

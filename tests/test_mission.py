@@ -91,6 +91,7 @@ def test_defaults_are_the_paper():
     assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s,
             ctl.feedforward_mass_tau_s, ctl.formation_command_feedforward,
             ctl.cable_hold_omega_rad_s) == (0.01, 0.02, 1.0, 5.0, 1.0, 20.0)
+    assert (ctl.formation_tilt, ctl.formation_tilt_tau_s, ctl.formation_tilt_max_deg) == (True, 0.1, 25.0)
     assert ctl.payload == LoopGains(
         lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
         epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,
@@ -290,6 +291,15 @@ BAD_CASES = [
      "(0 disables the blend)"),
     ("max tilt out of range", "[controller]\nmax_tilt_deg = 85\n",
      "controller.max_tilt_deg: got 85.0; must be a tilt in (0, 80] degrees"),
+    ("formation tilt not a boolean", "[controller.formation]\ntilt = 1\n",
+     "controller.formation.tilt: got 1 (int); must be true or false"),
+    ("formation tilt time constant zero", "[controller.formation]\ntilt_tau_s = 0\n",
+     "controller.formation.tilt_tau_s: got 0.0; must be a time constant in (0, 10] s"),
+    ("formation tilt bound too large", "[controller.formation]\ntilt_max_deg = 60\n",
+     "controller.formation.tilt_max_deg: got 60.0; must be a tilt in (0, 45] degrees"),
+    ("formation unknown key lists the tilt keys", "[controller.formation]\ntilts = true\n",
+     "controller.formation.tilts: unknown key; allowed keys: b_max, epsilon, gamma_k, gamma_q, "
+     "k0, k_max, lam, mu, q0, q_max, tau_b, tilt, tilt_max_deg, tilt_tau_s"),
     ("origin latitude out of range", "[origin]\nlat_deg = 91\n",
      "origin.lat_deg: got 91.0; must be a latitude in [-90, 90] degrees"),
     ("origin longitude out of range", "[origin]\nlon_deg = -180.5\n",

@@ -12,7 +12,7 @@ import numpy as np
 
 from quadlift.control.allocation import TensionAllocator
 from quadlift.control.asm import MODES, adapt_feedforward_mass, initial_gains, law_params
-from quadlift.control.loops import formation_frame, formation_targets, payload_force
+from quadlift.control.loops import formation_frame, formation_targets, formation_tilt, payload_force
 from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
@@ -95,6 +95,29 @@ class GroundController:
         self._lvl_w = np.zeros((n, 3))
         self._nd = np.zeros((n, 3))
         self._u_local = np.zeros(3)
+        # Tilting formation (``controller.formation_tilt``; loops.formation_tilt): the desired
+        # cable directions (and the level attachment points) are rotated by R_T, the vertical
+        # turned toward the payload's reference acceleration minus gravity, r_Pd'' - g (mass-free:
+        # the direction of the cable force the payload needs to follow its reference, without
+        # wind), through a critically damped filter with lead. Not the payload loop's feedback
+        # too: that closes a loop through the tension offset below (diverged on a circle with a
+        # 0.05 s filter; half of it with 0.5 s raised the slack after the drop, +50 %, seeds 1 / 2,
+        # from 3.7 / 2.0 s to 6.7 / 5.3 s). Not u_P itself: the
+        # realised tensions are the desired ones plus a common offset set by the vertical balance
+        # (the quadrotors' mass error reaches the payload along the cables), so u_P's direction
+        # is not the cable force's (after the drop u_P points *down* with +50 %: 130-170 deg from vertical).
+        # Off: R_T = I and the desired directions' derivatives stay zero (the paper's formation).
+        self._tilt = bool(ctl.formation_tilt)
+        self._tilt_omega = 1.0 / float(ctl.formation_tilt_tau_s)
+        self._tilt_max = np.radians(ctl.formation_tilt_max_deg)
+        self._tilt_state = np.zeros(9)
+        self._tilt_rot = np.eye(3)
+        self._nd_dot = np.zeros((n, 3))
+        self._lvl_dot = np.zeros((n, 3))
+        self._lvl_ddot = np.zeros((n, 3))
+        self._nd_ddot = np.zeros((n, 3))
+        self._u_bal = np.zeros(3)
+        self._tilt_target = np.zeros(3)
         z3 = np.zeros(3)
         self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
                                np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
@@ -143,12 +166,24 @@ class GroundController:
                                self._heading, self._heading_tau, self.dt, k.force, r_p, att_w, lvl_w,
                                nd, u_local)
         # solved in the formation-heading frame, where the desired directions never change:
-        # the QP keeps its factorisation and only b is updated (tensions are frame-free)
+        # the QP keeps its factorisation and only b is updated (tensions are frame-free). A
+        # tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
+        if self._tilt:
+            tv = self._tilt_target
+            tv[0], tv[1], tv[2] = ref_a[0], ref_a[1], ref_a[2] + self.g
+            formation_tilt(tv, k.force, self._tilt_state, self._tilt_omega, self._tilt_max, self.dt,
+                           lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
+                           self._tilt_rot, c, s, self._u_bal)
+            u_local = self._u_bal
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
         rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
-        k.residual[0], k.residual[1], k.residual[2] = c * rx - s * ry, s * rx + c * ry, rzz
-        formation_targets(p_p, v_p, a_f, r_p, att_w, lvl_w,
-                          nd, quad_p, quad_v, k.tension_d, k.residual, self.m_q_hat, self.g, self.yaw,
+        rx, ry = c * rx - s * ry, s * rx + c * ry
+        if self._tilt:
+            rx, ry, rzz = (self._tilt_rot @ np.array((rx, ry, rzz))).tolist()
+        k.residual[0], k.residual[1], k.residual[2] = rx, ry, rzz
+        formation_targets(p_p, v_p, a_f, r_p, att_w, lvl_w, self._lvl_dot, self._lvl_ddot,
+                          nd, self._nd_dot, self._nd_ddot, quad_p, quad_v, k.tension_d, k.residual,
+                          self.m_q_hat, self.g, self.yaw,
                           self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, self.mode,
                           self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
                           k.limited, self._rest_length, self._hold_w)
@@ -157,6 +192,11 @@ class GroundController:
         # saturated only when the vehicles are (tilt or thrust limit).
         self._payload_ok = not k.limited.any()
         return k.targets
+
+    @property
+    def desired_directions(self) -> np.ndarray:
+        """(N, 3) the desired cable directions commanded this tick (world; tilted if on)."""
+        return self._nd
 
     @property
     def qp_fallbacks(self) -> int:

@@ -61,18 +61,19 @@ def thrust_attitude(ux, uy, uz, yaw, max_tilt):
 
 
 @njit(cache=True)
-def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, quad_v, t_d, residual,
-                      m_hat, g, yaw, max_tilt, t_max, par, gains, bias, mode, dt, may_rise, targets,
-                      e_out, u_out, limited, rest_length, hold_w):
+def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
+                      quad_p, quad_v, t_d, residual, m_hat, g, yaw, max_tilt, t_max, par, gains, bias, mode,
+                      dt, may_rise, targets, e_out, u_out, limited, rest_length, hold_w):
     """Attitude/thrust targets (roll, pitch, yaw, thrust) of every vehicle for one ground tick.
 
     Desired quadrotor position (eq. 52): r_Qd = r_P + Rz(psi_P) b_i + L_i n_di, i.e. the
     attachment point of a *level* payload with the measured heading (``level_attach``),
     not of the measured tilted one: with R_P the quadrotors chase the payload's tilt
     and cancel the cables' restoring moment (FINDINGS.md item 2). L_i is the measured
-    cable length (from ``attach`` = R_P b_i). Its derivatives: r_Qd' = r_P' (the
-    length rate and formation rotation are neglected: the cables are stiff and the
-    formation fixed); r_Qd'' = r_Pd'', the payload's desired acceleration.
+    cable length (from ``attach`` = R_P b_i). Its derivatives: r_Qd' = r_P' + (Rz b_i)' + L_i n_di'
+    and r_Qd'' = r_Pd'' + (Rz b_i)'' + L_i n_di'' (the length rate and the heading's rotation are
+    neglected: the cables are stiff; ``lvl_dot``/``lvl_ddot`` and ``nd_dot``/``nd_ddot`` are the
+    tilting formation's derivatives (``formation_tilt``), zero for the paper's fixed formation).
     u_Qi = m^_Q (r_Qd'' + lam e' + k^ s + q^ sat(s) - g) + T_di n_i + r / N, with n_i
     measured. r = u_P - D_d T_d is the part of the payload's force request the bounded
     tensions cannot carry (saturation-aware allocation): an equal share of it on every
@@ -101,7 +102,8 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, nd, quad_p, qua
         for j in range(3):
             rqd = p_p[j] + level_attach[i, j] + l_ref * nd[i, j]
             e = rqd - quad_p[i, j]
-            val, s = bracket(j, e, v_p[j] - quad_v[i, j], a_pd[j], par, gains[i], mode)
+            val, s = bracket(j, e, v_p[j] + lvl_dot[i, j] + l_ref * nd_dot[i, j] - quad_v[i, j],
+                             a_pd[j] + lvl_ddot[i, j] + l_ref * nd_ddot[i, j], par, gains[i], mode)
             if j == 2:
                 val += g
             cable = (dx, dy, dz)[j] / length
@@ -174,3 +176,97 @@ def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w
     u_local[1] = -s * force[0] + c * force[1]
     u_local[2] = force[2]
     return c, s
+
+
+@njit(cache=True)
+def formation_tilt(target, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
+                   rot, c, s, u_bal):
+    """Tilt the desired cable directions toward ``target`` (one tick).
+
+    The fixed square formation makes sideways force only by tension *differences*; tilting
+    the whole set of desired directions by R_T, so that its axis lies along the requested
+    cable force u_P, lets the min-norm tension distribution share it (near) equally.
+
+    R_T = Ry(theta_T) Rx(phi_T) (world frame; its z axis is the cable-direction formula of
+    the desired angles, [cos phi sin theta, -sin phi, cos phi cos theta]). The target
+    angles are those of ``target`` / |``target``|, its tilt bounded to ``max_tilt`` (rad; the
+    horizontal part shortened); a target with z <= 0 keeps the previous one. ``force`` = u_P.
+    Each angle follows its target through a critically damped second-order filter of natural
+    frequency ``omega`` (1 / tilt_tau_s) with a lead that cancels its lag of 2 / omega,
+    x'' = omega^2 (x_t + (2 / omega) x_t' - x) - 2 omega x' (x_t' by difference of successive
+    targets: the caller's target is smooth), whose states give the tilt rate and
+    acceleration analytically (semi-implicit Euler, this tick's outputs from the states
+    before the step). Without the lead the 0.1 s filter's lag on a 1.2 m/s^2, 10 s circle
+    left a 9 % tension spread. ``state`` = [phi, phi', theta, theta', phi_t, theta_t,
+    initialised, phi_t', theta_t'].
+
+    In: ``nd`` rows Rz(psi) n_di (the untilted desired directions, world) and ``lvl`` rows
+    Rz(psi) b_i (the level payload's attachment points). Out: both rotated by R_T, with their
+    first and second time derivatives (``*_dot``, ``*_ddot``; the formation heading's rotation
+    neglected, as in ``formation_targets``): the desired configuration is the hovering one
+    turned as a whole, payload attachments included (with the level attachments and tilted
+    cables the payload's torque balance leaves the tensions unequal: 13 % instead of ~1 %
+    on a 1.2 m/s^2 circle); ``rot`` = R_T;
+    ``u_bal`` = Rz^T R_T^T u_P: with D the untilted desired directions in the heading frame,
+    R_T Rz D f = u_P iff D f = ``u_bal``, so the tension QP keeps its fixed D.
+    """
+    fx, fy, fz = target[0], target[1], target[2]
+    norm = np.sqrt(fx * fx + fy * fy + fz * fz)
+    if norm > 0.0 and fz > 0.0:
+        wx, wy, wz = fx / norm, fy / norm, fz / norm
+        h = np.sqrt(wx * wx + wy * wy)
+        smax = np.sin(max_tilt)
+        if h > smax:
+            wx, wy, wz = smax * wx / h, smax * wy / h, np.cos(max_tilt)
+        phi_t, th_t = -np.arcsin(wy), np.arctan2(wx, wz)
+        if state[6] != 0.0:  # the target's rate, for the lead (none on the first tick)
+            state[7], state[8] = (phi_t - state[4]) / dt, (th_t - state[5]) / dt
+        state[4], state[5], state[6] = phi_t, th_t, 1.0
+    else:
+        state[7], state[8] = 0.0, 0.0
+    w2 = omega * omega
+    lead = 2.0 / omega
+    phi, dphi, th, dth = state[0], state[1], state[2], state[3]
+    ddphi = w2 * (state[4] + lead * state[7] - phi) - 2.0 * omega * dphi
+    ddth = w2 * (state[5] + lead * state[8] - th) - 2.0 * omega * dth
+    state[1] = dphi + dt * ddphi
+    state[0] = phi + dt * state[1]
+    state[3] = dth + dt * ddth
+    state[2] = th + dt * state[3]
+    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th)
+    # R_T = Ry(theta) Rx(phi)
+    rot[0, 0], rot[0, 1], rot[0, 2] = ct, st * sp, st * cp
+    rot[1, 0], rot[1, 1], rot[1, 2] = 0.0, cp, -sp
+    rot[2, 0], rot[2, 1], rot[2, 2] = -st, ct * sp, ct * cp
+    _tilt_rows(nd, nd_dot, nd_ddot, cp, sp, ct, st, dphi, ddphi, dth, ddth)
+    _tilt_rows(lvl, lvl_dot, lvl_ddot, cp, sp, ct, st, dphi, ddphi, dth, ddth)
+    # u_bal = Rz^T R_T^T u_P
+    fx, fy, fz = force[0], force[1], force[2]
+    vx = rot[0, 0] * fx + rot[1, 0] * fy + rot[2, 0] * fz
+    vy = rot[0, 1] * fx + rot[1, 1] * fy + rot[2, 1] * fz
+    vz = rot[0, 2] * fx + rot[1, 2] * fy + rot[2, 2] * fz
+    u_bal[0] = c * vx + s * vy
+    u_bal[1] = -s * vx + c * vy
+    u_bal[2] = vz
+
+
+@njit(cache=True)
+def _tilt_rows(v, v_dot, v_ddot, cp, sp, ct, st, dphi, ddphi, dth, ddth):
+    """Rows of ``v`` rotated in place by Ry(theta) Rx(phi), and their time derivatives."""
+    for i in range(v.shape[0]):
+        mx, my, mz = v[i, 0], v[i, 1], v[i, 2]
+        # a = Rx(phi) m, a' = phi' e1 x a, a'' = phi'' e1 x a + phi'^2 e1 x (e1 x a)
+        ax, ay, az = mx, cp * my - sp * mz, sp * my + cp * mz
+        a1x, a1y, a1z = 0.0, -dphi * az, dphi * ay
+        a2x, a2y, a2z = 0.0, -ddphi * az - dphi * dphi * ay, ddphi * ay - dphi * dphi * az
+        # b = Ry(theta) a (and of a', a''); e2 x w = (w_z, 0, -w_x)
+        b1x, b1y, b1z = ct * ax + st * az, ay, -st * ax + ct * az
+        b2x, b2y, b2z = ct * a1x + st * a1z, a1y, -st * a1x + ct * a1z
+        b3x, b3y, b3z = ct * a2x + st * a2z, a2y, -st * a2x + ct * a2z
+        # n = b, n' = theta' e2 x b + b2, n'' = theta'' e2 x b + theta' e2 x n' + theta' e2 x b2 + b3
+        n1x, n1y, n1z = dth * b1z + b2x, b2y, -dth * b1x + b2z
+        v[i, 0], v[i, 1], v[i, 2] = b1x, b1y, b1z
+        v_dot[i, 0], v_dot[i, 1], v_dot[i, 2] = n1x, n1y, n1z
+        v_ddot[i, 0] = ddth * b1z + dth * n1z + dth * b2z + b3x
+        v_ddot[i, 1] = b3y
+        v_ddot[i, 2] = -ddth * b1x - dth * n1x - dth * b2x + b3z
