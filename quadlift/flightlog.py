@@ -12,8 +12,9 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
     quad_pos          (K, N, 3) m
     cable_roll        (K, N)    rad, phi_C of the measured cable direction (payload-yaw frame)
     cable_pitch       (K, N)    rad, theta_C
-    cable_roll_d      (K, N)    rad, phi_C of the desired cable direction the controller commanded
-                                this tick (same frame; a tilting formation changes it)
+    desired_dir       (K, N, 3) unit desired cable directions the controller commanded this tick
+                                (ENU; the tilting formation turns them)
+    cable_roll_d      (K, N)    rad, phi_C of desired_dir (the same payload-yaw frame as cable_roll)
     cable_pitch_d     (K, N)    rad, theta_C of it
     tension           (K, N)    N, simulated (for logs and plots only)
     tension_d         (K, N)    N, desired by the tension distribution
@@ -60,8 +61,8 @@ class FlightLog:
         }
         shapes = {
             "t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_euler": (3,),
-            "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "cable_roll_d": (n,),
-            "cable_pitch_d": (n,), "tension": (n,),
+            "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "desired_dir": (n, 3),
+            "tension": (n,),
             "tension_d": (n,), "rotor_mean": (n,), "force_cmd": (3,), "gains_payload": (2, 3),
             "gains_formation": (n, 2, 3), "gains_attitude": (n, 2, 3),
         }
@@ -99,7 +100,7 @@ class FlightLog:
         d = quad_pos - attach
         d /= np.linalg.norm(d, axis=1)[:, None]
         a["cable_roll"][r], a["cable_pitch"][r] = _cable_angles(d, euler[2])
-        a["cable_roll_d"][r], a["cable_pitch_d"][r] = _cable_angles(ctrl.desired_directions, euler[2])
+        a["desired_dir"][r] = ctrl.desired_directions
         a["tension"][r] = tension
         a["tension_d"][r] = ctrl.tick.tension_d
         a["rotor_mean"][r] = rotor_mean
@@ -112,6 +113,10 @@ class FlightLog:
     def arrays(self) -> dict:
         """Every column, trimmed to what was recorded."""
         out = {name: v[: self.rows] for name, v in self.a.items()}
+        d, yaw = out["desired_dir"], out["payload_euler"][:, 2:3]
+        c, s = np.cos(yaw), np.sin(yaw)
+        out["cable_roll_d"] = np.arcsin(np.clip(s * d[..., 0] - c * d[..., 1], -1.0, 1.0))
+        out["cable_pitch_d"] = np.arctan2(c * d[..., 0] + s * d[..., 1], d[..., 2])
         out["payload_err"] = reference_track(self.reference, out["t"])[0] - out["payload_pos"]
         out["fast_t"] = self.fast_t[: self.fast_rows]
         out["fast_payload_pos"] = self.fast_pos[: self.fast_rows]

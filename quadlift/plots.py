@@ -26,6 +26,8 @@ REQUIRED = ("t", "payload_pos", "payload_err", "payload_euler", "quad_pos", "cab
 AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")  # x y z (and roll pitch yaw)
 WINDOW_COLORS = ("tab:olive", "tab:cyan", "tab:purple", "tab:brown")
 EVENT_COLOR = "black"
+#: Per-row arrays drawn when present: the commanded desired cable angles (the tilting formation).
+OPTIONAL = ("cable_roll_d", "cable_pitch_d")
 FIGURES = ("fig03_error.png", "fig04_cable_angles.png", "fig05_trajectory3d.png",
            "fig06_payload_attitude.png", "fig07_tensions.png", "fig08_tension_error.png",
            "fig09_rotor_speed.png", "fig10_gains_payload.png", "fig11_gains_formation.png",
@@ -107,11 +109,17 @@ def load_run(folder) -> Run:
             raise PlotError(f"{npz}: {name} has {a.shape[0] if a.ndim else 0} rows, t has {k}")
         if a.dtype.kind == "f":
             data[name] = np.where(np.isfinite(a), a, np.nan)  # a diverged tail: gaps, not inf
+    for name in OPTIONAL:  # per-row arrays of newer logs: used if they fit, else ignored
+        if name in data:
+            if data[name].shape[:1] == (k,) and data[name].dtype.kind == "f":
+                data[name] = np.where(np.isfinite(data[name]), data[name], np.nan)
+            else:
+                del data[name]
     keep = np.isfinite(data["t"])
     if keep.sum() < 2:
         raise PlotError(f"{npz}: fewer than 2 log rows with a finite time, nothing to plot")
     if not keep.all():
-        for name in REQUIRED:
+        for name in REQUIRED + tuple(o for o in OPTIONAL if o in data):
             if name not in ("desired_roll", "desired_pitch"):
                 data[name] = data[name][keep]
     summary = {}
@@ -242,18 +250,27 @@ def fig03_error(run: Run, path: Path) -> Path:
 
 
 def fig04_cable_angles(run: Run, path: Path) -> Path:
-    """Measured cable roll and pitch of each cable (solid) vs desired (dashed)."""
+    """Measured cable roll and pitch of each cable (solid) vs desired (dashed).
+
+    Desired: the angles commanded each row (``cable_roll_d``/``cable_pitch_d``: the tilting
+    formation turns them) when the log has them, else the mission's static ones.
+    """
     t = run.t
     fig, axes = _figure(2, 1, size=(9.0, 6.5))
     for row, (key, dkey, name) in enumerate((("cable_roll", "desired_roll", r"roll $\phi_C$"),
                                              ("cable_pitch", "desired_pitch", r"pitch $\theta_C$"))):
         ax = axes[row, 0]
         meas = np.degrees(run.data[key])
-        des = np.degrees(np.broadcast_to(run.data[dkey], (run.n,)))
+        commanded = key + "_d" in run.data  # per row (a tilting formation), else the static angles
+        des = np.degrees(run.data[key + "_d"] if commanded
+                         else np.broadcast_to(run.data[dkey], (run.n,)))
         for i in range(run.n):
             c = _vehicle_color(i)
             ax.plot(t, meas[:, i], color=c, lw=1.0, label=f"cable {i + 1}")
-            ax.axhline(des[i], color=c, ls="--", lw=1.2)
+            if commanded:
+                ax.plot(t, des[:, i], color=c, ls="--", lw=1.2)
+            else:
+                ax.axhline(des[i], color=c, ls="--", lw=1.2)
         ax.plot([], [], color="0.3", ls="--", lw=1.2, label="desired (cable's color)")
         ax.set_ylabel(f"cable {name} (deg)")
         _decorate(run, ax)

@@ -12,7 +12,13 @@ import numpy as np
 
 from quadlift.control.allocation import TensionAllocator
 from quadlift.control.asm import MODES, adapt_feedforward_mass, initial_gains, law_params
-from quadlift.control.loops import formation_frame, formation_targets, formation_tilt, payload_force
+from quadlift.control.loops import (
+    formation_frame,
+    formation_targets,
+    formation_tilt,
+    payload_force,
+    tilt_residual,
+)
 from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
@@ -117,7 +123,6 @@ class GroundController:
         self._lvl_ddot = np.zeros((n, 3))
         self._nd_ddot = np.zeros((n, 3))
         self._u_bal = np.zeros(3)
-        self._tilt_target = np.zeros(3)
         z3 = np.zeros(3)
         self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
                                np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
@@ -169,18 +174,16 @@ class GroundController:
         # the QP keeps its factorisation and only b is updated (tensions are frame-free). A
         # tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
         if self._tilt:
-            tv = self._tilt_target
-            tv[0], tv[1], tv[2] = ref_a[0], ref_a[1], ref_a[2] + self.g
-            formation_tilt(tv, k.force, self._tilt_state, self._tilt_omega, self._tilt_max, self.dt,
-                           lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
+            formation_tilt(ref_a, self.g, k.force, self._tilt_state, self._tilt_omega, self._tilt_max,
+                           self.dt, lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
                            self._tilt_rot, c, s, self._u_bal)
             u_local = self._u_bal
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
-        rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
-        rx, ry = c * rx - s * ry, s * rx + c * ry
         if self._tilt:
-            rx, ry, rzz = (self._tilt_rot @ np.array((rx, ry, rzz))).tolist()
-        k.residual[0], k.residual[1], k.residual[2] = rx, ry, rzz
+            tilt_residual(u_local, self._d_body, k.tension_d, c, s, self._tilt_rot, k.residual)
+        else:
+            rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
+            k.residual[0], k.residual[1], k.residual[2] = c * rx - s * ry, s * rx + c * ry, rzz
         formation_targets(p_p, v_p, a_f, r_p, att_w, lvl_w, self._lvl_dot, self._lvl_ddot,
                           nd, self._nd_dot, self._nd_ddot, quad_p, quad_v, k.tension_d, k.residual,
                           self.m_q_hat, self.g, self.yaw,

@@ -179,17 +179,18 @@ def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w
 
 
 @njit(cache=True)
-def formation_tilt(target, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
+def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
                    rot, c, s, u_bal):
     """Tilt the desired cable directions toward ``target`` (one tick).
 
     The fixed square formation makes sideways force only by tension *differences*; tilting
-    the whole set of desired directions by R_T, so that its axis lies along the requested
-    cable force u_P, lets the min-norm tension distribution share it (near) equally.
+    the whole set of desired directions by R_T, so that its axis lies along the cable force
+    the payload needs, lets the min-norm tension distribution share it (near) equally.
 
     R_T = Ry(theta_T) Rx(phi_T) (world frame; its z axis is the cable-direction formula of
     the desired angles, [cos phi sin theta, -sin phi, cos phi cos theta]). The target
-    angles are those of ``target`` / |``target``|, its tilt bounded to ``max_tilt`` (rad; the
+    angles are those of the target ``acc`` + [0, 0, ``g``] (the caller passes the payload's
+    reference acceleration, so the target is r_Pd'' - gravity), its tilt bounded to ``max_tilt`` (rad; the
     horizontal part shortened); a target with z <= 0 keeps the previous one. ``force`` = u_P.
     Each angle follows its target through a critically damped second-order filter of natural
     frequency ``omega`` (1 / tilt_tau_s) with a lead that cancels its lag of 2 / omega,
@@ -210,7 +211,7 @@ def formation_tilt(target, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     ``u_bal`` = Rz^T R_T^T u_P: with D the untilted desired directions in the heading frame,
     R_T Rz D f = u_P iff D f = ``u_bal``, so the tension QP keeps its fixed D.
     """
-    fx, fy, fz = target[0], target[1], target[2]
+    fx, fy, fz = acc[0], acc[1], acc[2] + g
     norm = np.sqrt(fx * fx + fy * fy + fz * fz)
     if norm > 0.0 and fz > 0.0:
         wx, wy, wz = fx / norm, fy / norm, fz / norm
@@ -270,3 +271,17 @@ def _tilt_rows(v, v_dot, v_ddot, cp, sp, ct, st, dphi, ddphi, dth, ddth):
         v_ddot[i, 0] = ddth * b1z + dth * n1z + dth * b2z + b3x
         v_ddot[i, 1] = b3y
         v_ddot[i, 2] = -ddth * b1x - dth * n1x - dth * b2x + b3z
+
+
+@njit(cache=True)
+def tilt_residual(u_bal, d, t_d, c, s, rot, out):
+    """World residual R_T Rz (u_bal - D t_d) of the tilted formation's tension distribution."""
+    r = np.empty(3)
+    for j in range(3):
+        acc = u_bal[j]
+        for i in range(t_d.shape[0]):
+            acc -= d[j, i] * t_d[i]
+        r[j] = acc
+    hx, hy = c * r[0] - s * r[1], s * r[0] + c * r[1]
+    for j in range(3):
+        out[j] = rot[j, 0] * hx + rot[j, 1] * hy + rot[j, 2] * r[2]
