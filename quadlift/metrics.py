@@ -60,7 +60,8 @@ def _in(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
 
 
 def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
-           spread_windows=((20.0, 60.0), (70.0, 100.0)), angle_from_s: float = 20.0) -> dict:
+           spread_windows=((20.0, 60.0), (70.0, 100.0)), angle_from_s: float = 20.0,
+           drop_s: float | None = 60.0) -> dict:
     """The "Health" numbers of README's Results, from one flight.npz (``arrays``: a mapping).
 
     All from the decimated log (50 Hz by default), each row standing for one log period:
@@ -73,7 +74,10 @@ def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
       frame) from the *commanded* desired ones (``cable_roll_d``/``cable_pitch_d``, logged per
       row, which a tilting formation changes), or from the static ``desired_roll``/
       ``desired_pitch`` for logs without them; RMS over cables and rows, and the largest
-      (``cable_angle_rms_static_deg``: the RMS against the static ones, for comparison).
+      (``cable_angle_rms_static_deg``: the RMS against the static ones, for comparison);
+    * ``payload_q_xy_before_drop``: the payload loop's q^ x, y 0.5 s before ``drop_s`` (the
+      log row nearest), and ``payload_q_xy_max_after_drop``: their largest values after it
+      (None without a drop).
     """
     t = np.asarray(arrays["t"])
     tension = np.asarray(arrays["tension"])
@@ -104,7 +108,13 @@ def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
         "cable_angle_rms_deg": float(np.degrees(np.sqrt(np.mean(dev**2)))) if dev.size else None,
         "cable_angle_max_deg": float(np.degrees(dev.max())) if dev.size else None,
         "commanded_desired_angles": "cable_roll_d" in arrays,
+        "payload_q_xy_before_drop": None,
+        "payload_q_xy_max_after_drop": None,
         # against the mission's fixed desired angles (the paper's square), whatever was commanded
         "cable_angle_rms_static_deg": float(np.degrees(np.sqrt(np.mean(static**2)))) if static.size else None,
     }
+    if drop_s is not None and "gains_payload" in arrays and (t > drop_s).any():
+        q = np.asarray(arrays["gains_payload"])[:, 0, :2]
+        out["payload_q_xy_before_drop"] = q[int(np.argmin(np.abs(t - (drop_s - 0.5))))].tolist()
+        out["payload_q_xy_max_after_drop"] = np.nanmax(q[t > drop_s], axis=0).tolist()
     return out

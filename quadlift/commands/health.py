@@ -40,12 +40,14 @@ def cmd_health(args) -> int:
         if not (path / "flight.npz").is_file():
             raise CliError(f"{path}: no flight.npz")
         summary = json.loads((path / "summary.json").read_text()) if (path / "summary.json").is_file() else {}
+        events = summary.get("events") or []
         with np.load(path / "flight.npz") as z:
-            h = health({k: z[k] for k in z.files})
+            h = health({k: z[k] for k in z.files}, drop_s=events[0]["t_s"] if events else None)
         runs.append({"dir": str(path), "summary": summary, "health": h})
     print("| run | E | seed | before (m) | after (m) | slack s 20-60 / 70-100 | median tension spread "
-          "20-60 / 70-100 s | cable-angle RMS after 20 s (deg) | max (deg) |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+          "20-60 / 70-100 s | cable-angle RMS after 20 s (deg) | max (deg) | mixer saturation (s) | "
+          "payload q^ x, y 0.5 s before the drop -> max after |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
 
     def f(x, fmt):
         return "-" if x is None else format(x, fmt)
@@ -53,13 +55,15 @@ def cmd_health(args) -> int:
     for r in runs:
         s, h = r["summary"], r["health"]
         e = s.get("mass_error")
+        qb, qa = h["payload_q_xy_before_drop"], h["payload_q_xy_max_after_drop"]
+        q = "-" if qb is None else f"{qb[0]:.2f}, {qb[1]:.2f} -> {qa[0]:.2f}, {qa[1]:.2f}"
         slack = " / ".join(f(w["s"], ".1f") for w in h["slack_s"])
         spread = " / ".join("-" if w["median"] is None else f"{100 * w['median']:.0f}%"
                             for w in h["tension_spread"])
         print(f"| {Path(r['dir']).name} | {'-' if e is None else f'{100 * e:+.0f}%'} | "
               f"{s.get('seed', '-')} | {f(_rms(s, 'before'), '.3f')} | {f(_rms(s, 'after'), '.3f')} | "
               f"{slack} | {spread} | {f(h['cable_angle_rms_deg'], '.2f')} | "
-              f"{f(h['cable_angle_max_deg'], '.1f')} |")
+              f"{f(h['cable_angle_max_deg'], '.1f')} | {f(s.get('saturation_s'), '.1f')} | {q} |")
     if args.json:
         Path(args.json).write_text(json.dumps(runs, indent=1))
     return 0
