@@ -101,18 +101,18 @@ class GroundController:
         self._lvl_w = np.zeros((n, 3))
         self._nd = np.zeros((n, 3))
         self._u_local = np.zeros(3)
-        # Tilting formation (``controller.formation_tilt``; loops.formation_tilt): the desired
-        # cable directions (and the level attachment points) are rotated by R_T, the vertical
-        # turned toward the payload's reference acceleration minus gravity, r_Pd'' - g (mass-free:
-        # the direction of the cable force the payload needs to follow its reference, without
-        # wind), through a critically damped filter with lead. Not the payload loop's feedback
-        # too: that closes a loop through the tension offset below (diverged on a circle with a
-        # 0.05 s filter; half of it with 0.5 s raised the slack after the drop, +50 %, seeds 1 / 2,
-        # from 3.7 / 2.0 s to 6.7 / 5.3 s). Not u_P itself: the
+        # Tilting formation (``controller.formation_tilt``; loops.formation_tilt; README, Deviation
+        # 14): the desired cable directions and the level attachment points are rotated by R_T,
+        # the vertical turned toward the payload's reference acceleration minus gravity,
+        # r_Pd'' - g (mass-free: the direction of the cable force the payload needs to follow its
+        # reference without wind), through a critically damped filter with lead. Not u_P: the
         # realised tensions are the desired ones plus a common offset set by the vertical balance
-        # (the quadrotors' mass error reaches the payload along the cables), so u_P's direction
-        # is not the cable force's (after the drop u_P points *down* with +50 %: 130-170 deg from vertical).
-        # Off: R_T = I and the desired directions' derivatives stay zero (the paper's formation).
+        # (the quadrotors' mass error reaches the payload along the cables), so u_P's direction is
+        # not the cable force's (after the drop with +50 % it points *down*, 130-170 deg from
+        # vertical). Not the payload loop's feedback either: through that offset it closes a loop
+        # (diverged on a circle with a 0.05 s filter; half of it with 0.5 s raised the slack after
+        # the drop from 3.7 / 2.0 s to 6.7 / 5.3 s, +50 %, seeds 1 / 2). Off: R_T = I and the
+        # derivatives of the desired positions stay zero (the paper's fixed formation).
         self._tilt = bool(ctl.formation_tilt)
         self._tilt_omega = 1.0 / float(ctl.formation_tilt_tau_s)
         self._tilt_max = np.radians(ctl.formation_tilt_max_deg)

@@ -181,7 +181,7 @@ def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w
 @njit(cache=True)
 def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
                    rot, c, s, u_bal):
-    """Tilt the desired cable directions toward ``target`` (one tick).
+    """Tilt the formation's desired directions and attachment points toward r_Pd'' - g (one tick).
 
     The fixed square formation makes sideways force only by tension *differences*; tilting
     the whole set of desired directions by R_T, so that its axis lies along the cable force
@@ -190,8 +190,10 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     R_T = Ry(theta_T) Rx(phi_T) (world frame; its z axis is the cable-direction formula of
     the desired angles, [cos phi sin theta, -sin phi, cos phi cos theta]). The target
     angles are those of the target ``acc`` + [0, 0, ``g``] (the caller passes the payload's
-    reference acceleration, so the target is r_Pd'' - gravity), its tilt bounded to ``max_tilt`` (rad; the
-    horizontal part shortened); a target with z <= 0 keeps the previous one. ``force`` = u_P.
+    reference acceleration, so the target is r_Pd'' - gravity), its tilt bounded to
+    ``max_tilt`` (rad; the horizontal part shortened; the filter's lead may pass the bound
+    briefly while the target moves along it); a target with z <= 0 keeps the previous one.
+    ``force`` = u_P.
     Each angle follows its target through a critically damped second-order filter of natural
     frequency ``omega`` (1 / tilt_tau_s) with a lead that cancels its lag of 2 / omega,
     x'' = omega^2 (x_t + (2 / omega) x_t' - x) - 2 omega x' (x_t' by difference of successive
@@ -205,9 +207,9 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     Rz(psi) b_i (the level payload's attachment points). Out: both rotated by R_T, with their
     first and second time derivatives (``*_dot``, ``*_ddot``; the formation heading's rotation
     neglected, as in ``formation_targets``): the desired configuration is the hovering one
-    turned as a whole, payload attachments included (with the level attachments and tilted
-    cables the payload's torque balance leaves the tensions unequal: 13 % instead of ~1 %
-    on a 1.2 m/s^2 circle); ``rot`` = R_T;
+    turned as a whole, payload attachments included (with the level attachments untilted the
+    payload's torque balance leaves the tensions unequal: 12.7 % median spread on a 1.2 m/s^2
+    circle against 9.2 %, both without the lead; 2.3 % with both); ``rot`` = R_T;
     ``u_bal`` = Rz^T R_T^T u_P: with D the untilted desired directions in the heading frame,
     R_T Rz D f = u_P iff D f = ``u_bal``, so the tension QP keeps its fixed D.
     """
