@@ -102,8 +102,9 @@ class Codec:
         return m
 
 
-HOT = {c.id: Codec(c) for c in (M.MAVLink_local_position_ned_message, M.MAVLink_set_attitude_target_message,
-                                M.MAVLink_actuator_output_status_message, M.MAVLink_debug_float_array_message)}
+HOT = {c.id: Codec(c) for c in (
+    M.MAVLink_local_position_ned_message, M.MAVLink_set_attitude_target_message,
+    M.MAVLink_actuator_output_status_message, M.MAVLink_debug_float_array_message)}
 
 
 def parse_hot(data: bytes, pos: int):

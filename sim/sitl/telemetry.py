@@ -54,11 +54,12 @@ _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
 class Snapshot:
     """One vehicle's state at sim time ``t_us`` in MAVLink frames (plain floats).
 
-    Euler angles and the geodetic position are computed on first use: most ticks only
-    send LOCAL_POSITION_NED.
+    The attitude in NED/FRD, Euler angles and the geodetic position are computed on first
+    use: most ticks only send LOCAL_POSITION_NED.
     """
 
-    __slots__ = ("t_us", "boot_ms", "ned", "vel_ned", "q_ned", "rate_frd", "origin", "_euler", "_geo")
+    __slots__ = ("t_us", "boot_ms", "ned", "vel_ned", "rate_frd", "origin", "_q_enu", "_q_ned", "_euler",
+                 "_geo")
 
     def __init__(self, t_us, pos_enu, vel_enu, q_enu, rate_flu, origin):
         self.t_us = int(t_us)
@@ -66,11 +67,17 @@ class Snapshot:
         e, n, u = float(pos_enu[0]), float(pos_enu[1]), float(pos_enu[2])
         self.ned = (n, e, -u)
         self.vel_ned = (float(vel_enu[1]), float(vel_enu[0]), -float(vel_enu[2]))
-        q = frames.quat_enu_flu_to_ned_frd(q_enu)
-        self.q_ned = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+        self._q_enu = tuple(q_enu)  # a copy: the plant moves on under a view
         self.rate_frd = (float(rate_flu[0]), -float(rate_flu[1]), -float(rate_flu[2]))
         self.origin = origin
-        self._euler = self._geo = None
+        self._q_ned = self._euler = self._geo = None
+
+    @property
+    def q_ned(self) -> tuple[float, float, float, float]:
+        if self._q_ned is None:
+            q = frames.quat_enu_flu_to_ned_frd(self._q_enu)
+            self._q_ned = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+        return self._q_ned
 
     @property
     def euler_ned(self) -> tuple[float, float, float]:

@@ -256,36 +256,34 @@ class Vehicle:
             self.counters["other_system"] += 1
             return
         mask = int(msg.type_mask)
-        q = tuple(_f(c) for c in msg.q)
+        w, x, y, z = (_f(c) for c in msg.q)
         rates = (_f(msg.body_roll_rate), _f(msg.body_pitch_rate), _f(msg.body_yaw_rate))
         thrust = _f(msg.thrust)
         if mask & THRUST_BODY_SET and hasattr(msg, "thrust_body"):  # newer dialects only
             thrust = -_f(msg.thrust_body[2])
         use_att = not (mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE)
         use_thr = not (mask & M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)
-        if use_att:
-            nq = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else math.nan
-            if not (abs(nq - 1.0) < 1e-2):
-                self.counters["bad_setpoint"] += 1
-                return
+        # NaN and inf fail every comparison below: one test covers "finite" and "in range"
+        nq = math.sqrt(w * w + x * x + y * y + z * z)
+        if use_att and not (abs(nq - 1.0) < 1e-2):
+            self.counters["bad_setpoint"] += 1
+            return
         if use_thr and not (0.0 <= thrust <= 1.0):
             self.counters["bad_setpoint"] += 1
             return
-        if not all(math.isfinite(r) and abs(r) < 50.0 for r in rates):
+        if not (abs(rates[0]) < 50.0 and abs(rates[1]) < 50.0 and abs(rates[2]) < 50.0):
             self.counters["bad_setpoint"] += 1
             return
         if use_att:
-            qn = tuple(c / nq for c in q)
+            qn = (w / nq, x / nq, y / nq, z / nq)
             self.sp_q_ned = qn
-            e = frames.quat_to_euler(frames.quat_ned_frd_to_enu_flu(qn))
-            self.sp_attitude = e
+            self.sp_attitude = frames.euler_ned_to_enu(*frames.quat_to_euler(qn))
         if use_thr:
             self.sp_thrust = thrust
-        self.sp_rates = np.array([
-            0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE else rates[0],
-            0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE else -rates[1],
-            0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else -rates[2],
-        ])
+        r = self.sp_rates
+        r[0] = 0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE else rates[0]
+        r[1] = 0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE else -rates[1]
+        r[2] = 0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else -rates[2]
         self.sp_type_mask = mask
         self.sp_times.append(self.now_us)
         if self.state is not None:
