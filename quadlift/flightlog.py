@@ -36,12 +36,13 @@ from quadlift.reference import reference_track
 SCHEMA_VERSION = 1
 
 
-def _cable_angles(d: np.ndarray, yaw: float):
-    """(phi_C, theta_C) of unit directions ``d`` (N, 3) in the frame of heading ``yaw``."""
+def _cable_angles(d: np.ndarray, yaw):
+    """(phi_C, theta_C) of unit directions ``d`` (..., 3) in the frame of heading ``yaw``
+    (a float, or an array that broadcasts against ``d``'s leading axes)."""
     c, s = np.cos(yaw), np.sin(yaw)
-    local_x = c * d[:, 0] + s * d[:, 1]
-    local_y = -s * d[:, 0] + c * d[:, 1]
-    return np.arcsin(np.clip(-local_y, -1.0, 1.0)), np.arctan2(local_x, d[:, 2])
+    local_x = c * d[..., 0] + s * d[..., 1]
+    local_y = -s * d[..., 0] + c * d[..., 1]
+    return np.arcsin(np.clip(-local_y, -1.0, 1.0)), np.arctan2(local_x, d[..., 2])
 
 
 class FlightLog:
@@ -113,10 +114,8 @@ class FlightLog:
     def arrays(self) -> dict:
         """Every column, trimmed to what was recorded."""
         out = {name: v[: self.rows] for name, v in self.a.items()}
-        d, yaw = out["desired_dir"], out["payload_euler"][:, 2:3]
-        c, s = np.cos(yaw), np.sin(yaw)
-        out["cable_roll_d"] = np.arcsin(np.clip(s * d[..., 0] - c * d[..., 1], -1.0, 1.0))
-        out["cable_pitch_d"] = np.arctan2(c * d[..., 0] + s * d[..., 1], d[..., 2])
+        out["cable_roll_d"], out["cable_pitch_d"] = _cable_angles(out["desired_dir"],
+                                                                  out["payload_euler"][:, 2:3])
         out["payload_err"] = reference_track(self.reference, out["t"])[0] - out["payload_pos"]
         out["fast_t"] = self.fast_t[: self.fast_rows]
         out["fast_payload_pos"] = self.fast_pos[: self.fast_rows]
