@@ -10,6 +10,8 @@ Modules (one job each):
 * :mod:`mavlink_bridge.px4`     PX4 identity: custom_mode layout, modes, capabilities, UIDs.
 * :mod:`mavlink_bridge.params`  a typed parameter table with PX4-style bytewise encoding.
 * :mod:`mavlink_bridge.link`    a non-blocking UDP endpoint with a robust per-datagram parser.
+* :mod:`mavlink_bridge.hotcodec`  MAVLink 2 pack/parse of the per-tick messages without pymavlink's
+  per-frame machinery (byte-identical; everything else goes through pymavlink).
 * :mod:`mavlink_bridge.tlog`    .tlog writer (8-byte big-endian unix microseconds + raw frame).
 * :mod:`mavlink_bridge.payload_wire`  the versioned binary payload-state record sent over Zenoh.
 """
