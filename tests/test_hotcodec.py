@@ -107,3 +107,34 @@ def test_signed_links_keep_pymavlink():
     tx.send(M.MAVLink_local_position_ned_message(1, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0))
     assert frames[0][2] & M.MAVLINK_IFLAG_SIGNED and hotcodec.parse_hot(frames[0], 0) == (None, 0)
     tx.close()
+
+
+def _fields(m):
+    names = getattr(M, f"MAVLink_{m.get_type().lower()}_message").fieldnames
+    return m.get_type(), m.get_seq(), [getattr(m, f) for f in names]
+
+
+def test_mutated_frames_decode_as_pymavlink_does():
+    """Byte flips, truncations and length lies in datagrams of hot frames: the link returns
+    exactly the messages pymavlink alone returns, and never raises."""
+    rng = np.random.default_rng(3)
+    mav = M.MAVLink(None, srcSystem=3, srcComponent=1)
+    frames = [m.pack(mav) for m in _random_messages(rng, 50)]
+    link = UdpLink("127.0.0.1", 0, "127.0.0.1", 9, 1)
+    for _ in range(3000):
+        k = int(rng.integers(1, 4))
+        data = bytearray(b"".join(frames[int(i)] for i in rng.integers(0, len(frames), k)))
+        for _ in range(int(rng.integers(0, 3))):
+            data[int(rng.integers(0, len(data)))] = int(rng.integers(0, 256))
+        if rng.random() < 0.2:
+            data = data[:int(rng.integers(1, len(data)))]
+        data = bytes(data)
+        ref = M.MAVLink(None)
+        ref.robust_parsing = True
+        want = [_fields(m) for m in ref.parse_buffer(data) or []
+                if m.get_type() != "BAD_DATA" and not m.get_type().startswith("UNKNOWN_")]
+        got = [_fields(m) for m in link.parse_datagram(data)]
+        assert [(t, s) for t, s, _ in got] == [(t, s) for t, s, _ in want]
+        for (_, _, a), (_, _, b) in zip(got, want, strict=True):
+            np.testing.assert_array_equal(np.array(a, dtype=object), np.array(b, dtype=object))
+    link.close()
