@@ -405,3 +405,23 @@ def test_ctrl_c_stops_both_processes_and_keeps_the_logs(tmp_path):
         while (m := log.recv_match()) is not None:
             types.add(m.get_type())
         assert {"HEARTBEAT", "LOCAL_POSITION_NED", "SET_ATTITUDE_TARGET"} <= types, (name, types)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs to place threads on")
+def test_fly_moves_a_ready_childs_helper_threads_but_not_its_main_thread():
+    from quadlift.commands.fly import _pin_helper_threads
+
+    cpus = sorted(os.sched_getaffinity(0))
+    code = ("import threading, time; t = threading.Thread(target=time.sleep, args=(10,)); t.start(); "
+            "print('ready', flush=True); t.join()")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        os.sched_setaffinity(p.pid, {cpus[0]})
+        _pin_helper_threads(p, cpus, 1)
+        placed = {int(t): os.sched_getaffinity(int(t)) for t in os.listdir(f"/proc/{p.pid}/task")}
+        assert placed.pop(p.pid) == {cpus[0]}
+        assert placed and all(a == {cpus[1]} for a in placed.values())
+    finally:
+        p.kill()
+        p.wait()
