@@ -476,7 +476,10 @@ class Controller:
     ``formation_tilt_max_deg`` (in (0, 45] degrees), through a critically damped second-order
     filter of time constant ``formation_tilt_tau_s`` (in (0, 10] s; natural frequency 1 / tau;
     with a lead that cancels its lag) (``quadlift.control.loops.formation_tilt``,
-    ``GroundController``). Off: the paper's fixed formation.
+    ``GroundController``). Off: the paper's fixed formation. Keys ``tilt_disturbance_gain``
+    (in [0, 2], 0 = off) and ``tilt_disturbance_tau_s`` (in (0, 10] s): the target is turned
+    against the payload's unexplained horizontal acceleration (measured dv/dt - r_Pd'', through
+    a first-order low-pass of that time constant) times the gain, without the filter's lead.
     """
 
     kind: str = "asm"
@@ -491,6 +494,8 @@ class Controller:
     formation_tilt: bool = True
     formation_tilt_tau_s: float = 0.1
     formation_tilt_max_deg: float = 25.0
+    formation_tilt_disturbance_gain: float = 0.4
+    formation_tilt_disturbance_tau_s: float = 1.5
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -522,7 +527,7 @@ class Rates:
 
 
 #: Keys of ``[controller.formation]`` that are not loop gains: the tilting formation.
-_TILT_KEYS = ("tilt", "tilt_tau_s", "tilt_max_deg")
+_TILT_KEYS = ("tilt", "tilt_tau_s", "tilt_max_deg", "tilt_disturbance_gain", "tilt_disturbance_tau_s")
 
 PAPER_EVENTS = (Event(t_s=60.0, payload_mass_kg=2.5, payload_inertia_kgm2=(0.15, 0.15, 0.32)),)
 @dataclass(frozen=True)
@@ -725,7 +730,10 @@ class Mission:
                 "formation": {**gains(self.controller.formation),
                               "tilt": bool(self.controller.formation_tilt),
                               "tilt_tau_s": float(self.controller.formation_tilt_tau_s),
-                              "tilt_max_deg": float(self.controller.formation_tilt_max_deg)},
+                              "tilt_max_deg": float(self.controller.formation_tilt_max_deg),
+                              "tilt_disturbance_gain": float(self.controller.formation_tilt_disturbance_gain),
+                              "tilt_disturbance_tau_s":
+                                  float(self.controller.formation_tilt_disturbance_tau_s)},
                 "attitude": gains(self.controller.attitude),
             },
             "rates": {
@@ -1263,6 +1271,14 @@ class _Parser:
             formation_tilt_max_deg=self.number(
                 tilt.get("tilt_max_deg", b.formation_tilt_max_deg), "controller.formation.tilt_max_deg",
                 lo=0.0, hi=45.0, what="must be a tilt in (0, 45] degrees"),
+            formation_tilt_disturbance_gain=self.number(
+                tilt.get("tilt_disturbance_gain", b.formation_tilt_disturbance_gain),
+                "controller.formation.tilt_disturbance_gain", lo=0.0, lo_open=False, hi=2.0,
+                what="must be a number in [0, 2] (0 = off)"),
+            formation_tilt_disturbance_tau_s=self.number(
+                tilt.get("tilt_disturbance_tau_s", b.formation_tilt_disturbance_tau_s),
+                "controller.formation.tilt_disturbance_tau_s", lo=0.0, hi=10.0,
+                what="must be a time constant in (0, 10] s"),
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
             max_tilt_deg=self.number(t.get("max_tilt_deg", b.max_tilt_deg),

@@ -116,7 +116,13 @@ class GroundController:
         self._tilt = bool(ctl.formation_tilt)
         self._tilt_omega = 1.0 / float(ctl.formation_tilt_tau_s)
         self._tilt_max = np.radians(ctl.formation_tilt_max_deg)
-        self._tilt_state = np.zeros(9)
+        self._tilt_state = np.zeros(14)
+        # its disturbance correction (``controller.formation_tilt_disturbance_gain`` / ``_tau_s``):
+        # the target turns against the payload's filtered unexplained acceleration, measured
+        # dv/dt - r_Pd'' (loops.formation_tilt; 0 = off)
+        self._tilt_dist_gain = float(ctl.formation_tilt_disturbance_gain)
+        self._tilt_dist_tau = float(ctl.formation_tilt_disturbance_tau_s)
+        self._v_meas = np.zeros(3)
         self._tilt_rot = np.eye(3)
         self._nd_dot = np.zeros((n, 3))
         self._lvl_dot = np.zeros((n, 3))
@@ -174,9 +180,11 @@ class GroundController:
         # the QP keeps its factorisation and only b is updated (tensions are frame-free). A
         # tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
         if self._tilt:
+            self._v_meas[:] = v_p
             formation_tilt(ref_a, self.g, k.force, self._tilt_state, self._tilt_omega, self._tilt_max,
                            self.dt, lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
-                           self._tilt_rot, c, s, self._u_bal)
+                           self._tilt_rot, c, s, self._u_bal, self._v_meas, self._tilt_dist_gain,
+                           self._tilt_dist_tau)
             u_local = self._u_bal
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
         if self._tilt:

@@ -180,7 +180,7 @@ def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w
 
 @njit(cache=True)
 def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
-                   rot, c, s, u_bal):
+                   rot, c, s, u_bal, v_meas, dist_gain, dist_tau):
     """Tilt the formation's desired directions and attachment points toward r_Pd'' - g (one tick).
 
     The fixed square formation makes sideways force only by tension *differences*; tilting
@@ -201,7 +201,17 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     acceleration analytically (semi-implicit Euler, this tick's outputs from the states
     before the step). Without the lead the 0.1 s filter's lag on a 1.2 m/s^2, 10 s circle
     left a 9 % tension spread. ``state`` = [phi, phi', theta, theta', phi_t, theta_t,
-    initialised, phi_t', theta_t'].
+    initialised, phi_t', theta_t', observer initialised, v_x, v_y (previous measured velocity),
+    d_x, d_y].
+
+    Disturbance correction (``dist_gain`` > 0; ``tilt_disturbance_gain``): d is the payload's
+    unexplained horizontal acceleration, the difference quotient of the measured velocity
+    ``v_meas`` minus the reference acceleration ``acc``, through a first-order low-pass of time
+    constant ``dist_tau``; the target becomes that of ``acc`` - ``dist_gain`` d (a gust pushing the
+    payload turns the formation against it). Mass-free and kinematic (no tensions, no u_P: the
+    loop through the tension offset of the payload loop's force stays open). The correction
+    bypasses the lead (with the lead, or with a 0.3 s filter, -50 % runs oscillated at the cable
+    modes: cable-angle RMS up to 3.4 deg).
 
     In: ``nd`` rows Rz(psi) n_di (the untilted desired directions, world) and ``lvl`` rows
     Rz(psi) b_i (the level payload's attachment points). Out: both rotated by R_T, with their
@@ -227,11 +237,30 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
         state[4], state[5], state[6] = phi_t, th_t, 1.0
     else:
         state[7], state[8] = 0.0, 0.0
+    # disturbance correction: the target of acc - dist_gain d minus that of acc (no lead)
+    dphi_c, dth_c = 0.0, 0.0
+    if dist_gain > 0.0:
+        if state[9] == 0.0:
+            state[9], state[10], state[11] = 1.0, v_meas[0], v_meas[1]
+        k = min(1.0, dt / dist_tau)
+        for j in range(2):
+            a = (v_meas[j] - state[10 + j]) / dt
+            state[10 + j] = v_meas[j]
+            state[12 + j] += (a - acc[j] - state[12 + j]) * k
+        fx, fy = acc[0] - dist_gain * state[12], acc[1] - dist_gain * state[13]
+        norm = np.sqrt(fx * fx + fy * fy + fz * fz)
+        if norm > 0.0 and fz > 0.0 and state[6] != 0.0:
+            wx, wy, wz = fx / norm, fy / norm, fz / norm
+            h = np.sqrt(wx * wx + wy * wy)
+            smax = np.sin(max_tilt)
+            if h > smax:
+                wx, wy, wz = smax * wx / h, smax * wy / h, np.cos(max_tilt)
+            dphi_c, dth_c = -np.arcsin(wy) - state[4], np.arctan2(wx, wz) - state[5]
     w2 = omega * omega
     lead = 2.0 / omega
     phi, dphi, th, dth = state[0], state[1], state[2], state[3]
-    ddphi = w2 * (state[4] + lead * state[7] - phi) - 2.0 * omega * dphi
-    ddth = w2 * (state[5] + lead * state[8] - th) - 2.0 * omega * dth
+    ddphi = w2 * (state[4] + dphi_c + lead * state[7] - phi) - 2.0 * omega * dphi
+    ddth = w2 * (state[5] + dth_c + lead * state[8] - th) - 2.0 * omega * dth
     state[1] = dphi + dt * ddphi
     state[0] = phi + dt * state[1]
     state[3] = dth + dt * ddth
