@@ -479,7 +479,9 @@ class Controller:
     ``GroundController``). Off: the paper's fixed formation. Keys ``tilt_disturbance_gain``
     (in [0, 2], 0 = off) and ``tilt_disturbance_tau_s`` (in (0, 10] s): the target is turned
     against the payload's unexplained horizontal acceleration (measured dv/dt - r_Pd'', through
-    a first-order low-pass of that time constant) times the gain, without the filter's lead.
+    a first-order low-pass of that time constant) times the gain, without the filter's lead;
+    with ``tilt_disturbance_infeasible_only`` (default true) only while the tension QP is
+    infeasible (the previous tick's allocation fell back).
     """
 
     kind: str = "asm"
@@ -496,6 +498,7 @@ class Controller:
     formation_tilt_max_deg: float = 25.0
     formation_tilt_disturbance_gain: float = 0.4
     formation_tilt_disturbance_tau_s: float = 1.5
+    formation_tilt_disturbance_infeasible_only: bool = True
     payload: LoopGains = PAPER_PAYLOAD_GAINS
     formation: LoopGains = PAPER_FORMATION_GAINS
     attitude: LoopGains = PAPER_ATTITUDE_GAINS
@@ -527,7 +530,8 @@ class Rates:
 
 
 #: Keys of ``[controller.formation]`` that are not loop gains: the tilting formation.
-_TILT_KEYS = ("tilt", "tilt_tau_s", "tilt_max_deg", "tilt_disturbance_gain", "tilt_disturbance_tau_s")
+_TILT_KEYS = ("tilt", "tilt_tau_s", "tilt_max_deg", "tilt_disturbance_gain", "tilt_disturbance_tau_s",
+              "tilt_disturbance_infeasible_only")
 
 PAPER_EVENTS = (Event(t_s=60.0, payload_mass_kg=2.5, payload_inertia_kgm2=(0.15, 0.15, 0.32)),)
 @dataclass(frozen=True)
@@ -733,7 +737,9 @@ class Mission:
                               "tilt_max_deg": float(self.controller.formation_tilt_max_deg),
                               "tilt_disturbance_gain": float(self.controller.formation_tilt_disturbance_gain),
                               "tilt_disturbance_tau_s":
-                                  float(self.controller.formation_tilt_disturbance_tau_s)},
+                                  float(self.controller.formation_tilt_disturbance_tau_s),
+                              "tilt_disturbance_infeasible_only":
+                                  bool(self.controller.formation_tilt_disturbance_infeasible_only)},
                 "attitude": gains(self.controller.attitude),
             },
             "rates": {
@@ -1279,6 +1285,9 @@ class _Parser:
                 tilt.get("tilt_disturbance_tau_s", b.formation_tilt_disturbance_tau_s),
                 "controller.formation.tilt_disturbance_tau_s", lo=0.0, hi=10.0,
                 what="must be a time constant in (0, 10] s"),
+            formation_tilt_disturbance_infeasible_only=self.boolean(
+                tilt.get("tilt_disturbance_infeasible_only", b.formation_tilt_disturbance_infeasible_only),
+                "controller.formation.tilt_disturbance_infeasible_only"),
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
             max_tilt_deg=self.number(t.get("max_tilt_deg", b.max_tilt_deg),

@@ -57,12 +57,12 @@ def test_cables_stay_taut_before_the_drop(asm_flights, e):
     t, ten = a["t"], a["tension"]
     assert ten[(t >= 10.0) & (t <= 60.0)].min() > 5.0  # measured >= 24 N
     # After the drop (2.5 kg hanging on four cables, 10 N payload gusts) cables do go slack
-    # at times: measured 2.1 s (+50 %) and 1.5 s (-50 %) of the 30 s window (3.7 s and 1.2 s
+    # at times: measured 2.3 s (+50 %) and 1.2 s (-50 %) of the 30 s window (3.7 s and 1.2 s
     # without the tilt's disturbance correction; the fixed formation: 3.7 s and 0.7 s; 10.7 s and
     # 2.3 s before the formation's commanded-acceleration feedforward and the slack-cable hold;
     # perfect rejection of these gusts with the fixed formation would need 0.44 s).
     slack_after = np.mean(ten[t >= 70.0].min(axis=1) <= 0.0) * 30.0
-    assert slack_after < (5.0 if e > 0 else 2.0)
+    assert slack_after < (5.0 if e > 0 else 1.5)
 
 
 @pytest.mark.parametrize("e", [0.5, -0.5])
@@ -88,9 +88,9 @@ def test_payload_gains_adapt_on_the_climb_and_rise_after_the_drop(asm_flights, e
     assert g[-1, 0, 2] > 10 * q0[2]
     before = g[np.searchsorted(t, 59.9), 0]
     after = g[t > 60.0, 0].max(axis=0)
-    # measured x1.33, x1.04 (+50 %; x1.38, x1.06 without the tilt's disturbance correction, which
-    # leaves the payload less error after the drop), x1.19, x1.10 (-50 %; x1.20, x1.10 without)
-    assert np.all(after[:2] > before[:2] * 1.02)
+    # measured x1.37, x1.055 (+50 %; x1.38, x1.06 without the tilt's disturbance correction),
+    # x1.20, x1.10 (-50 %)
+    assert np.all(after[:2] > before[:2] * 1.05)
 
 
 def test_constant_gain_baselines_are_far_worse_than_asm(asm_flights, baselines):

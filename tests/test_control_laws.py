@@ -326,7 +326,7 @@ def test_formation_tilt_rotates_the_formation_onto_the_target_with_consistent_de
             rot, u_bal = np.eye(3), np.zeros(3)
             force = np.array([3.0, -2.0, 100.0])
             formation_tilt(target_of(k * dt), 0.0, force, state, omega, max_tilt, dt, lvl, arrs[0], arrs[1],
-                           nd, arrs[2], arrs[3], rot, 1.0, 0.0, u_bal, np.zeros(3), 0.0, 1.0)
+                           nd, arrs[2], arrs[3], rot, 1.0, 0.0, u_bal, np.zeros(3), 0.0, 1.0, False)
             out.append((nd, arrs[2], arrs[3], lvl, arrs[0], rot.copy(), u_bal.copy(), force))
         return out
 

@@ -299,8 +299,8 @@ BAD_CASES = [
      "controller.formation.tilt_max_deg: got 60.0; must be a tilt in (0, 45] degrees"),
     ("formation unknown key lists the tilt keys", "[controller.formation]\ntilts = true\n",
      "controller.formation.tilts: unknown key; allowed keys: b_max, epsilon, gamma_k, gamma_q, "
-     "k0, k_max, lam, mu, q0, q_max, tau_b, tilt, tilt_disturbance_gain, tilt_disturbance_tau_s, "
-     "tilt_max_deg, tilt_tau_s"),
+     "k0, k_max, lam, mu, q0, q_max, tau_b, tilt, tilt_disturbance_gain, "
+     "tilt_disturbance_infeasible_only, tilt_disturbance_tau_s, tilt_max_deg, tilt_tau_s"),
     ("formation tilt disturbance gain too large", "[controller.formation]\ntilt_disturbance_gain = 3\n",
      "controller.formation.tilt_disturbance_gain: got 3.0; must be a number in [0, 2] (0 = off)"),
     ("formation tilt disturbance tau zero", "[controller.formation]\ntilt_disturbance_tau_s = 0\n",

@@ -123,6 +123,12 @@ class GroundController:
         self._tilt_dist_gain = float(ctl.formation_tilt_disturbance_gain)
         self._tilt_dist_tau = float(ctl.formation_tilt_disturbance_tau_s)
         self._v_meas = np.zeros(3)
+        # applied only while the tension QP is infeasible (u_P outside the tension cone, judged on
+        # the previous tick: the ground station's own state), unless
+        # ``formation_tilt_disturbance_infeasible_only`` is false
+        self._tilt_dist_gated = bool(ctl.formation_tilt_disturbance_infeasible_only)
+        self._fallbacks_prev = 0
+        self._qp_infeasible = False
         self._tilt_rot = np.eye(3)
         self._nd_dot = np.zeros((n, 3))
         self._lvl_dot = np.zeros((n, 3))
@@ -184,9 +190,12 @@ class GroundController:
             formation_tilt(ref_a, self.g, k.force, self._tilt_state, self._tilt_omega, self._tilt_max,
                            self.dt, lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
                            self._tilt_rot, c, s, self._u_bal, self._v_meas, self._tilt_dist_gain,
-                           self._tilt_dist_tau)
+                           self._tilt_dist_tau, self._qp_infeasible or not self._tilt_dist_gated)
             u_local = self._u_bal
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
+        fallbacks = self.allocator.fallbacks
+        self._qp_infeasible = fallbacks != self._fallbacks_prev
+        self._fallbacks_prev = fallbacks
         if self._tilt:
             tilt_residual(u_local, self._d_body, k.tension_d, c, s, self._tilt_rot, k.residual)
         else:

@@ -180,7 +180,7 @@ def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w
 
 @njit(cache=True)
 def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot,
-                   rot, c, s, u_bal, v_meas, dist_gain, dist_tau):
+                   rot, c, s, u_bal, v_meas, dist_gain, dist_tau, dist_on):
     """Tilt the formation's desired directions and attachment points toward r_Pd'' - g (one tick).
 
     The fixed square formation makes sideways force only by tension *differences*; tilting
@@ -211,7 +211,9 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     payload turns the formation against it). Mass-free and kinematic (no tensions, no u_P: the
     loop through the tension offset of the payload loop's force stays open). The correction
     bypasses the lead (with the lead, or with a 0.3 s filter, -50 % runs oscillated at the cable
-    modes: cable-angle RMS up to 3.4 deg).
+    modes: cable-angle RMS up to 3.4 deg). The observer runs whenever ``dist_gain`` > 0; the
+    correction is applied only while ``dist_on`` (the caller: the tension QP was infeasible on
+    the previous tick, unless ``tilt_disturbance_infeasible_only`` is false).
 
     In: ``nd`` rows Rz(psi) n_di (the untilted desired directions, world) and ``lvl`` rows
     Rz(psi) b_i (the level payload's attachment points). Out: both rotated by R_T, with their
@@ -249,7 +251,7 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
             state[12 + j] += (a - acc[j] - state[12 + j]) * k
         fx, fy = acc[0] - dist_gain * state[12], acc[1] - dist_gain * state[13]
         norm = np.sqrt(fx * fx + fy * fy + fz * fz)
-        if norm > 0.0 and fz > 0.0 and state[6] != 0.0:
+        if dist_on and norm > 0.0 and fz > 0.0 and state[6] != 0.0:
             wx, wy, wz = fx / norm, fy / norm, fz / norm
             h = np.sqrt(wx * wx + wy * wy)
             smax = np.sin(max_tilt)
