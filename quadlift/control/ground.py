@@ -116,7 +116,19 @@ class GroundController:
         self._tilt = bool(ctl.formation_tilt)
         self._tilt_omega = 1.0 / float(ctl.formation_tilt_tau_s)
         self._tilt_max = np.radians(ctl.formation_tilt_max_deg)
-        self._tilt_state = np.zeros(9)
+        self._tilt_state = np.zeros(14)
+        # its disturbance correction (``controller.formation_tilt_disturbance_gain`` / ``_tau_s``):
+        # the target turns against the payload's filtered unexplained acceleration, measured
+        # dv/dt - r_Pd'' (loops.formation_tilt; 0 = off)
+        self._tilt_dist_gain = float(ctl.formation_tilt_disturbance_gain)
+        self._tilt_dist_tau = float(ctl.formation_tilt_disturbance_tau_s)
+        self._v_meas = np.zeros(3)
+        # applied only while the tension QP is infeasible (u_P outside the tension cone, judged on
+        # the previous tick: the ground station's own state), unless
+        # ``formation_tilt_disturbance_infeasible_only`` is false
+        self._tilt_dist_gated = bool(ctl.formation_tilt_disturbance_infeasible_only)
+        self._fallbacks_prev = 0
+        self._qp_infeasible = False
         self._tilt_rot = np.eye(3)
         self._nd_dot = np.zeros((n, 3))
         self._lvl_dot = np.zeros((n, 3))
@@ -174,11 +186,16 @@ class GroundController:
         # the QP keeps its factorisation and only b is updated (tensions are frame-free). A
         # tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
         if self._tilt:
+            self._v_meas[:] = v_p
             formation_tilt(ref_a, self.g, k.force, self._tilt_state, self._tilt_omega, self._tilt_max,
                            self.dt, lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
-                           self._tilt_rot, c, s, self._u_bal)
+                           self._tilt_rot, c, s, self._u_bal, self._v_meas, self._tilt_dist_gain,
+                           self._tilt_dist_tau, self._qp_infeasible or not self._tilt_dist_gated)
             u_local = self._u_bal
         k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
+        fallbacks = self.allocator.fallbacks
+        self._qp_infeasible = fallbacks != self._fallbacks_prev
+        self._fallbacks_prev = fallbacks
         if self._tilt:
             tilt_residual(u_local, self._d_body, k.tension_d, c, s, self._tilt_rot, k.residual)
         else:
