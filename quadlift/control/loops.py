@@ -225,15 +225,9 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     ``u_bal`` = Rz^T R_T^T u_P: with D the untilted desired directions in the heading frame,
     R_T Rz D f = u_P iff D f = ``u_bal``, so the tension QP keeps its fixed D.
     """
-    fx, fy, fz = acc[0], acc[1], acc[2] + g
-    norm = np.sqrt(fx * fx + fy * fy + fz * fz)
-    if norm > 0.0 and fz > 0.0:
-        wx, wy, wz = fx / norm, fy / norm, fz / norm
-        h = np.sqrt(wx * wx + wy * wy)
-        smax = np.sin(max_tilt)
-        if h > smax:
-            wx, wy, wz = smax * wx / h, smax * wy / h, np.cos(max_tilt)
-        phi_t, th_t = -np.arcsin(wy), np.arctan2(wx, wz)
+    fz = acc[2] + g
+    ok, phi_t, th_t = _tilt_angles(acc[0], acc[1], fz, max_tilt)
+    if ok:
         if state[6] != 0.0:  # the target's rate, for the lead (none on the first tick)
             state[7], state[8] = (phi_t - state[4]) / dt, (th_t - state[5]) / dt
         state[4], state[5], state[6] = phi_t, th_t, 1.0
@@ -249,15 +243,10 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
             a = (v_meas[j] - state[10 + j]) / dt
             state[10 + j] = v_meas[j]
             state[12 + j] += (a - acc[j] - state[12 + j]) * k
-        fx, fy = acc[0] - dist_gain * state[12], acc[1] - dist_gain * state[13]
-        norm = np.sqrt(fx * fx + fy * fy + fz * fz)
-        if dist_on and norm > 0.0 and fz > 0.0 and state[6] != 0.0:
-            wx, wy, wz = fx / norm, fy / norm, fz / norm
-            h = np.sqrt(wx * wx + wy * wy)
-            smax = np.sin(max_tilt)
-            if h > smax:
-                wx, wy, wz = smax * wx / h, smax * wy / h, np.cos(max_tilt)
-            dphi_c, dth_c = -np.arcsin(wy) - state[4], np.arctan2(wx, wz) - state[5]
+        ok, phi_c, th_c = _tilt_angles(acc[0] - dist_gain * state[12], acc[1] - dist_gain * state[13], fz,
+                                       max_tilt)
+        if dist_on and ok and state[6] != 0.0:
+            dphi_c, dth_c = phi_c - state[4], th_c - state[5]
     w2 = omega * omega
     lead = 2.0 / omega
     phi, dphi, th, dth = state[0], state[1], state[2], state[3]
@@ -282,6 +271,21 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     u_bal[0] = c * vx + s * vy
     u_bal[1] = -s * vx + c * vy
     u_bal[2] = vz
+
+
+@njit(cache=True)
+def _tilt_angles(fx, fy, fz, max_tilt):
+    """(usable, phi, theta) of the direction (fx, fy, fz), its tilt bounded to ``max_tilt``
+    (the horizontal part shortened); not usable when zero or not pointing up."""
+    norm = np.sqrt(fx * fx + fy * fy + fz * fz)
+    if not (norm > 0.0 and fz > 0.0):
+        return False, 0.0, 0.0
+    wx, wy, wz = fx / norm, fy / norm, fz / norm
+    h = np.sqrt(wx * wx + wy * wy)
+    smax = np.sin(max_tilt)
+    if h > smax:
+        wx, wy, wz = smax * wx / h, smax * wy / h, np.cos(max_tilt)
+    return True, -np.arcsin(wy), np.arctan2(wx, wz)
 
 
 @njit(cache=True)
