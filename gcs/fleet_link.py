@@ -72,12 +72,15 @@ class FleetLink:
         except (InterruptedError, OSError):
             return []
         other = []
+        # One datagram per ready socket and call: select is level-triggered, so a second one
+        # makes the next call return at once; draining to EAGAIN cost a failing recvfrom (an
+        # exception) per link and tick (lockstep: 2-7 % faster with one).
         for fd in ready:
             i = self._index.get(fd)
             if i is None:
                 other.append(fd)
                 continue
-            for msg in self.links[i].receive():
+            for msg in self.links[i].receive(1):
                 self._handle(i, msg)
         return other
 

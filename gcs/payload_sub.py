@@ -55,8 +55,7 @@ class PayloadSubscriber:
     def take(self) -> list:
         """Every sample received since the last call, oldest first (clears the wake-up bytes)."""
         try:
-            while self._rx.recv(4096):
-                pass
+            self._rx.recv(4096)  # one wake-up byte per sample; more than 4096 wake select again
         except BlockingIOError:
             pass
         with self._lock:
