@@ -1268,25 +1268,24 @@ class _Parser:
         b = Controller()
         form = t.get("formation", {})
         gains_f = self.gains(form, "controller.formation", b.formation, _TILT_KEYS)
-        tilt = form
         return Controller(
-            formation_tilt=self.boolean(tilt.get("tilt", b.formation_tilt), "controller.formation.tilt"),
+            formation_tilt=self.boolean(form.get("tilt", b.formation_tilt), "controller.formation.tilt"),
             formation_tilt_tau_s=self.number(
-                tilt.get("tilt_tau_s", b.formation_tilt_tau_s), "controller.formation.tilt_tau_s",
+                form.get("tilt_tau_s", b.formation_tilt_tau_s), "controller.formation.tilt_tau_s",
                 lo=0.0, hi=10.0, what="must be a time constant in (0, 10] s"),
             formation_tilt_max_deg=self.number(
-                tilt.get("tilt_max_deg", b.formation_tilt_max_deg), "controller.formation.tilt_max_deg",
+                form.get("tilt_max_deg", b.formation_tilt_max_deg), "controller.formation.tilt_max_deg",
                 lo=0.0, hi=45.0, what="must be a tilt in (0, 45] degrees"),
             formation_tilt_disturbance_gain=self.number(
-                tilt.get("tilt_disturbance_gain", b.formation_tilt_disturbance_gain),
+                form.get("tilt_disturbance_gain", b.formation_tilt_disturbance_gain),
                 "controller.formation.tilt_disturbance_gain", lo=0.0, lo_open=False, hi=2.0,
                 what="must be a number in [0, 2] (0 = off)"),
             formation_tilt_disturbance_tau_s=self.number(
-                tilt.get("tilt_disturbance_tau_s", b.formation_tilt_disturbance_tau_s),
+                form.get("tilt_disturbance_tau_s", b.formation_tilt_disturbance_tau_s),
                 "controller.formation.tilt_disturbance_tau_s", lo=0.0, hi=10.0,
                 what="must be a time constant in (0, 10] s"),
             formation_tilt_disturbance_infeasible_only=self.boolean(
-                tilt.get("tilt_disturbance_infeasible_only", b.formation_tilt_disturbance_infeasible_only),
+                form.get("tilt_disturbance_infeasible_only", b.formation_tilt_disturbance_infeasible_only),
                 "controller.formation.tilt_disturbance_infeasible_only"),
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
