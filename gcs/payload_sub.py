@@ -7,11 +7,10 @@ wakes on payload data as on MAVLink datagrams. Records that fail to decode (wron
 version or length) or hold non-finite values are dropped and counted.
 """
 
+import math
 import socket
 import threading
 from collections import Counter, deque
-
-import numpy as np
 
 from mavlink_bridge import payload_wire
 
@@ -37,8 +36,10 @@ class PayloadSubscriber:
         except ValueError:
             self.counters["bad_record"] += 1
             return
-        if not (np.isfinite(rec.position).all() and np.isfinite(rec.velocity).all()
-                and np.isfinite(rec.quaternion).all() and abs(np.linalg.norm(rec.quaternion) - 1) < 1e-3):
+        # on the path a lockstep tick waits on: two reductions, not four numpy calls (a sum
+        # is finite iff every term is; |q|^2 within 2e-3 of 1 is |q| within 1e-3)
+        q = rec.quaternion
+        if not (math.isfinite(rec.position.sum() + rec.velocity.sum()) and abs(float(q @ q) - 1.0) < 2e-3):
             self.counters["bad_value"] += 1
             return
         with self._lock:

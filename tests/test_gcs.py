@@ -6,6 +6,7 @@ frozen simulator; bad input gets the exact error a user sees.
 """
 
 import json
+import math
 import os
 import signal
 import socket
@@ -425,3 +426,49 @@ def test_fly_moves_a_ready_childs_helper_threads_but_not_its_main_thread():
     finally:
         p.kill()
         p.wait()
+
+
+def test_bad_payload_records_are_dropped_and_counted():
+    """Over a real Zenoh peer link: non-finite values, a non-unit quaternion, a wrong version
+    and a short record are counted and never reach the station; good ones arrive in order."""
+    import zenoh
+
+    from gcs.payload_sub import PayloadSubscriber
+
+    endpoint = "tcp/127.0.0.1:9147"
+    pub_session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(listen=[endpoint])))
+    sub = None
+    try:
+        pub = pub_session.declare_publisher(payload_wire.payload_key("t"), express=True)
+        sub = PayloadSubscriber("t", endpoint)
+        good = dict(position=[1.0, 2.0, 3.0], velocity=[0.0, 0.0, 0.0], quaternion=[1.0, 0.0, 0.0, 0.0],
+                    rate=[0.0, 0.0, 0.0], tensions=[9.0] * 4)
+
+        def record(seq, **change):
+            f = {**good, **change}
+            return payload_wire.encode(seq, 1000 * seq, f["position"], f["velocity"], f["quaternion"],
+                                       f["rate"], f["tensions"])
+
+        end = time.monotonic() + 10.0  # the peer link comes up asynchronously
+        while not sub.counters["samples"] and time.monotonic() < end:
+            pub.put(record(0))
+            time.sleep(0.05)
+        assert sub.counters["samples"] >= 1
+        time.sleep(0.2)  # the last good record(0) puts land
+        sub.take()
+        base = sub.counters["samples"]
+        wrong_version = b"\x09\x00" + record(3)[2:]
+        for data in (record(1, position=[math.nan, 0.0, 0.0]), record(2, velocity=[0.0, math.inf, 0.0]),
+                     record(4, quaternion=[0.9, 0.0, 0.0, 0.0]), wrong_version, record(5)[:50], record(6)):
+            pub.put(data)
+        end = time.monotonic() + 5.0
+        c = sub.counters
+        while (c["samples"] < base + 1 or c["bad_value"] + c["bad_record"] < 5) and time.monotonic() < end:
+            time.sleep(0.01)
+        got = sub.take()
+        assert [s.seq for s in got] == [6]
+        assert sub.counters["bad_value"] == 3 and sub.counters["bad_record"] == 2
+    finally:
+        if sub is not None:
+            sub.close()
+        pub_session.close()
