@@ -72,9 +72,7 @@ class FleetLink:
         except (InterruptedError, OSError):
             return []
         other = []
-        # One datagram per ready socket and call: select is level-triggered, so a second one
-        # makes the next call return at once; draining to EAGAIN cost a failing recvfrom (an
-        # exception) per link and tick (lockstep: 2-7 % faster with one).
+        # one datagram per ready socket and call (UdpLink.receive; lockstep 2-7 % faster)
         for fd in ready:
             i = self._index.get(fd)
             if i is None:

@@ -126,7 +126,11 @@ class UdpLink:
 
     # ---- receiving
     def receive(self, max_datagrams: int = 256) -> list:
-        """Valid messages from every datagram waiting on the socket (never blocks, never raises)."""
+        """Valid messages from up to ``max_datagrams`` waiting datagrams (never blocks, never raises).
+
+        A caller that polls with ``select`` reads one per ready socket (``receive(1)``): select is
+        level-triggered, so a second datagram makes the next call return at once, and draining
+        to EAGAIN costs a failing ``recvfrom`` (an exception) per link and lockstep tick."""
         out = []
         for _ in range(max_datagrams):
             try:

@@ -164,7 +164,7 @@ class FleetProcess:
         for fd in ready:
             i, k, link = self._fd_map[fd]
             v = self.vehicles[i]
-            for msg in link.receive(1):  # see FleetLink.poll: one datagram per ready socket
+            for msg in link.receive(1):  # one per ready socket (UdpLink.receive)
                 v.handle(msg, k)
                 got += 1
         return got
