@@ -44,6 +44,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.fly:register",  # quadlift fly MISSION    sitl + gcs, one command
     "quadlift.commands.telemetry:register",  # quadlift telemetry   the payload stream, live
     "quadlift.commands.health:register",  # quadlift health DIR...  slack, tension spread, cable angles
+    "quadlift.commands.demand:register",  # quadlift demand MISSION what the gusts demand of the cables
 ]
 
 

@@ -38,7 +38,8 @@ class GustField:
         phase = (t - self.start[None]) / self.duration[None]
         active = (phase >= 0.0) & (phase < 1.0)
         used = np.arange(self.start.shape[1])[None, None, :] < self.count[None, :, None]
-        shape = 0.5 * self.amplitude[None] * (1.0 - np.cos(2.0 * np.pi * phase))
+        with np.errstate(invalid="ignore"):  # unused slots start at +inf: their phase is -inf
+            shape = 0.5 * self.amplitude[None] * (1.0 - np.cos(2.0 * np.pi * phase))
         return np.where(active & used, shape, 0.0).sum(axis=2)
 
 

@@ -226,7 +226,7 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     R_T Rz D f = u_P iff D f = ``u_bal``, so the tension QP keeps its fixed D.
     """
     fz = acc[2] + g
-    ok, phi_t, th_t = _tilt_angles(acc[0], acc[1], fz, max_tilt)
+    ok, phi_t, th_t = tilt_angles(acc[0], acc[1], fz, max_tilt)
     if ok:
         if state[6] != 0.0:  # the target's rate, for the lead (none on the first tick)
             state[7], state[8] = (phi_t - state[4]) / dt, (th_t - state[5]) / dt
@@ -243,7 +243,7 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
             a = (v_meas[j] - state[10 + j]) / dt
             state[10 + j] = v_meas[j]
             state[12 + j] += (a - acc[j] - state[12 + j]) * k
-        ok, phi_c, th_c = _tilt_angles(acc[0] - dist_gain * state[12], acc[1] - dist_gain * state[13], fz,
+        ok, phi_c, th_c = tilt_angles(acc[0] - dist_gain * state[12], acc[1] - dist_gain * state[13], fz,
                                        max_tilt)
         if dist_on and ok and state[6] != 0.0:
             dphi_c, dth_c = phi_c - state[4], th_c - state[5]
@@ -274,7 +274,7 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
 
 
 @njit(cache=True)
-def _tilt_angles(fx, fy, fz, max_tilt):
+def tilt_angles(fx, fy, fz, max_tilt):
     """(usable, phi, theta) of the direction (fx, fy, fz), its tilt bounded to ``max_tilt``
     (the horizontal part shortened); not usable when zero or not pointing up."""
     norm = np.sqrt(fx * fx + fy * fy + fz * fz)
