@@ -61,7 +61,8 @@ def cable_demand(forces: np.ndarray, directions: np.ndarray, layout: np.ndarray,
 
     ``directions`` (3 x N): the untilted desired cable directions; ``layout`` (N, 3): the
     vehicles' positions relative to the payload's centre in the untilted level formation.
-    Returns arrays of length K: ``spread_fixed``, ``spread_tilted``, ``slack_fixed``,
+    Returns ``tensions_fixed`` / ``tensions_tilted`` (K, N) and arrays of length K:
+    ``spread_fixed``, ``spread_tilted``, ``slack_fixed``,
     ``slack_tilted`` (outside the cone), ``bounds_fixed``, ``bounds_tilted`` (the
     allocator fell back), ``tilt_deg`` (the tilt F needs, unbounded) and ``rel_acc``
     (largest vehicle acceleration relative to the payload that turning the bounded tilted
@@ -90,19 +91,21 @@ def cable_demand(forces: np.ndarray, directions: np.ndarray, layout: np.ndarray,
         acc = (positions[2:] - 2.0 * positions[1:-1] + positions[:-2]) / dt**2
         rel_acc[1:-1] = np.linalg.norm(acc, axis=2).max(axis=1)
     tilt = np.degrees(np.arctan2(np.hypot(forces[:, 0], forces[:, 1]), forces[:, 2]))
-    return {"spread_fixed": spread(t_fixed), "spread_tilted": spread(t_tilted),
+    return {"tensions_fixed": t_fixed, "tensions_tilted": t_tilted,
+            "spread_fixed": spread(t_fixed), "spread_tilted": spread(t_tilted),
             "slack_fixed": slack_fixed, "slack_tilted": slack_tilted,
             "bounds_fixed": bounds_fixed, "bounds_tilted": bounds_tilted,
             "tilt_deg": tilt, "rel_acc": rel_acc}
 
 
-def mission_demand(mission, gusts, rate_hz: float | None = None) -> dict:
-    """The cable demand of ``mission`` under the gust field ``gusts``, per RMS window.
+def demand_series(mission, gusts, rate_hz: float | None = None) -> dict:
+    """The per-sample cable demand of ``mission`` under the gust field ``gusts``.
 
     ``gusts``: the simulator's field for the mission (``sim.wind.gusts_for``; the caller
     builds it, so this module never imports the simulator). Sampled at the ground loop's
-    rate unless ``rate_hz`` is given. The two samples around a mission event (the drop, a step
-    in F) are left out of the acceleration statistics: no finite acceleration follows a step.
+    rate unless ``rate_hz`` is given. The arrays of :func:`cable_demand` plus ``t``,
+    ``dt``, ``forces`` and the limits; the two samples around a mission event (the drop,
+    a step in F) get no acceleration (NaN): no finite acceleration follows a step.
     """
     rate = float(rate_hz or mission.rates.ground_hz)
     dt = 1.0 / rate
@@ -118,10 +121,18 @@ def mission_demand(mission, gusts, rate_hz: float | None = None) -> dict:
     ctl, cab = mission.controller, mission.cables
     max_tilt = np.radians(ctl.formation_tilt_max_deg)
     d = cable_demand(forces, directions, layout, max_tilt, cab.tension_min_n, cab.tension_max_n, dt)
-    for ev in mission.events:  # a mass step is a step in F: no acceleration can follow it
+    for ev in mission.events:
         i = int(np.searchsorted(t, ev.t_s))
         d["rel_acc"][max(i - 1, 0):i + 1] = np.nan
-    acc_limit = mission.gravity_m_s2 * np.tan(np.radians(ctl.max_tilt_deg))
+    d.update(t=t, dt=dt, forces=forces, tension_bounds_n=(cab.tension_min_n, cab.tension_max_n),
+             tilt_max_deg=float(ctl.formation_tilt_max_deg),
+             acc_limit=float(mission.gravity_m_s2 * np.tan(np.radians(ctl.max_tilt_deg))))
+    return d
+
+
+def summarize_demand(mission, d: dict) -> dict:
+    """Per RMS window of ``mission``, the statistics of the series ``d`` (:func:`demand_series`)."""
+    t, dt = d["t"], d["dt"]
     windows = []
     for w in mission.windows:
         sel = (t >= w.t0_s) & (t < w.t1_s)
@@ -139,9 +150,8 @@ def mission_demand(mission, gusts, rate_hz: float | None = None) -> dict:
                          "p95": float(np.percentile(d["tilt_deg"][sel], 95)),
                          "max": float(d["tilt_deg"][sel].max())},
             "rel_acc_p95_m_s2": float(np.nanpercentile(d["rel_acc"][sel], 95)),
-            "rel_acc_over_limit_s": float((d["rel_acc"][sel] > acc_limit).sum() * dt),
+            "rel_acc_over_limit_s": float((d["rel_acc"][sel] > d["acc_limit"]).sum() * dt),
         })
-    return {"mission": mission.name, "seed": mission.wind.seed, "rate_hz": rate,
-            "tension_bounds_n": [cab.tension_min_n, cab.tension_max_n],
-            "tilt_max_deg": ctl.formation_tilt_max_deg, "vehicle_acc_limit_m_s2": float(acc_limit),
-            "windows": windows}
+    return {"mission": mission.name, "seed": mission.wind.seed, "rate_hz": 1.0 / dt,
+            "tension_bounds_n": list(d["tension_bounds_n"]), "tilt_max_deg": d["tilt_max_deg"],
+            "vehicle_acc_limit_m_s2": d["acc_limit"], "windows": windows}

@@ -171,17 +171,20 @@ def _vehicle_color(i: int) -> str:
 
 def _decorate(run: Run, ax, windows=True, events=True, legend_marks=False) -> None:
     """Grid, shaded evaluation windows and event lines on a time axis."""
+    _time_axis(ax, run.t, run.windows if windows else (), run.events if events else (), legend_marks)
+
+
+def _time_axis(ax, t, windows, events, legend_marks=False) -> None:
+    """Grid, ``windows`` ((name, t0, t1) shaded) and ``events`` (times, dotted) over ``t``."""
     ax.grid(True, alpha=0.35)
-    if windows:
-        for j, (name, t0, t1) in enumerate(run.windows):
-            ax.axvspan(t0, t1, color=WINDOW_COLORS[j % len(WINDOW_COLORS)], alpha=0.10, lw=0,
-                       label=f"window '{name}' {t0:g}-{t1:g} s" if legend_marks else None)
-    if events:
-        for j, te in enumerate(run.events):
-            ax.axvline(te, color=EVENT_COLOR, ls=":", lw=1.2,
-                       label=(f"payload mass change t = {te:g} s" if j == 0 else None)
-                       if legend_marks else None)
-    ax.set_xlim(run.t[0], run.t[-1])
+    for j, (name, t0, t1) in enumerate(windows):
+        ax.axvspan(t0, t1, color=WINDOW_COLORS[j % len(WINDOW_COLORS)], alpha=0.10, lw=0,
+                   label=f"window '{name}' {t0:g}-{t1:g} s" if legend_marks else None)
+    for j, te in enumerate(events):
+        ax.axvline(te, color=EVENT_COLOR, ls=":", lw=1.2,
+                   label=(f"payload mass change t = {te:g} s" if j == 0 else None)
+                   if legend_marks else None)
+    ax.set_xlim(t[0], t[-1])
 
 
 def _title(run: Run, what: str) -> str:
@@ -488,3 +491,42 @@ def write_compare(runs: list[Run], out) -> Path:
     _fig_legend(fig, axes, ncols=2)
     ax.set_title("Payload tracking error: " + " vs ".join(labels))
     return _save(fig, out / "fig03_compare.png")
+
+
+def write_demand_figure(d: dict, title: str, windows, events, path) -> Path:
+    """``quadlift demand --plot``: the exact-knowledge tensions, the tilt and the vehicles'
+    acceleration that the gusts demand (``d`` from ``quadlift.feasibility.demand_series``;
+    ``windows`` as (name, t0, t1), ``events`` as times)."""
+    t = d["t"]
+    fig, axes = _figure(3, 1, size=(10.0, 8.5))
+    ax = axes[0, 0]
+    for i in range(d["tensions_fixed"].shape[1]):
+        ax.plot(t, d["tensions_fixed"][:, i], lw=0.8, color=_vehicle_color(i),
+                label=f"cable {i + 1}, fixed square")
+    ax.plot(t, d["tensions_tilted"].mean(axis=1), lw=1.2, color="black", ls="--",
+            label="tilting formation (mean of the four)")
+    slack = d["slack_fixed"]
+    if slack.any():
+        ax.fill_between(t, 0, 1, where=slack, transform=ax.get_xaxis_transform(), color="tab:red",
+                        alpha=0.25, lw=0, label="a cable must be slack (fixed square)")
+    ax.axhline(d["tension_bounds_n"][0], color="grey", lw=0.8, ls=":", label="tension floor")
+    ax.set_ylabel("exact-knowledge tension (N)")
+    ax.set_title(title)
+    ax = axes[1, 0]
+    ax.plot(t, d["tilt_deg"], lw=0.9, color="tab:blue", label="tilt of the needed cable force")
+    ax.axhline(d["tilt_max_deg"], color="tab:orange", lw=1.0, ls="--", label="formation tilt bound")
+    ax.set_ylabel("tilt (deg)")
+    ax = axes[2, 0]
+    acc = d["rel_acc"]
+    ax.plot(t, acc, lw=0.8, color="tab:purple", label="vehicle acceleration relative to the payload")
+    ax.axhline(d["acc_limit"], color="tab:red", lw=1.0, ls="--", label="g tan(max tilt)")
+    finite = acc[np.isfinite(acc)]
+    if finite.size:
+        ax.set_ylim(0.0, max(1.5 * d["acc_limit"], 1.2 * float(np.percentile(finite, 99.5))))
+    ax.set_ylabel("turning with the force (m/s$^2$)")
+    ax.set_xlabel("time (s)")
+    for a in axes[:, 0]:
+        _time_axis(a, t, windows, events, legend_marks=a is axes[0, 0])
+    _fig_legend(fig, axes, ncols=4)
+    return _save(fig, Path(path))
+

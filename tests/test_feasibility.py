@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from quadlift.cli import main
-from quadlift.feasibility import cable_demand, mission_demand, outside_cone
+from quadlift.feasibility import cable_demand, demand_series, outside_cone, summarize_demand
 from quadlift.geometry import cable_directions, rot_y
 from quadlift.mission import load_mission
 from sim.wind import gusts_for
@@ -71,7 +71,7 @@ def test_turning_with_the_force_takes_the_centripetal_acceleration():
 def test_calm_paper_mission_needs_no_slack_and_the_tilt_shares_it_equally(repo_root):
     m = load_mission(repo_root / "missions" / "paper.toml")
     m = m.replace(wind=dataclasses.replace(m.wind, enabled=False))
-    out = mission_demand(m, gusts_for(m), rate_hz=50.0)
+    out = summarize_demand(m, demand_series(m, gusts_for(m), rate_hz=50.0))
     assert [w["name"] for w in out["windows"]] == ["before", "after"]
     for w in out["windows"]:
         assert w["spread_median"]["tilted"] < 1e-9
@@ -83,11 +83,12 @@ def test_calm_paper_mission_needs_no_slack_and_the_tilt_shares_it_equally(repo_r
 
 
 def test_demand_command_prints_and_writes_json(repo_root, tmp_path, capsys):
-    out = tmp_path / "demand.json"
+    out, png = tmp_path / "demand.json", tmp_path / "demand.png"
     mission = str(repo_root / "missions" / "hover.toml")
-    assert main(["demand", mission, "--seed", "3", "--json", str(out)]) == 0
+    assert main(["demand", mission, "--seed", "3", "--json", str(out), "--plot", str(png)]) == 0
     text = capsys.readouterr().out
     assert "| 3 | hover 5-30 s |" in text
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = json.loads(out.read_text())
     assert rows[0]["seed"] == 3 and rows[0]["windows"][0]["name"] == "hover"
 

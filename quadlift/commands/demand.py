@@ -8,6 +8,7 @@ mission can show; it does not fly anything.
 """
 
 import json
+import sys
 from pathlib import Path
 
 
@@ -26,6 +27,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, nargs="+", default=None, metavar="N",
                    help="gust seed(s) (default: the mission's)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the numbers as JSON")
+    p.add_argument("--plot", default=None, metavar="PNG",
+                   help="also draw the tensions, tilt and accelerations over time (the first seed)")
     p.set_defaults(func=cmd_demand)
 
 
@@ -48,14 +51,23 @@ def format_demand(rows: list[dict]) -> str:
 
 def cmd_demand(args) -> int:
     from quadlift.commands.run import mission_for
-    from quadlift.feasibility import mission_demand
+    from quadlift.feasibility import demand_series, summarize_demand
     from sim.wind import gusts_for
 
     base = mission_for(args.mission)
     rows = []
-    for seed in args.seed or [base.wind.seed]:
+    for k, seed in enumerate(args.seed or [base.wind.seed]):
         m = base.with_seed(seed)
-        rows.append(mission_demand(m, gusts_for(m)))
+        print(f"seed {seed} ...", file=sys.stderr, flush=True)
+        series = demand_series(m, gusts_for(m))
+        rows.append(summarize_demand(m, series))
+        if args.plot and k == 0:
+            from quadlift.plots import write_demand_figure
+
+            path = write_demand_figure(
+                series, f"What the payload gusts demand, exact knowledge ({m.name}, seed {seed})",
+                [(w.name, w.t0_s, w.t1_s) for w in m.windows], [ev.t_s for ev in m.events], args.plot)
+            print(f"wrote {path}", file=sys.stderr)
     if rows:
         r = rows[0]
         print(f"quadlift demand: {base.name} ({base.source}); tension bounds {r['tension_bounds_n'][0]:g}-"
