@@ -529,4 +529,3 @@ def write_demand_figure(d: dict, title: str, windows, events, path) -> Path:
         _time_axis(a, t, windows, events, legend_marks=a is axes[0, 0])
     _fig_legend(fig, axes, ncols=4)
     return _save(fig, Path(path))
-

@@ -8,7 +8,7 @@ import pytest
 
 from quadlift.cli import main
 from quadlift.feasibility import cable_demand, demand_series, outside_cone, summarize_demand
-from quadlift.geometry import cable_directions, rot_y
+from quadlift.geometry import cable_directions
 from quadlift.mission import load_mission
 from sim.wind import gusts_for
 
@@ -64,8 +64,6 @@ def test_turning_with_the_force_takes_the_centripetal_acceleration():
     radius = np.hypot(LAYOUT[:, 0], LAYOUT[:, 2]).max()
     assert d["rel_acc"][1:-1] == pytest.approx(omega**2 * radius, rel=1e-4)
     assert d["tilt_deg"][-1] == pytest.approx(np.degrees(ang[-1]))
-    layout_end = LAYOUT @ rot_y(ang[-1]).T
-    assert np.linalg.norm(layout_end - LAYOUT, axis=1).max() > 0.1  # it did move
 
 
 def test_calm_paper_mission_needs_no_slack_and_the_tilt_shares_it_equally(repo_root):

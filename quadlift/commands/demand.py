@@ -68,11 +68,10 @@ def cmd_demand(args) -> int:
                 series, f"What the payload gusts demand, exact knowledge ({m.name}, seed {seed})",
                 [(w.name, w.t0_s, w.t1_s) for w in m.windows], [ev.t_s for ev in m.events], args.plot)
             print(f"wrote {path}", file=sys.stderr)
-    if rows:
-        r = rows[0]
-        print(f"quadlift demand: {base.name} ({base.source}); tension bounds {r['tension_bounds_n'][0]:g}-"
-              f"{r['tension_bounds_n'][1]:g} N, formation tilt <= {r['tilt_max_deg']:g} deg, vehicle "
-              f"acceleration limit {r['vehicle_acc_limit_m_s2']:.1f} m/s^2; exact gusts and masses")
+    r = rows[0]
+    print(f"quadlift demand: {base.name} ({base.source}); tension bounds {r['tension_bounds_n'][0]:g}-"
+          f"{r['tension_bounds_n'][1]:g} N, formation tilt <= {r['tilt_max_deg']:g} deg, vehicle "
+          f"acceleration limit {r['vehicle_acc_limit_m_s2']:.1f} m/s^2; exact gusts and masses")
     print(format_demand(rows))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
