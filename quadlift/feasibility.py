@@ -31,16 +31,10 @@ from scipy.optimize import nnls
 from quadlift.control.allocation import TensionAllocator
 from quadlift.control.loops import tilt_angles
 from quadlift.geometry import cable_directions, rot_x, rot_y
+from quadlift.metrics import tension_spread
 from quadlift.reference import reference_track
 
 _CONE_TOL = 1e-9  # relative residual of the non-negative fit above which F is outside the cone
-
-
-def spread(tensions: np.ndarray) -> np.ndarray:
-    """(max - min) / mean of each row of tensions (NaN where the mean is not positive)."""
-    mean = tensions.mean(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(mean > 0.0, (tensions.max(axis=1) - tensions.min(axis=1)) / mean, np.nan)
 
 
 def outside_cone(directions: np.ndarray, force: np.ndarray) -> bool:
@@ -92,7 +86,7 @@ def cable_demand(forces: np.ndarray, directions: np.ndarray, layout: np.ndarray,
         rel_acc[1:-1] = np.linalg.norm(acc, axis=2).max(axis=1)
     tilt = np.degrees(np.arctan2(np.hypot(forces[:, 0], forces[:, 1]), forces[:, 2]))
     return {"tensions_fixed": t_fixed, "tensions_tilted": t_tilted,
-            "spread_fixed": spread(t_fixed), "spread_tilted": spread(t_tilted),
+            "spread_fixed": tension_spread(t_fixed), "spread_tilted": tension_spread(t_tilted),
             "slack_fixed": slack_fixed, "slack_tilted": slack_tilted,
             "bounds_fixed": bounds_fixed, "bounds_tilted": bounds_tilted,
             "tilt_deg": tilt, "rel_acc": rel_acc}

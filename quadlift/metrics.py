@@ -59,6 +59,13 @@ def _in(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return (t >= t0 - 1e-9) & (t < t1 - 1e-9)
 
 
+def tension_spread(tensions: np.ndarray) -> np.ndarray:
+    """(max - min) / mean of each row of tensions (NaN where the mean is not positive)."""
+    mean = tensions.mean(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(mean > 0.0, (tensions.max(axis=1) - tensions.min(axis=1)) / mean, np.nan)
+
+
 def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
            spread_windows=((20.0, 60.0), (70.0, 100.0)), angle_from_s: float = 20.0,
            drop_s: float | None = 60.0) -> dict:
@@ -83,9 +90,7 @@ def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
     tension = np.asarray(arrays["tension"])
     period = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     slack = (tension <= 0.0).any(axis=1)
-    mean = tension.mean(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        spread = np.where(mean > 0.0, (tension.max(axis=1) - tension.min(axis=1)) / mean, np.nan)
+    spread = tension_spread(tension)
     if "cable_roll_d" in arrays:
         roll_d, pitch_d = np.asarray(arrays["cable_roll_d"]), np.asarray(arrays["cable_pitch_d"])
     else:
