@@ -1268,54 +1268,46 @@ class _Parser:
         b = Controller()
         form = t.get("formation", {})
         gains_f = self.gains(form, "controller.formation", b.formation, _TILT_KEYS)
+
+        def top(key, **bounds):
+            """``[controller] key``, defaulting to Controller.key."""
+            return self.number(t.get(key, getattr(b, key)), f"controller.{key}", **bounds)
+
+        def tilt(key, **bounds):
+            """``[controller.formation] key``, defaulting to Controller.formation_key."""
+            return self.number(form.get(key, getattr(b, f"formation_{key}")),
+                               f"controller.formation.{key}", **bounds)
+
         return Controller(
             formation_tilt=self.boolean(form.get("tilt", b.formation_tilt), "controller.formation.tilt"),
-            formation_tilt_tau_s=self.number(
-                form.get("tilt_tau_s", b.formation_tilt_tau_s), "controller.formation.tilt_tau_s",
-                lo=0.0, hi=10.0, what="must be a time constant in (0, 10] s"),
-            formation_tilt_max_deg=self.number(
-                form.get("tilt_max_deg", b.formation_tilt_max_deg), "controller.formation.tilt_max_deg",
-                lo=0.0, hi=45.0, what="must be a tilt in (0, 45] degrees"),
-            formation_tilt_disturbance_gain=self.number(
-                form.get("tilt_disturbance_gain", b.formation_tilt_disturbance_gain),
-                "controller.formation.tilt_disturbance_gain", lo=0.0, lo_open=False, hi=2.0,
-                what="must be a number in [0, 2] (0 = off)"),
-            formation_tilt_disturbance_tau_s=self.number(
-                form.get("tilt_disturbance_tau_s", b.formation_tilt_disturbance_tau_s),
-                "controller.formation.tilt_disturbance_tau_s", lo=0.0, hi=10.0,
-                what="must be a time constant in (0, 10] s"),
+            formation_tilt_tau_s=tilt("tilt_tau_s", lo=0.0, hi=10.0,
+                                      what="must be a time constant in (0, 10] s"),
+            formation_tilt_max_deg=tilt("tilt_max_deg", lo=0.0, hi=45.0,
+                                        what="must be a tilt in (0, 45] degrees"),
+            formation_tilt_disturbance_gain=tilt("tilt_disturbance_gain", lo=0.0, lo_open=False, hi=2.0,
+                                                 what="must be a number in [0, 2] (0 = off)"),
+            formation_tilt_disturbance_tau_s=tilt("tilt_disturbance_tau_s", lo=0.0, hi=10.0,
+                                                  what="must be a time constant in (0, 10] s"),
             formation_tilt_disturbance_infeasible_only=self.boolean(
                 form.get("tilt_disturbance_infeasible_only", b.formation_tilt_disturbance_infeasible_only),
                 "controller.formation.tilt_disturbance_infeasible_only"),
             kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
-            max_tilt_deg=self.number(t.get("max_tilt_deg", b.max_tilt_deg),
-                                     "controller.max_tilt_deg", lo=0.0, hi=80.0,
-                                     what="must be a tilt in (0, 80] degrees"),
-            rotor_lag_target_s=self.number(t.get("rotor_lag_target_s", b.rotor_lag_target_s),
-                                           "controller.rotor_lag_target_s", lo=0.0, lo_open=False,
-                                           hi=1.0, what="must be a time constant in [0, 1] s"
-                                           " (0 = no rotor-lag compensation)"),
-            fallback_vertical_weight=self.number(
-                t.get("fallback_vertical_weight", b.fallback_vertical_weight),
-                "controller.fallback_vertical_weight", lo=0.0, hi=1.0,
-                what="must be a weight in (0, 1]"),
-            formation_heading_tau_s=self.number(
-                t.get("formation_heading_tau_s", b.formation_heading_tau_s),
-                "controller.formation_heading_tau_s", lo=0.0, lo_open=False, hi=100.0,
-                what="must be a time constant in [0, 100] s (0 = no filter)"),
-            feedforward_mass_tau_s=self.number(
-                t.get("feedforward_mass_tau_s", b.feedforward_mass_tau_s),
-                "controller.feedforward_mass_tau_s", lo=0.0, lo_open=False, hi=1000.0,
-                what="must be a time constant in [0, 1000] s (0 = no adaptation)"),
-            formation_command_feedforward=self.number(
-                t.get("formation_command_feedforward", b.formation_command_feedforward),
-                "controller.formation_command_feedforward", lo=0.0, lo_open=False, hi=2.0,
+            max_tilt_deg=top("max_tilt_deg", lo=0.0, hi=80.0, what="must be a tilt in (0, 80] degrees"),
+            rotor_lag_target_s=top("rotor_lag_target_s", lo=0.0, lo_open=False, hi=1.0,
+                                   what="must be a time constant in [0, 1] s"
+                                        " (0 = no rotor-lag compensation)"),
+            fallback_vertical_weight=top("fallback_vertical_weight", lo=0.0, hi=1.0,
+                                         what="must be a weight in (0, 1]"),
+            formation_heading_tau_s=top("formation_heading_tau_s", lo=0.0, lo_open=False, hi=100.0,
+                                        what="must be a time constant in [0, 100] s (0 = no filter)"),
+            feedforward_mass_tau_s=top("feedforward_mass_tau_s", lo=0.0, lo_open=False, hi=1000.0,
+                                       what="must be a time constant in [0, 1000] s (0 = no adaptation)"),
+            formation_command_feedforward=top(
+                "formation_command_feedforward", lo=0.0, lo_open=False, hi=2.0,
                 what="must be a factor in [0, 2] (0 = the reference acceleration only)"),
-            cable_hold_omega_rad_s=self.number(
-                t.get("cable_hold_omega_rad_s", b.cable_hold_omega_rad_s),
-                "controller.cable_hold_omega_rad_s", lo=0.0, lo_open=False, hi=200.0,
-                what="must be a natural frequency in [0, 200] rad/s (0 = off)"),
+            cable_hold_omega_rad_s=top("cable_hold_omega_rad_s", lo=0.0, lo_open=False, hi=200.0,
+                                       what="must be a natural frequency in [0, 200] rad/s (0 = off)"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=gains_f,
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),
