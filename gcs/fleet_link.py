@@ -6,6 +6,12 @@ the ground station binds that port and answers where the vehicle's frames come f
 ENU, heartbeat mode, rotor speeds, onboard gains), collects COMMAND_ACK / PARAM_VALUE
 replies, and sends commands and setpoints. Frames from unexpected systems, malformed
 values and bad frames are dropped and counted, never raised.
+
+Commands and parameter reads follow the MAVLink command and parameter protocols with
+retransmission (:class:`PendingCommand`, :class:`PendingParams`): they are started, then
+serviced from the station's own loop on its own clock (wall seconds, or sim seconds in
+lockstep), so the setpoint stream never pauses while an answer is awaited. A retry of a
+COMMAND_LONG carries ``confirmation`` = its attempt number (0, 1, 2, ...).
 """
 
 import math
@@ -41,6 +47,8 @@ class VehicleState:
         self.gains = np.full((2, 3), np.nan)
         self.acks: dict[int, int] = {}  # command -> result of the newest COMMAND_ACK
         self.params: dict[str, float] = {}
+        self.timesync: deque = deque(maxlen=64)  # (ts1 we sent, tc1 the vehicle stamped ns, wall s)
+        self.hb_count = 0
         self.statustexts: deque = deque(maxlen=50)  # the station reports and clears them
 
 
@@ -102,6 +110,7 @@ class FleetLink:
             v.pos_wall = time.perf_counter()
         elif t == "HEARTBEAT":
             v.heartbeat = msg
+            v.hb_count += 1
         elif t == "COMMAND_ACK":
             v.acks[msg.command] = msg.result
         elif t == "PARAM_VALUE":
@@ -114,6 +123,9 @@ class FleetLink:
                 v.gains[:] = np.asarray(msg.data[:6]).reshape(2, 3)
         elif t == "STATUSTEXT":
             v.statustexts.append(_text(msg.text))
+        elif t == "TIMESYNC":
+            if msg.tc1 != 0:
+                v.timesync.append((int(msg.ts1), int(msg.tc1), time.perf_counter()))
 
     # ------------------------------------------------------------------ sending
     def send(self, i: int, msg) -> None:
@@ -125,46 +137,36 @@ class FleetLink:
         for link in self.links:
             link.send(hb)
 
-    def command(self, cmd: int, params=(), vehicles=None, timeout: float = 1.0, retries: int = 3) -> dict:
-        """COMMAND_LONG to each vehicle (index list, default all); {index: MAV_RESULT or None}."""
+    def start_command(self, cmd: int, params=(), vehicles=None, now: float = 0.0,
+                      timeout_s: float = 0.5, tries: int = 5) -> "PendingCommand":
+        """COMMAND_LONG to each vehicle (index list, default all), retransmitted by ``service``."""
         idx = list(range(self.n)) if vehicles is None else list(vehicles)
         p = list(params) + [0.0] * (7 - len(params))
-        result: dict[int, int | None] = dict.fromkeys(idx)
-        for attempt in range(retries):
-            todo = [i for i in idx if result[i] is None]
-            if not todo:
-                break
-            for i in todo:
-                self.vehicles[i].acks.pop(cmd, None)
-                self.send(i, M.MAVLink_command_long_message(i + 1, 1, cmd, attempt, *p))
-            end = time.perf_counter() + timeout
-            while time.perf_counter() < end and any(cmd not in self.vehicles[i].acks for i in todo):
-                self.poll(0.02)
-            for i in todo:
-                if cmd in self.vehicles[i].acks:
-                    result[i] = self.vehicles[i].acks[cmd]
-        return result
+        pend = PendingCommand(self, cmd, p, idx, timeout_s, tries)
+        pend.service(now)
+        return pend
 
-    def read_params(self, names, timeout: float = 1.0, retries: int = 3) -> list[dict]:
-        """PARAM_REQUEST_READ by name from every vehicle; per vehicle {name: value} it answered."""
-        for _ in range(retries):
-            missing = [(i, n) for i in range(self.n) for n in names if n not in self.vehicles[i].params]
-            if not missing:
-                break
-            for i, name in missing:
-                self.send(i, M.MAVLink_param_request_read_message(i + 1, 1, name.encode(), -1))
-            end = time.perf_counter() + timeout
-            while time.perf_counter() < end and any(n not in self.vehicles[i].params for i, n in missing):
-                self.poll(0.02)
-        return [{n: v.params[n] for n in names if n in v.params} for v in self.vehicles]
+    def start_params(self, names, now: float = 0.0, timeout_s: float = 0.5,
+                     tries: int = 5) -> "PendingParams":
+        """PARAM_REQUEST_READ by name from every vehicle, retransmitted by ``service``."""
+        pend = PendingParams(self, list(names), timeout_s, tries)
+        pend.service(now)
+        return pend
 
-    def set_mode(self, main: int, sub: int = 0, vehicles=None) -> dict:
-        return self.command(M.MAV_CMD_DO_SET_MODE,
-                            (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub), vehicles)
+    def set_mode(self, main: int, sub: int = 0, vehicles=None, now: float = 0.0, **kw) -> "PendingCommand":
+        return self.start_command(M.MAV_CMD_DO_SET_MODE, (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub),
+                                  vehicles, now, **kw)
 
-    def set_interval(self, msg_id: int, hz: float) -> dict:
+    def set_interval(self, msg_id: int, hz: float, now: float = 0.0, **kw) -> "PendingCommand":
         """SET_MESSAGE_INTERVAL on every vehicle's API link; hz = 0 turns the stream off."""
-        return self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, int(round(1e6 / hz)) if hz else -1))
+        interval = int(round(1e6 / hz)) if hz else -1
+        return self.start_command(M.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval), None, now, **kw)
+
+    def timesync(self, clock_ns: int) -> None:
+        """TIMESYNC request (tc1 = 0, ts1 = our clock) to every vehicle; PX4 answers at once."""
+        msg = M.MAVLink_timesync_message(0, int(clock_ns))
+        for link in self.links:
+            link.send(msg)
 
     def send_attitude_targets(self, boot_ms: int, targets: np.ndarray, max_thrust: np.ndarray) -> None:
         """SET_ATTITUDE_TARGET to every vehicle: targets (N, 4) roll, pitch, yaw ENU (rad), thrust N."""
@@ -185,6 +187,70 @@ class FleetLink:
     def close(self) -> None:
         for link in self.links:
             link.close()
+
+
+class PendingCommand:
+    """One COMMAND_LONG to some vehicles, resent every ``timeout_s`` until each answers
+    (any MAV_RESULT but IN_PROGRESS) or ``tries`` sends are spent."""
+
+    def __init__(self, fleet: FleetLink, cmd: int, params: list, idx: list, timeout_s: float, tries: int):
+        self.fleet, self.cmd, self.params = fleet, cmd, params
+        self.timeout_s, self.tries = timeout_s, tries
+        self.result: dict[int, int | None] = dict.fromkeys(idx)
+        self.sent = dict.fromkeys(idx, 0)
+        self.due = dict.fromkeys(idx, -math.inf)
+        for i in idx:
+            fleet.vehicles[i].acks.pop(cmd, None)
+
+    def service(self, now: float) -> bool:
+        """Collect answers and resend where due; True when every vehicle answered or gave up."""
+        fl = self.fleet
+        busy = False
+        for i, r in self.result.items():
+            if r is not None:
+                continue
+            ack = fl.vehicles[i].acks.get(self.cmd)
+            if ack is not None and ack != M.MAV_RESULT_IN_PROGRESS:
+                self.result[i] = ack
+                continue
+            if now >= self.due[i] and self.sent[i] < self.tries:
+                fl.send(i, M.MAVLink_command_long_message(i + 1, 1, self.cmd, self.sent[i], *self.params))
+                fl.counters["command_retries"] += self.sent[i] > 0
+                self.sent[i] += 1
+                self.due[i] = now + self.timeout_s
+            busy = busy or self.sent[i] < self.tries or now < self.due[i]
+        return not busy
+
+    def refused(self) -> dict:
+        """{vehicle sysid: MAV_RESULT or None (unanswered)} of those that did not accept."""
+        return {i + 1: r for i, r in self.result.items() if r != M.MAV_RESULT_ACCEPTED}
+
+
+class PendingParams:
+    """PARAM_REQUEST_READ of ``names`` from every vehicle, resent until answered."""
+
+    def __init__(self, fleet: FleetLink, names: list, timeout_s: float, tries: int):
+        self.fleet, self.names, self.timeout_s, self.tries = fleet, names, timeout_s, tries
+        self.sent: Counter = Counter()
+        self.due: dict = {}
+
+    def missing(self) -> list:
+        return [(i, n) for i, v in enumerate(self.fleet.vehicles) for n in self.names if n not in v.params]
+
+    def service(self, now: float) -> bool:
+        busy = False
+        for i, name in self.missing():
+            key = (i, name)
+            if now >= self.due.get(key, -math.inf) and self.sent[key] < self.tries:
+                self.fleet.send(i, M.MAVLink_param_request_read_message(i + 1, 1, name.encode(), -1))
+                self.fleet.counters["param_retries"] += self.sent[key] > 0
+                self.sent[key] += 1
+                self.due[key] = now + self.timeout_s
+            busy = busy or self.sent[key] < self.tries or now < self.due[key]
+        return not busy
+
+    def values(self) -> list[dict]:
+        return [{n: v.params[n] for n in self.names if n in v.params} for v in self.fleet.vehicles]
 
 
 def px4_param_value(msg) -> float:

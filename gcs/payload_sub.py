@@ -5,6 +5,10 @@ delivers samples on its own thread; the callback decodes them, keeps them in a s
 queue and writes one byte to a socket pair, so the ground station's single ``select``
 wakes on payload data as on MAVLink datagrams. Records that fail to decode (wrong
 version or length) or hold non-finite values are dropped and counted.
+
+With ``clock=True`` it also takes the lockstep clock records of an impaired simulator
+(payload_wire.clock_key) into ``clocks``; ``received`` counts every payload record that
+arrived, good or bad, which is what the clock's "released" count is compared with.
 """
 
 import math
@@ -16,7 +20,7 @@ from mavlink_bridge import payload_wire
 
 
 class PayloadSubscriber:
-    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447"):
+    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447", clock: bool = False):
         import zenoh  # heavy: only when subscribing
 
         self.key = payload_wire.payload_key(fleet)
@@ -28,9 +32,30 @@ class PayloadSubscriber:
         self._rx.setblocking(False)
         self._tx.setblocking(False)
         self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(connect=[endpoint])))
+        self.received = 0
+        self.clocks: deque = deque(maxlen=4096)
         self.sub = self.session.declare_subscriber(self.key, self._on_sample)
+        self.clock_sub = (self.session.declare_subscriber(payload_wire.clock_key(fleet), self._on_clock)
+                          if clock else None)
+
+    def _on_clock(self, sample) -> None:
+        try:
+            c = payload_wire.decode_clock(bytes(sample.payload))
+        except ValueError:
+            self.counters["bad_clock"] += 1
+            return
+        with self._lock:
+            self.clocks.append(c)
+        self._wake()
+
+    def _wake(self) -> None:
+        try:
+            self._tx.send(b"\0")
+        except BlockingIOError:  # the main loop is behind; it drains the queue anyway
+            pass
 
     def _on_sample(self, sample) -> None:
+        self.received += 1
         try:
             rec = payload_wire.decode(bytes(sample.payload))
         except ValueError:
@@ -45,13 +70,16 @@ class PayloadSubscriber:
         with self._lock:
             self._queue.append(rec)
         self.counters["samples"] += 1
-        try:
-            self._tx.send(b"\0")
-        except BlockingIOError:  # the main loop is behind; it drains the queue anyway
-            pass
+        self._wake()
 
     def fileno(self) -> int:
         return self._rx.fileno()
+
+    def take_clocks(self) -> list:
+        with self._lock:
+            out = list(self.clocks)
+            self.clocks.clear()
+        return out
 
     def take(self) -> list:
         """Every sample received since the last call, oldest first (clears the wake-up bytes)."""
@@ -66,6 +94,8 @@ class PayloadSubscriber:
 
     def close(self) -> None:
         try:
+            if self.clock_sub is not None:
+                self.clock_sub.undeclare()
             self.sub.undeclare()
             self.session.close()
         except Exception:  # noqa: BLE001  closing a broken session must not hide the run's result

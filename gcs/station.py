@@ -21,6 +21,7 @@ flies on. Silent for ``give_up_s``: the flight ends with status "lost".
 See docs/GCS.md.
 """
 
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ from gcs.fleet_link import FleetLink
 from gcs.payload_sub import PayloadSubscriber
 from mavlink_bridge import px4
 from mavlink_bridge.tlog import TlogWriter
+from quadlift.control.align import predict, predict_fleet
 from quadlift.control.ground import GroundController
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
@@ -64,8 +66,12 @@ class GcsConfig:
     at_end: str = "hold"  # "hold": leave the fleet in Hold; "disarm": Hold, then force-disarm
     connect_timeout_s: float = 30.0
     stale_s: float = 0.5  # wall seconds without data before the station holds
-    give_up_s: float = 10.0  # wall seconds of stale data before the flight is abandoned
+    give_up_s: float = 10.0  # seconds of stale data (or of nothing to answer) before the flight is abandoned
     progress: bool = True
+    speedup: float = 1.0  # the simulator's sim seconds per wall second (real-time clock modes)
+    predict: bool = True  # carry states forward to the time the command acts (control.align)
+    command_timeout_s: float = 0.3  # a command or parameter read unanswered this long is sent again
+    command_tries: int = 25  # sends per request before it counts as unanswered
 
 
 class GroundStation:
@@ -109,8 +115,30 @@ class GroundStation:
         self.slack = {"events": 0, "after_transient": 0}
         self._slack_prev = None
         self.limited_ticks = 0
-        self._next_hb = 0.0
+        self._next_hb = -math.inf
         self._wall0 = None
+        self._dt = self.ctrl.dt
+        self._t_prev_us = None
+        self._last_period_wall = None
+        self._beat_mode = False  # an impaired lockstep simulator's clock records drive the ticks
+        self.beat_us = -1
+        self._clock_rec, self._clock_rec_t = None, -1
+        self._hold = self._offboard = None
+        self._next_offboard = -math.inf
+        self._hb_seen = [0] * self.n
+        self._hover, self._next_hover = None, 0.0
+        self._deadline = math.inf
+        self.reason = None
+        self.held: list[int] = []
+        self._quad_p = np.zeros((self.n, 3))
+        self._age_p: list[float] = []
+        self._age_q: list[float] = []
+        self._rtts: list[float] = []
+        self._up_us = 0
+        self._said_behind = False
+        sf = mission.safety
+        self._check_from = sf.check_time(mission)
+        self._cos_cable = math.cos(math.radians(sf.max_cable_angle_deg))
 
     # ------------------------------------------------------------------ setup
     def _warm_up(self) -> None:
@@ -122,32 +150,43 @@ class GroundStation:
         quads = (p0 + np.asarray(m.payload.attachments_m, float)
                  + np.asarray(m.formation.desired_directions()) * m.cables.rest_length_m)
         ctl.update(0.0, p0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), quads, np.zeros((self.n, 3)))
+        t0 = time.perf_counter()
+        for k in range(50):
+            ctl.update(k * ctl.dt, p0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), quads,
+                       np.zeros((self.n, 3)))
+        self._update_ms = (time.perf_counter() - t0) / 50 * 1e3
 
     def _say(self, text: str) -> None:
         sys.stderr.write(f"\rgcs: {text}\n")
         sys.stderr.flush()
 
     def connect(self) -> None:
-        """Heartbeats, identity, parameters, telemetry rates, and the payload stream."""
+        """Heartbeats, identity, parameters, telemetry rates, and the payload stream.
+
+        Every request is retransmitted (gcs.fleet_link.PendingCommand) while the station
+        keeps the link alive; the whole sequence is bounded by ``connect_timeout_s``."""
         cfg, fl = self.cfg, self.fleet
-        end = time.perf_counter() + cfg.connect_timeout_s
+        self._deadline = time.perf_counter() + cfg.connect_timeout_s
         while not all(v.heartbeat for v in fl.vehicles):
-            if time.perf_counter() > end or self.stop:
+            if time.perf_counter() > self._deadline or self.stop:
                 missing = [v.sysid for v in fl.vehicles if v.heartbeat is None]
                 raise GcsError(f"no HEARTBEAT from vehicle(s) {missing} on UDP {cfg.bind}:"
                                f"{cfg.local_base}+i within {cfg.connect_timeout_s:g} s")
-            self._heartbeat()
-            fl.poll(0.1)
+            self._keep_alive()
+            fl.poll(0.05)
         for v in fl.vehicles:
             hb = v.heartbeat
             if hb.autopilot != PX4 or hb.type != QUAD:
                 raise GcsError(f"vehicle {v.sysid}: autopilot {hb.autopilot}, type {hb.type}; this "
                                f"ground station flies PX4 ({PX4}) quadrotors ({QUAD})")
-        params = fl.read_params(["MAV_SYS_ID", "QL_MAX_THRUST", "COM_OF_LOSS_T"])
-        for i, p in enumerate(params):
-            missing = {"MAV_SYS_ID", "QL_MAX_THRUST", "COM_OF_LOSS_T"} - set(p)
+        names = ["MAV_SYS_ID", "QL_MAX_THRUST", "COM_OF_LOSS_T"]
+        pend = fl.start_params(names, self._clock(), **self._retry)
+        self._await([pend], "parameters")
+        for i, p in enumerate(pend.values()):
+            missing = set(names) - set(p)
             if missing:
-                raise GcsError(f"vehicle {i + 1}: no answer for parameter(s) {sorted(missing)}")
+                raise GcsError(f"vehicle {i + 1}: no answer for parameter(s) {sorted(missing)} after "
+                               f"{self.cfg.command_tries} tries")
             if int(p["MAV_SYS_ID"]) != i + 1:
                 raise GcsError(f"vehicle on link {i + 1} says MAV_SYS_ID = {int(p['MAV_SYS_ID'])}")
             if not (np.isfinite(p["QL_MAX_THRUST"]) and p["QL_MAX_THRUST"] > 0):
@@ -160,51 +199,98 @@ class GroundStation:
                    (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, cfg.log_hz),
                    (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, cfg.log_hz)]
         streams += [(mid, 0) for mid in UNUSED_STREAMS]
-        for mid, hz in streams:
-            res = fl.set_interval(mid, hz)
-            bad = {i + 1: r for i, r in res.items() if r != M.MAV_RESULT_ACCEPTED}
-            if bad:
+        pends = [(mid, hz, fl.set_interval(mid, hz, self._clock(), **self._retry)) for mid, hz in streams]
+        self._await([p for _, _, p in pends], "message intervals")
+        for mid, hz, pend in pends:
+            if bad := pend.refused():
                 raise GcsError(f"SET_MESSAGE_INTERVAL {mid} at {hz:g} Hz refused or unanswered: {bad}")
         try:
-            self.payload = PayloadSubscriber(cfg.fleet or self.mission.name, cfg.zenoh_endpoint)
+            self.payload = PayloadSubscriber(cfg.fleet or self.mission.name, cfg.zenoh_endpoint,
+                                             clock=cfg.lockstep)
         except Exception as e:  # noqa: BLE001  zenoh raises its own error types
             raise GcsError(f"cannot open a Zenoh session to {cfg.zenoh_endpoint}: {e}") from None
         while self.latest is None:
-            if time.perf_counter() > end or self.stop:
+            if time.perf_counter() > self._deadline or self.stop:
                 raise GcsError(f"no payload state on Zenoh key {self.payload.key} via "
                                f"{cfg.zenoh_endpoint} within {cfg.connect_timeout_s:g} s")
-            self._heartbeat()
-            self._pump(0.1)
+            self._keep_alive()
+            self._pump(0.05)
         self._say(f"{self.n} vehicles (PX4 quadrotors, sysid 1..{self.n}), payload on "
                   f"{self.payload.key}; sim time {self.latest.t:.3f} s")
+        if not cfg.lockstep:
+            self._say_budget()
+
+    @property
+    def _retry(self) -> dict:
+        return {"timeout_s": self.cfg.command_timeout_s, "tries": self.cfg.command_tries}
+
+    def _say_budget(self) -> None:
+        """At a speed-up, say what a tick leaves the station (it answers the newest sample)."""
+        x = self.cfg.speedup
+        per_tick_ms = self.tick_us * 1e-3 / x
+        self._say(f"clock: speedup {x:g}, a tick every {per_tick_ms:.2f} ms wall; the controller alone "
+                  f"takes {self._update_ms:.3f} ms; missed ticks are integrated over and reported")
 
     def engage(self) -> None:
         """Stream setpoints, arm, and switch every vehicle to OFFBOARD (PX4's order)."""
         fl = self.fleet
-        hover = np.zeros((self.n, 4))
-        hover[:, 3] = (self.ctrl.m_q_hat + self.ctrl.m_p_hat / self.n) * self.ctrl.g
+        self._hover = np.zeros((self.n, 4))
+        self._hover[:, 3] = (self.ctrl.m_q_hat + self.ctrl.m_p_hat / self.n) * self.ctrl.g
+        self._deadline = time.perf_counter() + self.cfg.connect_timeout_s
         for _ in range(5):
-            # stamped one ms before the newest state: never mistaken for a lockstep answer
-            fl.send_attitude_targets(self._boot_ms() - 1, hover, self.max_thrust)
+            self._stream_hover()
             self._pump(0.0 if self.cfg.lockstep else 0.01)
-        for what, res in (("arm", fl.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1,))),
-                          ("OFFBOARD", fl.set_mode(px4.OFFBOARD))):
-            bad = {i + 1: r for i, r in res.items() if r != M.MAV_RESULT_ACCEPTED}
-            if bad:
+        for what, cmd, params in (("arm", M.MAV_CMD_COMPONENT_ARM_DISARM, (1,)),
+                                  ("OFFBOARD", M.MAV_CMD_DO_SET_MODE,
+                                   (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, px4.OFFBOARD, 0))):
+            pend = fl.start_command(cmd, params, None, self._clock(), **self._retry)
+            self._await([pend], what)
+            if bad := pend.refused():
                 raise GcsError(f"{what} refused or unanswered (vehicle: MAV_RESULT): {bad}")
         if self.control_start_us is None:
             self.control_start_us = self.latest.t_us
+        self._hb_seen = [v.hb_count for v in fl.vehicles]  # modes are judged on heartbeats after this
         self._say(f"armed, OFFBOARD at sim time {self.latest.t:.3f} s")
+
+    def _await(self, pendings, what: str) -> None:
+        """Service requests until all are answered or spent, keeping the link alive; bounded."""
+        while not all(p.service(self._clock()) for p in pendings):
+            if time.perf_counter() > self._deadline or self.stop:
+                raise GcsError(f"{what}: no complete answer within {self.cfg.connect_timeout_s:g} s")
+            self._keep_alive()
+            self._pump(0.01)
+
+    def _keep_alive(self) -> None:
+        """Before control: heartbeats and, once the payload is seen, a hover setpoint stream
+        (PX4 accepts OFFBOARD only while setpoints stream; retries must not starve it)."""
+        self._heartbeat()
+        if self.latest is not None and getattr(self, "_hover", None) is not None:
+            now = time.perf_counter()
+            if now >= self._next_hover:
+                self._stream_hover()
+                self._next_hover = now + 0.05
+
+    def _stream_hover(self) -> None:
+        # stamped one ms before the newest state: never mistaken for a lockstep answer
+        self.fleet.send_attitude_targets(self._boot_ms() - 1, self._hover, self.max_thrust)
 
     # ------------------------------------------------------------------ I/O
     def _boot_ms(self) -> int:
         return self.latest.t_us // 1000 if self.latest is not None else 0
 
+    def _clock(self) -> float:
+        """The station's clock for retries and heartbeats: sim seconds once an impaired
+        lockstep flight runs (deterministic), wall seconds otherwise."""
+        if self._beat_mode and self.beat_us >= 0:
+            return self.beat_us * 1e-6
+        return time.perf_counter()
+
     def _heartbeat(self) -> None:
-        now = time.perf_counter()
+        now = self._clock()
         if now >= self._next_hb:
             self.fleet.heartbeat()
-            self._next_hb = now + 1.0
+            self.fleet.timesync(int(now * 1e9))
+            self._next_hb = now + 0.5
 
     def _pump(self, timeout: float) -> bool:
         """Read MAVLink and Zenoh; True if a newer payload sample arrived."""
@@ -217,26 +303,57 @@ class GroundStation:
                 self.latest, self.latest_wall, newer = s, time.perf_counter(), True
             elif s.t_us == self.latest.t_us:
                 newer = newer or self.cfg.lockstep  # a repeated lockstep tick needs an answer
+        for c in self.payload.take_clocks():
+            self._beat_mode = True
+            if c.t_us >= self._clock_rec_t:
+                self._clock_rec, self._clock_rec_t = c, c.t_us
+                newer = True
         return newer
 
     # ------------------------------------------------------------------ flying
-    def _stale(self, now: float) -> str | None:
+    def _stale(self, now: float, t_us: int) -> str | None:
+        """Why the data is too old to fly on, or None. Lockstep: by sim time (deterministic);
+        real time: by wall time since the newest sample arrived."""
         s = self.cfg.stale_s
-        if self.latest_wall is None or now - self.latest_wall > s:
-            return f"payload stream silent for {now - (self.latest_wall or now):.2f} s"
-        for v in self.fleet.vehicles:
-            if v.pos_wall is None or now - v.pos_wall > s:
-                return f"vehicle {v.sysid} silent for {now - (v.pos_wall or now):.2f} s"
+        if self._beat_mode:
+            ages = [(t_us - self.latest.t_us) * 1e-6, *((t_us * 1e-3 - v.boot_ms) * 1e-3
+                                                       for v in self.fleet.vehicles)]
+            what = ["payload stream", *(f"vehicle {v.sysid}" for v in self.fleet.vehicles)]
+        else:
+            ages = [now - self.latest_wall, *(now - (v.pos_wall or -math.inf) for v in self.fleet.vehicles)]
+            what = ["payload stream", *(f"vehicle {v.sysid}" for v in self.fleet.vehicles)]
+        for a, w in zip(ages, what, strict=True):
+            if a > s:
+                return f"{w} silent for {a:.2f} s"
         return None
 
-    def _states_ready(self, t_us: int) -> bool:
-        boot = t_us // 1000
+    def _due(self) -> int | None:
+        """Sim time (us) of the tick to answer now, or None.
+
+        Impaired lockstep: the newest clock record, once every datagram and record it says
+        was released has arrived. Lockstep: the newest payload sample, once every vehicle's
+        state of that tick is in. Real time: the newest payload sample, when it is new."""
+        if self._beat_mode:
+            c = self._clock_rec
+            if c is None or c.t_us <= self.beat_us:
+                return None
+            if self.payload.received < c.payload_released or any(
+                    link.stats["rx_datagrams"] < n for link, n in zip(self.fleet.links, c.api_released,
+                                                                       strict=True)):
+                return None
+            return c.t_us
+        t_us = self.latest.t_us
+        if t_us <= self.answered_us:
+            return None
         if self.cfg.lockstep:
-            return all(v.boot_ms == boot for v in self.fleet.vehicles)
-        return all(v.boot_ms >= 0 for v in self.fleet.vehicles)
+            ready = all(v.boot_ms == t_us // 1000 for v in self.fleet.vehicles)
+        else:
+            ready = all(v.boot_ms >= 0 for v in self.fleet.vehicles)
+        return t_us if ready else None
 
     def fly(self) -> str:
-        """Fly until the mission's end (or a stop request); returns the end status."""
+        """Fly until the mission's end, the envelope is left, or a stop request; returns the end
+        status. Every wait is bounded: ``give_up_s`` without a tick to answer ends it "lost"."""
         cfg = self.cfg
         self._wall0 = self._last_tick_wall = time.perf_counter()
         stale_since = None
@@ -246,49 +363,114 @@ class GroundStation:
             now = time.perf_counter()
             self._heartbeat()
             self._relay_statustexts()
-            if not cfg.lockstep:
-                why = self._stale(now)
-                if why:
-                    if stale_since is None:
-                        stale_since = now
-                        self.counters["stale_events"] += 1
-                        self._say(f"{why}: commanding Hold")
-                        self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER)
-                    elif now - stale_since > cfg.give_up_s:
-                        self._say(f"{why}: giving up after {cfg.give_up_s:g} s")
-                        return "lost"
-                    continue
-                if stale_since is not None:
-                    self._say("data fresh again: re-engaging OFFBOARD")
-                    stale_since = None
-                    self.counters["reengaged"] += 1
-                    self.engage()
-                    continue
-            if self.latest is None or not newer and not self._pending():
-                if cfg.lockstep:
-                    if now - self._last_tick_wall > cfg.give_up_s:
-                        self._say(f"lockstep: no state for sim time {self._next_us() * 1e-6:.3f} s in "
-                                  f"{cfg.give_up_s:g} s: giving up")
-                        return "lost"
-                    if now > wait_note:
-                        self._say(f"lockstep: waiting for the state of sim time "
-                                  f"{self._next_us() * 1e-6:.3f} s")
-                        wait_note = now + 5.0
-                continue
-            t_us = self.latest.t_us
-            if t_us == self.answered_us and self.last_targets is not None:
-                self.fleet.send_attitude_targets(t_us // 1000, self.last_targets, self.max_thrust)
+            self._service_requests()
+            if cfg.lockstep and newer and not self._beat_mode and self.latest.t_us == self.answered_us \
+                    and self.last_targets is not None:  # the simulator repeated the tick
+                self.fleet.send_attitude_targets(self.answered_us // 1000, self.last_targets, self.max_thrust)
                 self.counters["resent_ticks"] += 1
+            t_us = self._due()
+            if t_us is None:
+                if now - self._last_tick_wall > cfg.give_up_s:
+                    self._say(f"no state to answer for {cfg.give_up_s:g} s (next sim time "
+                              f"{self._next_us() * 1e-6:.3f} s): giving up")
+                    self.reason = f"no state to answer for {cfg.give_up_s:g} s wall"
+                    return "lost"
+                if cfg.lockstep and now > wait_note:
+                    self._say(f"lockstep: waiting for the state of sim time {self._next_us() * 1e-6:.3f} s")
+                    wait_note = now + 5.0
                 continue
-            if not self._states_ready(t_us):
-                continue
+            self._last_tick_wall = now
+            wait_note = now + 2.0
+            if self._beat_mode:
+                self.beat_us = t_us
             if t_us >= self.end_us:
                 return "completed"
+            why = self._stale(now, t_us)
+            if why:
+                if stale_since is None:
+                    stale_since = self._clock()
+                    self.counters["stale_events"] += 1
+                    self._say(f"{why}: commanding Hold")
+                    self._hold = self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER, None, self._clock(),
+                                                     **self._retry)
+                    self._offboard = None
+                elif self._clock() - stale_since > cfg.give_up_s:
+                    self._say(f"{why}: giving up after {cfg.give_up_s:g} s")
+                    self.reason = f"{why} (gave up after {cfg.give_up_s:g} s)"
+                    self._answer_clock(t_us)
+                    return "lost"
+                self._answer_clock(t_us)
+                continue
+            if stale_since is not None:
+                self._say("data fresh again: re-engaging OFFBOARD")
+                stale_since = None
+                self.counters["reengaged"] += 1
+                self._request_offboard(range(self.n))
             self._control(t_us, now)
-            wait_note = time.perf_counter() + 2.0
+            self._answer_clock(t_us)
+            if (why := self._envelope(t_us)) is not None:
+                self.reason = why
+                self._say(f"safety envelope left: {why}")
+                return "diverged"
             if cfg.progress and self.counters["ticks"] % 400 == 0:
                 self._progress(t_us * 1e-6)
         return "stopped"
+
+    def _answer_clock(self, t_us: int) -> None:
+        """Impaired lockstep: tell the simulator tick t_us is answered (SYSTEM_TIME, which the
+        vehicles ignore), whether or not setpoints went out."""
+        if self._beat_mode:
+            msg = M.MAVLink_system_time_message(0, (t_us // 1000) & 0xFFFFFFFF)
+            for link in self.fleet.links:
+                link.send(msg)
+
+    def _service_requests(self) -> None:
+        """Retransmit what is unanswered; ask vehicles that left OFFBOARD (a failsafe) back."""
+        now = self._clock()
+        for name in ("_hold", "_offboard"):
+            p = getattr(self, name)
+            if p is not None and p.service(now):
+                setattr(self, name, None)
+        if self._offboard is None and self._hold is None and self.control_start_us is not None:
+            out = [i for i, v in enumerate(self.fleet.vehicles)
+                   if v.heartbeat is not None and v.hb_count > self._hb_seen[i]
+                   and v.heartbeat.custom_mode != px4.OFFBOARD_MODE]
+            if out and now >= self._next_offboard:
+                self._say(f"vehicle(s) {[i + 1 for i in out]} left OFFBOARD: asking them back")
+                self.counters["reengaged"] += 1
+                self._request_offboard(out)
+
+    def _request_offboard(self, vehicles) -> None:
+        now = self._clock()
+        for i in vehicles:
+            self._hb_seen[i] = self.fleet.vehicles[i].hb_count  # judge by heartbeats after the ack
+        self._offboard = self.fleet.set_mode(px4.OFFBOARD, 0, list(vehicles), now, **self._retry)
+        self._next_offboard = now + 2.0
+
+    def _envelope(self, t_us: int) -> str | None:
+        """Why the flight left the mission's [safety] envelope this tick, or None."""
+        sf, t = self.mission.safety, t_us * 1e-6
+        err = float(np.linalg.norm(self.ctrl.tick.error))
+        bound = sf.payload_error_m if t >= self._check_from else sf.startup_error_m
+        if not err <= bound:
+            return f"payload {err:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
+        z = self._quad_p[:, 2]
+        if not self.latest.position[2] >= sf.altitude_floor_m:
+            return (f"payload at z = {self.latest.position[2]:.2f} m below the floor "
+                    f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
+        if not (z >= sf.altitude_floor_m).all():
+            i = int(np.argmin(z))
+            return (f"vehicle {i + 1} at z = {z[i]:.2f} m below the floor {sf.altitude_floor_m:g} m "
+                    f"at t = {t:.2f} s")
+        s = self.latest
+        cable = self._quad_p - (s.position + self.ctrl.attach_body @ quat_to_matrix(s.quaternion).T)
+        cos = cable[:, 2] / np.maximum(np.linalg.norm(cable, axis=1), 1e-9)
+        worst = int(np.argmin(cos))
+        if not cos[worst] >= self._cos_cable:
+            ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[worst])))))
+            return (f"cable {worst + 1} at {ang:.1f} deg from vertical at t = {t:.2f} s (bound "
+                    f"{sf.max_cable_angle_deg:g} deg)")
+        return None
 
     def _relay_statustexts(self) -> None:
         """The vehicles' own words (failsafes, refusals) go to the user as they come."""
@@ -304,25 +486,86 @@ class GroundStation:
         return self.answered_us + self.tick_us if self.answered_us >= 0 else 0
 
     def _control(self, t_us: int, now: float) -> None:
+        """One control tick for sim time ``t_us``: states aligned and carried forward to the time
+        the command will act (quadlift.control.align), the controller, the setpoints."""
         s = self.latest
         fl = self.fleet
         quad_p = np.array([v.pos for v in fl.vehicles])
         quad_v = np.array([v.vel for v in fl.vehicles])
-        t = t_us * 1e-6
-        targets = self.ctrl.update(t, s.position, s.velocity, s.quaternion, quad_p, quad_v)
+        if not self.cfg.predict or (self.cfg.lockstep and not self._beat_mode):
+            t_act_us = t_us  # a perfect lockstep link: the command acts at the sample's tick
+        elif self._beat_mode:
+            t_act_us = t_us + self._uplink_us()
+        else:
+            t_act_us = t_us + self._rtt_sim_us()
+        a = self.ctrl.commanded_acceleration
+        h_p = (t_act_us - s.t_us) * 1e-6
+        h_q = np.array([t_act_us * 1e-3 - v.boot_ms for v in fl.vehicles]) * 1e-3
+        if self.cfg.predict:
+            p_p, v_p = predict(s.position, s.velocity, a, h_p)
+            quad_p, quad_v = predict_fleet(quad_p, quad_v, a, h_q)
+        else:
+            p_p, v_p = s.position, s.velocity
+        self._age_p.append(h_p)
+        self._age_q.append(float(h_q.max()))
+        t = t_act_us * 1e-6
+        steps = 1
+        if self._t_prev_us is not None:
+            steps = min(max(int(round((t_act_us - self._t_prev_us) / self.tick_us)), 1), 8)
+        self._t_prev_us = t_act_us
+        targets = self.ctrl.update(t, p_p, v_p, s.quaternion, quad_p, quad_v, dt=steps * self._dt)
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
         sent = time.perf_counter()
         self.latencies.append(sent - self.latest_wall)
         if self.counters["ticks"]:
-            self.periods.append(now - self._last_tick_wall)
-        self._last_tick_wall = now
+            self.periods.append(now - self._last_period_wall)
+        self._last_period_wall = now
         if self.answered_us >= 0 and t_us - self.answered_us > self.tick_us:
             self.counters["missed_ticks"] += (t_us - self.answered_us) // self.tick_us - 1
         self.answered_us = t_us
         self.last_targets = targets.copy()
         self.counters["ticks"] += 1
         self.limited_ticks += int(self.ctrl.tick.limited.any())
+        self._quad_p = quad_p
         self._record(t_us, quad_p)
+        self._keeping_up(t_us)
+
+    def _uplink_us(self) -> int:
+        """Impaired lockstep: the uplink delay the vehicles' TIMESYNC answers show (sim time
+        the vehicle stamped minus the tick we sent at), median of the recent ones."""
+        d = [tc1 // 1000 - ts1 // 1000 for v in self.fleet.vehicles for ts1, tc1, _ in v.timesync]
+        d = [x for x in d if 0 <= x < 10_000_000]  # answers to the wall-clock requests of connecting
+        if not d:
+            return 0
+        self._up_us = int(np.median(d[-32:]))
+        return max(0, int(round(self._up_us / self.tick_us)) * self.tick_us)
+
+    def _rtt_sim_us(self) -> int:
+        """Real time: the round trip TIMESYNC measured (wall, scaled to sim time by the
+        speed-up), the time from a sample's creation to its command's arrival if symmetric."""
+        for v in self.fleet.vehicles:
+            while v.timesync:
+                ts1, _, wall = v.timesync.popleft()
+                rtt = wall - ts1 * 1e-9
+                if 0.0 <= rtt < 10.0:
+                    self._rtts.append(rtt)
+        rtts = self._rtts[-64:]
+        if not rtts:
+            return 0
+        return int(round(float(np.median(rtts)) * self.cfg.speedup * 1e6))
+
+    def _keeping_up(self, t_us: int) -> None:
+        """Say once, after 2 s of sim time, if the station answers fewer than 95 % of ticks."""
+        if self._said_behind or self.cfg.lockstep or self.control_start_us is None:
+            return
+        span = (t_us - self.control_start_us) / self.tick_us
+        if span >= 2e6 / self.tick_us:
+            frac = self.counters["ticks"] / (span + 1)
+            if frac < 0.95:
+                hz = self.mission.rates.ground_hz
+                self._say(f"cannot keep up at speedup {self.cfg.speedup:g}: answering {frac:.0%} of ticks "
+                          f"({frac * hz:.0f} of {hz:g} Hz sim); missed ticks are integrated over")
+            self._said_behind = True
 
     def _record(self, t_us: int, quad_p: np.ndarray) -> None:
         s, tick = self.latest, int(round(t_us / self.tick_us))
@@ -358,13 +601,28 @@ class GroundStation:
         if self.cfg.progress and self.latest is not None:
             self._progress(self.latest.t)
             sys.stderr.write("\n")
-        res = self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER)
+        if self.reason:
+            self._say(f"{status}: {self.reason}")
+        res = self._final(px4.AUTO, px4.AUTO_LOITER)
         held = [i + 1 for i, r in res.items() if r == M.MAV_RESULT_ACCEPTED]
         self._say(f"{status}; Hold accepted by vehicle(s) {held}")
+        self.held = held
         if self.cfg.at_end == "disarm":
-            res = self.fleet.command(M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))
+            res = self._final(None, None, M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))
             self._say(f"force-disarm: {{vehicle: MAV_RESULT}} = { {i + 1: r for i, r in res.items()} }")
         self.status = status
+
+    def _final(self, main, sub, cmd=M.MAV_CMD_DO_SET_MODE, params=None, wall_s: float = 5.0) -> dict:
+        """One last command to every vehicle, retransmitted; an impaired lockstep simulator is
+        kept ticking (clock answers only) so that delayed answers can arrive. Bounded."""
+        params = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub) if params is None else params
+        pend = self.fleet.start_command(cmd, params, None, self._clock(), **self._retry)
+        end = time.perf_counter() + wall_s
+        while not pend.service(self._clock()) and time.perf_counter() < end:
+            if self._pump(0.01) and self._beat_mode and self._clock_rec is not None:
+                self.beat_us = max(self.beat_us, self._clock_rec.t_us)
+                self._answer_clock(self.beat_us)
+        return pend.result
 
     def summary(self) -> dict:
         wall = time.perf_counter() - self._wall0 if self._wall0 else 0.0
@@ -387,6 +645,10 @@ class GroundStation:
             "transport": "mavlink+zenoh",
             "clock": "lockstep" if self.cfg.lockstep else "realtime",
             "status": self.status,
+            "reason": self.reason,
+            "held_vehicles": self.held,
+            "link_delay": self._delay_summary(),
+            "keeping_up": self._rate_summary(),
             "control_start_s": None if self.control_start_us is None else self.control_start_us * 1e-6,
             "loop_jitter_p99_ms": float(np.percentile(np.abs(per - nominal), 99) * 1e3) if per.size else None,
             "loop_period_median_ms": float(np.median(per) * 1e3) if per.size else None,
@@ -397,6 +659,32 @@ class GroundStation:
             "payload_counters": dict(self.payload.counters) if self.payload else {},
         }
         return summarize(self.mission, self.kind, self.flog, wall, finite, counters)
+
+    def _delay_summary(self) -> dict:
+        """The link delay the station saw: the age of the states it flew on and, by TIMESYNC,
+        the round trip (real time) or the uplink delay (lockstep), in ms of sim time."""
+        def med(x, scale=1e3):
+            return float(np.median(x) * scale) if len(x) else None
+
+        ap, aq = np.asarray(self._age_p), np.asarray(self._age_q)
+        return {"predicted": bool(self.cfg.predict),
+                "horizon_payload_ms_median": med(ap), "horizon_payload_ms_p99":
+                    float(np.percentile(ap, 99) * 1e3) if ap.size else None,
+                "horizon_vehicle_ms_median": med(aq),
+                "timesync_rtt_ms_median": med(np.asarray(self._rtts[-1000:])) if self._rtts else None,
+                "uplink_ms": self._up_us * 1e-3 if self._beat_mode else None}
+
+    def _rate_summary(self) -> dict:
+        """Did the station answer every tick? (a speed-up the station cannot follow)"""
+        ticks, hz = self.counters["ticks"], self.mission.rates.ground_hz
+        if self.control_start_us is None or not ticks:
+            return {"answered_fraction": None}
+        span = (self.answered_us - self.control_start_us) / self.tick_us + 1
+        frac = ticks / span if span > 0 else None
+        return {"speedup": None if self.cfg.lockstep else self.cfg.speedup, "answered_fraction": frac,
+                "achieved_rate_hz": None if frac is None else frac * hz, "ground_hz": hz,
+                "keeps_up": None if frac is None else bool(frac >= 0.95),
+                "controller_ms_per_tick": self._update_ms}
 
     def _close_files(self) -> None:
         if self.tlog is not None:

@@ -1,8 +1,10 @@
 """A non-blocking UDP MAVLink endpoint with a robust per-datagram parser.
 
 ``UdpLink`` binds a local port and sends to a remote address. Like PX4's UDP links, it
-switches its remote to the source of the last datagram that held a valid frame, so a
-client that talks to the vehicle from any port is answered there.
+answers the source of valid frames, so a client that talks to the vehicle from any port is
+answered there; but it keeps its peer while that peer talks: another address takes the
+link over only after the current peer has been silent for ``PEER_HOLD_S`` (a replayed or
+foreign frame from elsewhere cannot cut a live ground station off).
 
 Every datagram is parsed on its own (UDP frames never span datagrams): garbage, bad
 CRC, truncated and unknown-id frames are counted in ``stats`` and dropped; nothing a
@@ -11,6 +13,7 @@ peer sends can raise out of :meth:`UdpLink.receive`.
 
 import errno
 import socket
+import time
 from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -18,6 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from mavlink_bridge import hotcodec
 
 MAX_DATAGRAM = 1400  # bytes of frames per datagram: fits an Ethernet MTU with IP/UDP headers
+PEER_HOLD_S = 1.0  # wall seconds a peer must be silent before another address takes the link
 
 
 class _Sink:
@@ -66,6 +70,10 @@ class UdpLink:
         self._parser.robust_parsing = True
         self.stats: Counter = Counter()
         self._batch: list | None = None
+        # ``out_hook(link, datagram, frames)``, when set, takes every outgoing datagram instead
+        # of the socket (the simulator's link impairments); it sends with ``send_datagram``
+        self.out_hook = None
+        self._peer_wall = None  # monotonic time of the current peer's last valid frame
 
     # ---- sending
     def begin_batch(self) -> None:
@@ -103,7 +111,13 @@ class UdpLink:
             self.on_frame(buf, True)
 
     def _sendto(self, buf: bytes, frames: int = 1) -> None:
-        """One datagram; ``stats`` counts frames (tx) and datagrams (tx_datagrams)."""
+        if self.out_hook is not None:
+            self.out_hook(self, buf, frames)
+            return
+        self.send_datagram(buf, frames)
+
+    def send_datagram(self, buf: bytes, frames: int = 1) -> None:
+        """One datagram on the socket; ``stats`` counts frames (tx) and datagrams (tx_datagrams)."""
         try:
             self.sock.sendto(buf, self.remote)
             self.stats["tx"] += frames
@@ -143,9 +157,19 @@ class UdpLink:
             self.stats["rx_datagrams"] += 1
             msgs = self.parse_datagram(data)
             if msgs and self.follow_peer:
-                self.remote = addr
+                self._follow(addr)
             out.extend(msgs)
         return out
+
+    def _follow(self, addr) -> None:
+        now = time.monotonic()
+        if addr != self.remote:
+            if self._peer_wall is not None and now - self._peer_wall < PEER_HOLD_S:
+                self.stats["other_peer"] += 1
+                return
+            self.remote = addr
+            self.stats["peer_changes"] += 1
+        self._peer_wall = now
 
     def parse_datagram(self, data: bytes) -> list:
         """The valid messages of one datagram: leading per-tick frames by the hot codec, the

@@ -9,8 +9,8 @@ Conventions (``DESIGN.md``):
 * SI units everywhere; inertial frame ENU (z up).
 * Angles are radians in the dataclasses. In the file, a key ending in ``_deg`` is
   in degrees and is converted on load (and back in :meth:`Mission.to_dict`). The
-  exceptions are ``Controller.max_tilt_deg`` and the geodetic ``Origin`` (latitude and
-  longitude), kept in degrees under their file names.
+  exceptions are ``Controller.max_tilt_deg``, ``Safety.max_cable_angle_deg`` and the
+  geodetic ``Origin`` (latitude and longitude), kept in degrees under their file names.
 * Vectors are tuples of floats; the helper methods hand out numpy arrays.
 * Every error is a :class:`MissionError` whose ``str`` is one line::
 
@@ -25,7 +25,8 @@ Public API::
     parse_mission(data: dict, source: str) -> Mission
     cable_direction(roll, pitch) -> ndarray   # R_C e3 with psi = 0
     MissionError, Mission, Vehicle, Payload, Cables, Formation, Initial,
-    Reference, Event, Wind, Window, Nominal, LoopGains, Controller, Rates, Origin
+    Reference, Event, Wind, Window, Nominal, LoopGains, Controller, Rates, Origin,
+    Link, Channel, Outage, Safety, CHANNELS, OUTAGE_LINKS
 """
 
 from __future__ import annotations
@@ -44,21 +45,27 @@ Vec3 = tuple[float, float, float]
 
 __all__ = [
     "Cables",
+    "Channel",
     "Controller",
     "Event",
     "Formation",
     "Initial",
+    "Link",
     "LoopGains",
     "Mission",
     "MissionError",
     "Nominal",
     "Origin",
+    "Outage",
     "Payload",
     "Rates",
     "Reference",
+    "Safety",
     "Vehicle",
     "Wind",
     "Window",
+    "CHANNELS",
+    "OUTAGE_LINKS",
     "REFERENCE_KINDS",
     "CONTROLLER_KINDS",
     "NOMINAL_APPLIES_TO",
@@ -550,6 +557,120 @@ class Origin:
         return (self.lat_deg, self.lon_deg, self.alt_m)
 
 
+#: The five channels of ``[link]``: each vehicle's API link (MAVLink port 14540+i, where the
+#: ground station talks) and GCS link (14550, QGroundControl) up (ground -> vehicle) and down
+#: (vehicle -> ground), and the payload stream over Zenoh.
+CHANNELS = ("api_up", "api_down", "gcs_up", "gcs_down", "payload")
+
+#: The links an outage can cut (each cuts both directions of that link).
+OUTAGE_LINKS = ("api", "gcs", "payload")
+
+#: Keys of a channel table (and of the shorthand at the top of ``[link]``).
+_CHANNEL_KEYS = ("loss", "delay_ms", "jitter_ms", "duplicate", "reorder")
+
+
+@dataclass(frozen=True)
+class Channel:
+    """What the simulator does to each datagram of one direction of one link (docs/MISSION_FORMAT.md).
+
+    ``loss``: probability a datagram is lost, in [0, 1). ``delay_ms``: one-way delay, in
+    [0, 10000] ms. ``jitter_ms``: the delay is uniform in [delay - jitter, delay + jitter],
+    ``0 <= jitter_ms <= delay_ms``. ``duplicate``: probability a datagram is delivered twice
+    (the copy gets its own delay draw), in [0, 1). ``reorder``: probability a datagram leaves
+    FIFO order and keeps its own jittered time (the others never overtake an earlier one),
+    in [0, 1].
+    """
+
+    loss: float = 0.0
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        """Whether the channel does anything to its datagrams (any value non-zero)."""
+        return any(getattr(self, k) != 0.0 for k in _CHANNEL_KEYS)
+
+
+@dataclass(frozen=True)
+class Outage:
+    """A burst outage: every datagram sent on the named links of the named vehicles in
+    ``[start_s, start_s + duration_s)`` is lost.
+
+    ``vehicles``: system ids 1..vehicles.count, ``()`` = every vehicle. ``links``: a
+    non-empty subset of :data:`OUTAGE_LINKS` (both directions of each link).
+    """
+
+    start_s: float
+    duration_s: float
+    vehicles: tuple[int, ...] = ()
+    links: tuple[str, ...] = OUTAGE_LINKS
+
+    def covers(self, t: float) -> bool:
+        """Whether a datagram sent at sim time ``t`` falls in the outage."""
+        return self.start_s <= t < self.start_s + self.duration_s
+
+    def hits(self, vehicle: int, link: str) -> bool:
+        """Whether the outage cuts ``link`` (one of :data:`OUTAGE_LINKS`) of system id ``vehicle``."""
+        return link in self.links and (not self.vehicles or vehicle in self.vehicles)
+
+
+@dataclass(frozen=True)
+class Link:
+    """Link impairments the simulator applies (``quadlift sitl``; the ground station ignores them).
+
+    ``up`` = ground -> vehicle, ``down`` = vehicle -> ground; ``payload`` = the Zenoh payload
+    stream. Each (vehicle, link, direction) draws from its own random stream seeded from
+    ``seed`` (default: the mission's ``seed``). The default is a perfect link.
+    """
+
+    seed: int = 1
+    api_up: Channel = field(default_factory=Channel)
+    api_down: Channel = field(default_factory=Channel)
+    gcs_up: Channel = field(default_factory=Channel)
+    gcs_down: Channel = field(default_factory=Channel)
+    payload: Channel = field(default_factory=Channel)
+    outages: tuple[Outage, ...] = ()
+
+    @property
+    def active(self) -> bool:
+        """Whether any channel is impaired or any outage is scheduled."""
+        return bool(self.outages) or any(self.channel(c).active for c in CHANNELS)
+
+    def channel(self, name: str) -> Channel:
+        """The channel called ``name``, one of :data:`CHANNELS`."""
+        if name not in CHANNELS:
+            raise ValueError(f"channel must be one of {', '.join(CHANNELS)}, got {name!r}")
+        return getattr(self, name)
+
+
+@dataclass(frozen=True)
+class Safety:
+    """The ground station's safety envelope: leaving it ends the flight 'diverged' with the
+    fleet in Hold (``quadlift gcs`` / ``quadlift fly`` exit with status 5).
+
+    Checked each ground control tick on the received states. ``payload_error_m`` bounds
+    ``|r_P - r_Pd|`` from :meth:`check_time` on, ``startup_error_m`` (>= it) before.
+    ``check_from_s``: ``None`` = the start of the earliest ``[[windows]]`` (0 without
+    windows). Payload and vehicles must stay at or above ``altitude_floor_m`` (ENU z, m),
+    and every cable (vehicle minus attachment point) within ``max_cable_angle_deg``
+    (**degrees**, in (0, 180)) of the vertical.
+    """
+
+    payload_error_m: float = 2.0
+    startup_error_m: float = 30.0
+    check_from_s: float | None = None
+    altitude_floor_m: float = 0.0
+    max_cable_angle_deg: float = 60.0
+
+    def check_time(self, mission: Mission) -> float:
+        """When ``payload_error_m`` takes over from ``startup_error_m`` (s)."""
+        if self.check_from_s is not None:
+            return self.check_from_s
+        return min((w.t0_s for w in mission.windows), default=0.0)
+
+
 PAPER_WINDOWS = (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
 PAPER_DESCRIPTION = (
     "The paper's scenario: Doakhan, Kabganian, Azimi, Eur. J. Control 69 (2023), section 4"
@@ -580,6 +701,8 @@ class Mission:
     controller: Controller = field(default_factory=Controller)
     rates: Rates = field(default_factory=Rates)
     origin: Origin = field(default_factory=Origin)
+    link: Link = field(default_factory=Link)
+    safety: Safety = field(default_factory=Safety)
 
     # ---- conveniences
     @property
@@ -627,8 +750,9 @@ class Mission:
         return new
 
     def with_seed(self, seed: int) -> Mission:
-        """A copy with the mission seed and the wind seed both set to ``seed``."""
-        return self.replace(seed=seed, wind=dataclasses.replace(self.wind, seed=seed))
+        """A copy with the mission seed, the wind seed and the link seed all set to ``seed``."""
+        return self.replace(seed=seed, wind=dataclasses.replace(self.wind, seed=seed),
+                            link=dataclasses.replace(self.link, seed=seed))
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as a plain JSON-able dict in the file's layout.
@@ -748,7 +872,28 @@ class Mission:
                 "ground_hz": float(self.rates.ground_hz),
             },
             "origin": {k: float(v) for k, v in dataclasses.asdict(self.origin).items()},
+            "link": {
+                "seed": int(self.link.seed),
+                **{ch: {k: float(v) for k, v in dataclasses.asdict(self.link.channel(ch)).items()}
+                   for ch in CHANNELS},
+                "outages": [
+                    {"start_s": float(o.start_s), "duration_s": float(o.duration_s),
+                     "vehicles": [int(x) for x in o.vehicles], "links": list(o.links)}
+                    for o in self.link.outages
+                ],
+            },
+            "safety": self._safety_dict(),
         }
+
+    def _safety_dict(self) -> dict[str, float]:
+        sf = self.safety
+        d = {"payload_error_m": float(sf.payload_error_m),
+             "startup_error_m": float(sf.startup_error_m)}
+        if sf.check_from_s is not None:
+            d["check_from_s"] = float(sf.check_from_s)
+        d["altitude_floor_m"] = float(sf.altitude_floor_m)
+        d["max_cable_angle_deg"] = float(sf.max_cable_angle_deg)
+        return d
 
 
 # --------------------------------------------------------------------------------------
@@ -943,7 +1088,7 @@ class _Parser:
     # ---- the mission
     TOP_KEYS = ("name", "description", "duration_s", "seed", "gravity_m_s2", "vehicles",
                 "payload", "cables", "formation", "initial", "reference", "events", "wind",
-                "windows", "nominal", "controller", "rates", "origin")
+                "windows", "nominal", "controller", "rates", "origin", "link", "safety")
 
     def mission(self, data: dict) -> Mission:
         d = self.table(data, "", self.TOP_KEYS)
@@ -974,7 +1119,9 @@ class _Parser:
                     vehicle_count=count, vehicle=vehicle, payload=payload, cables=cables,
                     formation=formation, initial=initial, reference=reference, events=events,
                     wind=wind, windows=windows, nominal=nominal, controller=controller,
-                    rates=rates, origin=self.origin(d.get("origin", {})))
+                    rates=rates, origin=self.origin(d.get("origin", {})),
+                    link=self.link(d.get("link", {}), seed, count, duration),
+                    safety=self.safety(d.get("safety", {}), duration))
         self.check_formation(m)
         self.check_hover_thrust(m)
         return m
@@ -1324,6 +1471,131 @@ class _Parser:
                                 what="must be a longitude in [-180, 180] degrees"),
             alt_m=self.number(t.get("alt_m", b.alt_m), "origin.alt_m", lo=-1000.0, lo_open=False,
                               hi=100000.0, what="must be an altitude in [-1000, 100000] m AMSL"),
+        )
+
+    def channel_value(self, v: Any, key: str, name: str) -> float:
+        """One of the five :class:`Channel` values, ``name`` in ``_CHANNEL_KEYS``."""
+        if name == "loss":
+            return self.number(v, key, lo=0.0, lo_open=False, hi=1.0, hi_open=True,
+                               what="must be a probability in [0, 1) (use [[link.outages]] to lose "
+                                    "everything)")
+        if name == "delay_ms":
+            return self.number(v, key, lo=0.0, lo_open=False, hi=10000.0,
+                               what="must be a delay in [0, 10000] ms")
+        if name == "jitter_ms":
+            return self.nonneg(v, key)
+        if name == "duplicate":
+            return self.number(v, key, lo=0.0, lo_open=False, hi=1.0, hi_open=True,
+                               what="must be a probability in [0, 1)")
+        return self.number(v, key, lo=0.0, lo_open=False, hi=1.0, what="must be a probability in [0, 1]")
+
+    def link(self, data, mission_seed: int, count: int, duration: float) -> Link:
+        t = self.table(data, "link", ("seed", *_CHANNEL_KEYS, *CHANNELS, "outages"))
+        # the shorthand: keys at the top of [link] set every channel
+        short = {k: self.channel_value(t[k], f"link.{k}", k) for k in _CHANNEL_KEYS if k in t}
+        b = Channel()
+        channels = {}
+        for ch in CHANNELS:
+            p = f"link.{ch}"
+            ct = self.table(t.get(ch, {}), p, _CHANNEL_KEYS)
+            vals = {k: self.channel_value(ct[k], f"{p}.{k}", k) if k in ct else short.get(k, getattr(b, k))
+                    for k in _CHANNEL_KEYS}
+            if vals["jitter_ms"] > vals["delay_ms"]:
+                # say where each value came from when it is not in the channel's own table
+                note = {k: "" if k in ct else f" (from link.{k})" if k in short else " (the default)"
+                        for k in ("jitter_ms", "delay_ms")}
+                self.fail(f"{p}.jitter_ms",
+                          f"got {_show(vals['jitter_ms'])}{note['jitter_ms']}; must be <= "
+                          f"{p}.delay_ms = {vals['delay_ms']:g}{note['delay_ms']}, "
+                          "so that delay - jitter >= 0")
+            channels[ch] = Channel(**vals)
+        outages = t.get("outages", [])
+        if not isinstance(outages, list):
+            self.bad("link.outages", outages,
+                     "must be an array of tables ([[link.outages]]), or [] for none", typed=True)
+        keys = ("start_s", "duration_s", "vehicles", "links")
+        out: list[Outage] = []
+        for j, o in enumerate(outages):
+            p = f"link.outages[{j}]"
+            ot = self.table(o, p, keys)
+            for k in keys[:2]:
+                if k not in ot:
+                    self.fail(f"{p}.{k}", "missing; every [[link.outages]] entry needs start_s, duration_s")
+            start = self.nonneg(ot["start_s"], p + ".start_s")
+            if start >= duration:
+                self.bad(p + ".start_s", start, f"must be below duration_s = {duration:g}")
+            out.append(Outage(
+                start_s=start,
+                duration_s=self.positive(ot["duration_s"], p + ".duration_s"),
+                vehicles=self.system_ids(ot.get("vehicles", []), p + ".vehicles", count),
+                links=self.outage_links(ot.get("links", list(OUTAGE_LINKS)), p + ".links"),
+            ))
+        return Link(
+            seed=self.integer(t.get("seed", mission_seed), "link.seed", lo=0,
+                              what="must be an integer >= 0"),
+            outages=tuple(out), **channels,
+        )
+
+    def system_ids(self, v: Any, key: str, count: int) -> tuple[int, ...]:
+        """Distinct vehicle system ids 1..count; ``[]`` = every vehicle."""
+        allowed = f"a system id in 1..{count} (vehicles.count = {count})"
+        if not isinstance(v, list | tuple):
+            self.bad(key, v, f"must be a list of system ids 1..{count}, or [] for every vehicle",
+                     typed=True)
+        out: list[int] = []
+        for j, x in enumerate(v):
+            i = self.integer(x, f"{key}[{j}]", lo=1, what=f"must be {allowed}")
+            if i > count:
+                self.bad(f"{key}[{j}]", i, f"must be {allowed}")
+            if i in out:
+                self.bad(f"{key}[{j}]", i, f"must not repeat {key}[{out.index(i)}]")
+            out.append(i)
+        return tuple(out)
+
+    def outage_links(self, v: Any, key: str) -> tuple[str, ...]:
+        """A non-empty list of distinct names from OUTAGE_LINKS."""
+        noun = "a non-empty list of " + ", ".join(json.dumps(a) for a in OUTAGE_LINKS)
+        if not isinstance(v, list | tuple):
+            self.bad(key, v, f"must be {noun}", typed=True)
+        if not v:
+            self.bad(key, v, f"must be {noun}")
+        out: list[str] = []
+        for j, x in enumerate(v):
+            name = self.choice(x, f"{key}[{j}]", OUTAGE_LINKS)
+            if name in out:
+                self.bad(f"{key}[{j}]", name, f"must not repeat {key}[{out.index(name)}]")
+            out.append(name)
+        return tuple(out)
+
+    def safety(self, data, duration: float) -> Safety:
+        t = self.table(data, "safety", tuple(f.name for f in dataclasses.fields(Safety)))
+        b = Safety()
+        k = "safety."
+        payload_error = self.positive(t.get("payload_error_m", b.payload_error_m), k + "payload_error_m")
+        startup_error = self.positive(t.get("startup_error_m", b.startup_error_m), k + "startup_error_m")
+        if startup_error < payload_error:
+            if "startup_error_m" in t:
+                self.bad(k + "startup_error_m", startup_error,
+                         f"must be >= safety.payload_error_m = {payload_error:g}")
+            self.fail(k + "startup_error_m",
+                      f"got {startup_error:g} (the default); must be >= safety.payload_error_m = "
+                      f"{payload_error:g}, so set safety.startup_error_m higher too")
+        check_from = None
+        if "check_from_s" in t:
+            check_from = self.nonneg(t["check_from_s"], k + "check_from_s")
+            if check_from >= duration:
+                self.bad(k + "check_from_s", check_from,
+                         f"must be below duration_s = {duration:g} (omit it for the start of the "
+                         "first window)")
+        return Safety(
+            payload_error_m=payload_error,
+            startup_error_m=startup_error,
+            check_from_s=check_from,
+            altitude_floor_m=self.number(t.get("altitude_floor_m", b.altitude_floor_m),
+                                         k + "altitude_floor_m"),
+            max_cable_angle_deg=self.number(t.get("max_cable_angle_deg", b.max_cable_angle_deg),
+                                            k + "max_cable_angle_deg", lo=0.0, hi=180.0, hi_open=True,
+                                            what="must be an angle in (0, 180) degrees from the vertical"),
         )
 
     def rates(self, data) -> Rates:

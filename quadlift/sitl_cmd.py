@@ -32,9 +32,11 @@ def register(sub) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="advance one ground tick only after every vehicle received a "
                    "SET_ATTITUDE_TARGET stamped with the last published sim time")
+    from quadlift.commands.link_flags import add_link_flags
     from quadlift.commands.run import add_overrides
 
     add_overrides(p)
+    add_link_flags(p)
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many sim seconds (default: run until stopped)")
     p.add_argument("--log-dir", default="sitl_logs",
@@ -104,9 +106,10 @@ def _cmd_sitl(args) -> int:
 def _run(args, CliError) -> int:
     import math
 
+    from quadlift.commands.link_flags import apply_link_flags
     from quadlift.commands.run import mission_for
 
-    mission = mission_for(args.mission, args.mass_error, args.seed)
+    mission = apply_link_flags(mission_for(args.mission, args.mass_error, args.seed), args, CliError)
     if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number (or use --free)")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -142,9 +145,24 @@ def _run(args, CliError) -> int:
         print(f"quadlift sitl: ready: {p.n} vehicles, sysid 1..{p.n}, {clock}; GCS link "
               f"{cfg.gcs_local_base}+i -> {cfg.remote_host}:{cfg.gcs_port}, API link "
               f"{cfg.api_local_base}+i -> {cfg.api_remote_base}+i; payload on Zenoh "
-              f"{p.zpub.key if p.zpub else 'off'}; pid {os.getpid()}", flush=True)
+              f"{p.zpub.key if p.zpub else 'off'}; link {link_note(mission.link)}; pid {os.getpid()}",
+              flush=True)
 
     return proc.run(ready_cb=ready)
+
+
+def link_note(link) -> str:
+    """One phrase for the start line: what the simulator does to the links."""
+    if not link.active:
+        return "perfect"
+    parts = []
+    for name in ("api_up", "api_down", "gcs_up", "gcs_down", "payload"):
+        c = link.channel(name)
+        if c.active:
+            parts.append(f"{name} loss {c.loss:g} delay {c.delay_ms:g}+-{c.jitter_ms:g} ms "
+                         f"dup {c.duplicate:g} reorder {c.reorder:g}")
+    parts += [f"outage {o.start_s:g}+{o.duration_s:g} s" for o in link.outages]
+    return f"impaired (seed {link.seed}): {'; '.join(parts)}"
 
 
 def main(argv=None) -> int:

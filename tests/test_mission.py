@@ -14,10 +14,16 @@ import pytest
 
 from quadlift import cli
 from quadlift.mission import (
+    CHANNELS,
+    OUTAGE_LINKS,
+    Channel,
     Event,
+    Link,
     LoopGains,
     Mission,
     MissionError,
+    Outage,
+    Safety,
     Window,
     cable_direction,
     load_mission,
@@ -106,6 +112,10 @@ def test_defaults_are_the_paper():
     r = m.rates
     assert (r.physics_dt_s, r.attitude_hz, r.ground_hz) == (0.001, 500.0, 200.0)
     assert (r.attitude_steps, r.ground_steps) == (2, 5)
+    # ours: a perfect link, and the ground station's safety envelope
+    assert m.link == Link() and m.link.seed == 1 and not m.link.active
+    assert m.safety == Safety(payload_error_m=2.0, startup_error_m=30.0, check_from_s=None,
+                              altitude_floor_m=0.0, max_cable_angle_deg=60.0)
 
 
 def test_paper_toml_equals_defaults(repo_root):
@@ -185,8 +195,8 @@ BAD_CASES = [
      " size_m"),
     ("unknown top-level key", "durration_s = 10\n",
      "durration_s: unknown key; allowed keys: cables, controller, description, duration_s, "
-     "events, formation, gravity_m_s2, initial, name, nominal, origin, payload, rates, reference,"
-     " seed, vehicles, wind, windows"),
+     "events, formation, gravity_m_s2, initial, link, name, nominal, origin, payload, rates, "
+     "reference, safety, seed, vehicles, wind, windows"),
     ("top-level key under a table", "[wind]\nenabled = false\nevents = []\n",
      "wind.events: unknown key; allowed keys: enabled, gust_duration_s, gust_gap_s, "
      "payload_force_n, payload_moment_nm, quad_force_n, quad_moment_nm, seed"),
@@ -317,6 +327,68 @@ BAD_CASES = [
      "origin.latitude: unknown key; allowed keys: alt_m, lat_deg, lon_deg"),
     ("origin not a table", "origin = [47.4, 8.5, 488]\n",
      "origin: got [47.4, 8.5, 488] (list); must be a table"),
+    ("link loss of one", "[link]\nloss = 1.0\n",
+     "link.loss: got 1.0; must be a probability in [0, 1) (use [[link.outages]] to lose everything)"),
+    ("link channel loss of one", "[link.gcs_up]\nloss = 1\n",
+     "link.gcs_up.loss: got 1.0; must be a probability in [0, 1) (use [[link.outages]] to lose "
+     "everything)"),
+    ("link jitter above delay", "[link.api_down]\ndelay_ms = 20\njitter_ms = 30\n",
+     "link.api_down.jitter_ms: got 30.0; must be <= link.api_down.delay_ms = 20, "
+     "so that delay - jitter >= 0"),
+    ("link shorthand jitter above the default delay", "[link]\njitter_ms = 5\n",
+     "link.api_up.jitter_ms: got 5.0 (from link.jitter_ms); must be <= link.api_up.delay_ms = 0 "
+     "(the default), so that delay - jitter >= 0"),
+    ("link channel delay below the shorthand jitter",
+     "[link]\ndelay_ms = 20\njitter_ms = 5\n[link.payload]\ndelay_ms = 2\n",
+     "link.payload.jitter_ms: got 5.0 (from link.jitter_ms); must be <= link.payload.delay_ms = 2, "
+     "so that delay - jitter >= 0"),
+    ("link delay too long", "[link]\ndelay_ms = 20000\n",
+     "link.delay_ms: got 20000.0; must be a delay in [0, 10000] ms"),
+    ("link reorder above one", "[link.payload]\nreorder = 1.5\n",
+     "link.payload.reorder: got 1.5; must be a probability in [0, 1]"),
+    ("link negative duplicate", "[link]\nduplicate = -0.1\n",
+     "link.duplicate: got -0.1; must be a probability in [0, 1)"),
+    ("link unknown channel table", "[link.api_sideways]\nloss = 0.1\n",
+     "link.api_sideways: unknown key; allowed keys: api_down, api_up, delay_ms, duplicate, "
+     "gcs_down, gcs_up, jitter_ms, loss, outages, payload, reorder, seed"),
+    ("link unknown channel key", "[link.api_up]\ndelay = 10\n",
+     "link.api_up.delay: unknown key; allowed keys: delay_ms, duplicate, jitter_ms, loss, reorder"),
+    ("link seed negative", "[link]\nseed = -1\n",
+     "link.seed: got -1; must be an integer >= 0"),
+    ("outage vehicle beyond the count",
+     "[[link.outages]]\nstart_s = 30\nduration_s = 2\nvehicles = [1, 9]\n",
+     "link.outages[0].vehicles[1]: got 9; must be a system id in 1..4 (vehicles.count = 4)"),
+    ("outage vehicle repeated",
+     "[[link.outages]]\nstart_s = 30\nduration_s = 2\nvehicles = [3, 3]\n",
+     "link.outages[0].vehicles[1]: got 3; must not repeat link.outages[0].vehicles[0]"),
+    ("outage unknown link",
+     '[[link.outages]]\nstart_s = 30\nduration_s = 2\nlinks = ["api", "radio"]\n',
+     'link.outages[0].links[1]: got "radio"; must be one of "api", "gcs", "payload"'),
+    ("outage no links", "[[link.outages]]\nstart_s = 30\nduration_s = 2\nlinks = []\n",
+     'link.outages[0].links: got []; must be a non-empty list of "api", "gcs", "payload"'),
+    ("outage after the end", "[[link.outages]]\nstart_s = 100\nduration_s = 2\n",
+     "link.outages[0].start_s: got 100.0; must be below duration_s = 100"),
+    ("outage of no duration", "[[link.outages]]\nstart_s = 30\nduration_s = 0\n",
+     "link.outages[0].duration_s: got 0.0; must be a positive number"),
+    ("outage missing its duration", "[[link.outages]]\nstart_s = 30\n",
+     "link.outages[0].duration_s: missing; every [[link.outages]] entry needs start_s, duration_s"),
+    ("safety startup bound below the payload bound", "[safety]\nstartup_error_m = 1.0\n",
+     "safety.startup_error_m: got 1.0; must be >= safety.payload_error_m = 2"),
+    ("safety default startup bound below the payload bound", "[safety]\npayload_error_m = 50\n",
+     "safety.startup_error_m: got 30 (the default); must be >= safety.payload_error_m = 50, so set "
+     "safety.startup_error_m higher too"),
+    ("safety payload bound zero", "[safety]\npayload_error_m = 0\n",
+     "safety.payload_error_m: got 0.0; must be a positive number"),
+    ("safety check time at the end", "[safety]\ncheck_from_s = 100\n",
+     "safety.check_from_s: got 100.0; must be below duration_s = 100 (omit it for the start of "
+     "the first window)"),
+    ("safety cable angle straight down", "[safety]\nmax_cable_angle_deg = 180\n",
+     "safety.max_cable_angle_deg: got 180.0; must be an angle in (0, 180) degrees from the vertical"),
+    ("safety floor not finite", "[safety]\naltitude_floor_m = -inf\n",
+     "safety.altitude_floor_m: got -inf; must be a finite number"),
+    ("safety unknown key", "[safety]\nmax_tilt_deg = 30\n",
+     "safety.max_tilt_deg: unknown key; allowed keys: altitude_floor_m, check_from_s, "
+     "max_cable_angle_deg, payload_error_m, startup_error_m"),
 ]
 
 
@@ -421,6 +493,102 @@ def test_sitl_origin_flag_overrides_the_mission():
             origin_of(bad, m, cli.CliError)
         assert str(e.value) == (f"--origin: got {bad!r}; must be LAT,LON,ALT with "
                                 "-90 <= LAT <= 90, -180 <= LON <= 180, ALT finite")
+
+
+LINK_TOML = """\
+seed = 5
+[link]
+seed = 7
+loss = 0.1
+delay_ms = 25
+jitter_ms = 5
+[link.api_down]
+loss = 0.2
+[link.payload]
+delay_ms = 10
+reorder = 1
+[[link.outages]]
+start_s = 30
+duration_s = 2
+vehicles = [1, 3]
+links = ["api", "payload"]
+[[link.outages]]
+start_s = 80.5
+duration_s = 40
+"""
+
+
+def test_link_shorthand_overrides_and_outages(write):
+    """[link]: the shorthand sets every channel, a channel's table overrides it key by key."""
+    m = load_mission(write(LINK_TOML))
+    lk = m.link
+    assert lk.seed == 7 and lk.active
+    shorthand = Channel(loss=0.1, delay_ms=25.0, jitter_ms=5.0)
+    assert lk.api_up == lk.gcs_up == lk.gcs_down == shorthand
+    assert lk.api_down == Channel(loss=0.2, delay_ms=25.0, jitter_ms=5.0)
+    assert lk.payload == Channel(loss=0.1, delay_ms=10.0, jitter_ms=5.0, reorder=1.0)
+    assert [lk.channel(c) for c in CHANNELS] == [lk.api_up, lk.api_down, lk.gcs_up, lk.gcs_down,
+                                                 lk.payload]
+    with pytest.raises(ValueError):
+        lk.channel("api")
+    assert lk.outages == (Outage(30.0, 2.0, (1, 3), ("api", "payload")),
+                          Outage(80.5, 40.0, (), OUTAGE_LINKS))
+    o = lk.outages[0]
+    assert o.covers(30.0) and o.covers(31.999) and not o.covers(32.0) and not o.covers(29.9)
+    assert o.hits(3, "api") and o.hits(1, "payload") and not o.hits(2, "api") and not o.hits(1, "gcs")
+    assert lk.outages[1].hits(4, "gcs")
+    # written back fully resolved: no shorthand, every channel in full, lists for the outages
+    d = m.to_dict()["link"]
+    assert set(d) == {"seed", *CHANNELS, "outages"}
+    assert d["api_down"] == {"loss": 0.2, "delay_ms": 25.0, "jitter_ms": 5.0, "duplicate": 0.0,
+                             "reorder": 0.0}
+    assert d["outages"] == [
+        {"start_s": 30.0, "duration_s": 2.0, "vehicles": [1, 3], "links": ["api", "payload"]},
+        {"start_s": 80.5, "duration_s": 40.0, "vehicles": [], "links": ["api", "gcs", "payload"]}]
+    json.dumps(m.to_dict())
+    assert parse_mission(m.to_dict(), m.source) == m
+    assert parse_mission(json.loads(json.dumps(m.to_dict())), m.source) == m
+
+
+def test_link_defaults_and_seed():
+    """A perfect link unless told; link.seed follows the mission seed like wind.seed."""
+    assert not Channel().active and Channel(reorder=0.5).active
+    assert not Link().active
+    assert Link(outages=(Outage(1.0, 1.0),)).active
+    assert Link(gcs_down=Channel(duplicate=0.01)).active
+    assert parse_mission({"seed": 7}, "x").link.seed == 7
+    assert parse_mission({"seed": 7, "link": {"seed": 3}}, "x").link.seed == 3
+    m = load_mission(None).with_seed(11)
+    assert (m.seed, m.wind.seed, m.link.seed) == (11, 11, 11)
+    # edges: delay at its bound, jitter equal to delay, reorder 1, every vehicle listed
+    m = parse_mission({"link": {
+        "delay_ms": 10000, "jitter_ms": 10000, "reorder": 1, "duplicate": 0.5,
+        "outages": [{"start_s": 0, "duration_s": 0.001, "vehicles": [4, 1, 2, 3],
+                     "links": ["gcs"]}]}}, "x")
+    assert m.link.gcs_up == Channel(delay_ms=10000.0, jitter_ms=10000.0, duplicate=0.5, reorder=1.0)
+    assert m.link.outages[0].vehicles == (4, 1, 2, 3)
+    assert parse_mission(m.to_dict(), "x") == m
+
+
+def test_safety_defaults_given_and_round_trip(write):
+    """[safety]: the check time defaults to the first window; check_from_s written only if given."""
+    m = load_mission(None)
+    assert m.safety.check_time(m) == 10.0
+    assert "check_from_s" not in m.to_dict()["safety"]
+    assert m.to_dict()["safety"] == {"payload_error_m": 2.0, "startup_error_m": 30.0,
+                                     "altitude_floor_m": 0.0, "max_cable_angle_deg": 60.0}
+    short = parse_mission({"duration_s": 20, "events": [], "windows": []}, "x")
+    assert short.safety.check_time(short) == 0.0
+    later = parse_mission({"windows": [{"name": "b", "t0_s": 40, "t1_s": 50},
+                                       {"name": "a", "t0_s": 5, "t1_s": 30}]}, "x")
+    assert later.safety.check_time(later) == 5.0  # the earliest window, not the first listed
+    m = load_mission(write("[safety]\npayload_error_m = 1.5\nstartup_error_m = 1.5\n"
+                           "check_from_s = 0\naltitude_floor_m = -2.5\nmax_cable_angle_deg = 45\n"))
+    assert m.safety == Safety(1.5, 1.5, 0.0, -2.5, 45.0)
+    assert m.safety.check_time(m) == 0.0
+    assert m.to_dict()["safety"]["check_from_s"] == 0.0
+    assert parse_mission(m.to_dict(), m.source) == m
+    assert parse_mission(json.loads(json.dumps(m.to_dict())), m.source) == m
 
 
 def test_empty_events_and_windows():

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 
 from quadlift.cli import CliError
+from quadlift.commands.gcs import EXIT_DIVERGED, status_line
+from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
 SITL_READY = "quadlift sitl: ready"
@@ -29,8 +31,10 @@ def register(sub) -> None:
         "fly", help="fly a mission through the protocol boundary: `sitl` and `gcs` as two processes",
         description="Start `quadlift sitl` and `quadlift gcs` as separate processes, fly the "
         "mission, print the summary and the Table 1 row. Ctrl-C stops both cleanly (logs are "
-        "flushed). Exit status: the ground station's (0 completed, 1 non-finite, 3 lost, "
-        "130 interrupted), 2 for bad input, 4 if the simulator failed.")
+        "flushed). The first line after the flight is its status. Exit status: the ground "
+        "station's (0 completed, 1 non-finite, 3 lost, 5 diverged: the [safety] envelope was "
+        "left or the simulator saw a crash, 130 interrupted), 2 for bad input, 4 if the "
+        "simulator failed.")
     p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
     clock = p.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", action="store_true",
@@ -40,6 +44,9 @@ def register(sub) -> None:
                        help="sim seconds per wall second (default 1 = real time)")
     add_controller(p)
     add_overrides(p)
+    add_link_flags(p)
+    p.add_argument("--no-predict", action="store_true",
+                   help="the station flies on the states as received (no carrying forward over the delay)")
     p.add_argument("--out", default=None, help="output folder (default runs/<mission>-fly)")
     p.add_argument("--port-offset", type=int, default=0,
                    help="add this to every port (14550, 18570, 14540, 14580, Zenoh 7447), "
@@ -60,7 +67,7 @@ def _py(*args) -> list:
 
 
 def cmd_fly(args) -> int:
-    m = mission_for(args.mission, args.mass_error, args.seed)
+    m = apply_link_flags(mission_for(args.mission, args.mass_error, args.seed), args, CliError)
     if not args.lockstep and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number")
     if not 0 <= args.port_offset <= 40000:
@@ -78,10 +85,12 @@ def cmd_fly(args) -> int:
                    "--api-remote-base", str(pt["api"]), "--api-local-base", str(pt["vehicle"]),
                    "--zenoh", pt["zenoh"])
     sitl_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
+    sitl_cmd += _link_args(args)
     gcs_cmd = _py("quadlift.cli", "gcs", *common, "--controller", kind, "--out", str(out),
                   "--api-base", str(pt["api"]), "--vehicle-base", str(pt["vehicle"]),
                   "--zenoh", pt["zenoh"], "--at-end", "disarm")
-    gcs_cmd += ["--lockstep"] if args.lockstep else []
+    gcs_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
+    gcs_cmd += ["--no-predict"] if args.no_predict else []
     gcs_cmd += ["--quiet"] if args.quiet else []
     clock = "lockstep" if args.lockstep else f"speedup {args.speedup:g}"
     print(f"quadlift fly: {m.name}, controller {kind}, {clock}, seed {m.wind.seed}, mass error "
@@ -139,13 +148,29 @@ def cmd_fly(args) -> int:
         print(f"quadlift fly: the ground station wrote no summary (exit {code}); see {out / 'gcs.out'}",
               file=sys.stderr)
         return code or 4
+    print(status_line(summary))
     if (report := format_flight(summary)) is not None:
         print(report)
     print(f"quadlift fly: {wall:.1f} s wall for both processes; files in {out}/")
     if sitl_code not in (0, None) and code == 0:
         print(f"quadlift fly: the simulator exited with {sitl_code}; see {out / 'sitl.out'}", file=sys.stderr)
         return 4
+    if code == 0 and summary["status"] == "diverged":
+        return EXIT_DIVERGED
     return code
+
+
+def _link_args(args) -> list:
+    """The --link-* flags, handed on to the simulator as given."""
+    out = []
+    for key, flag, *_ in FLAGS:
+        if (v := getattr(args, f"link_{key}")) is not None:
+            out += [flag, repr(v)]
+    if args.link_seed is not None:
+        out += ["--link-seed", str(args.link_seed)]
+    for o in args.link_outage:
+        out += ["--link-outage", o]
+    return out
 
 
 def _cpus() -> list[int]:
@@ -235,6 +260,11 @@ def _merge(out: Path, wall: float) -> dict | None:
         s["sim"] = sim
         s["saturation_s"] = sim["saturation_s"]
         s["finite"] = bool(s["finite"] and sim["finite"])
+        if sim.get("crashes") and s.get("status") == "completed":
+            c = sim["crashes"][0]
+            s["status"] = "diverged"
+            s["reason"] = (f"the simulator saw {c['body']} crash (z = {c['z_m']:.2f} m < 0) at "
+                           f"t = {c['t_s']:.2f} s")
     s["fly_wall_s"] = wall
     path.write_text(json.dumps(s, indent=2) + "\n")
     return s

@@ -10,7 +10,27 @@ from quadlift.cli import CliError
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
 #: exit statuses besides 0 (completed) and 2 (bad input)
-EXIT_NONFINITE, EXIT_LOST, EXIT_INTERRUPTED = 1, 3, 130
+EXIT_NONFINITE, EXIT_LOST, EXIT_DIVERGED, EXIT_INTERRUPTED = 1, 3, 5, 130
+
+
+def exit_status(status: str, finite: bool) -> int:
+    """The exit status of a flight that ended with ``status``."""
+    if status == "stopped":
+        return EXIT_INTERRUPTED
+    if status == "diverged":
+        return EXIT_DIVERGED
+    if status != "completed":
+        return EXIT_LOST
+    return 0 if finite else EXIT_NONFINITE
+
+
+def status_line(s: dict) -> str:
+    """The first line printed after a flight: how it ended, and why when it failed."""
+    status = s.get("status", "?")
+    if status == "completed" and not s.get("finite", True):
+        status = "non-finite"
+    reason = s.get("reason")
+    return f"status: {status}" + (f": {reason}" if reason else "")
 
 
 def add_link_options(p) -> None:
@@ -35,7 +55,8 @@ def register(sub) -> None:
         "arm, enter OFFBOARD and fly the mission with the paper's ground-side loops on the "
         "received states. Writes summary.json, flight.npz and gcs.tlog. Exit status: 0 "
         "completed, 1 the payload state went non-finite, 2 bad input, 3 vehicles or payload "
-        "lost / refused, 130 interrupted (files are still written).")
+        "lost / refused, 5 diverged (the mission's [safety] envelope was left; the fleet is "
+        "commanded to Hold), 130 interrupted (files are still written).")
     p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
     add_controller(p)
     add_overrides(p)
@@ -53,6 +74,15 @@ def register(sub) -> None:
                    help="wall seconds without data before the station commands Hold (default 0.5)")
     p.add_argument("--give-up", type=float, default=10.0,
                    help="wall seconds of stale data before the flight is abandoned (default 10)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="the simulator's sim seconds per wall second in real-time modes (default 1); "
+                        "used to scale the measured round trip to sim time")
+    p.add_argument("--no-predict", action="store_true",
+                   help="fly on the states as received (no carrying forward over the link delay)")
+    p.add_argument("--command-timeout", type=float, default=0.3,
+                   help="seconds before an unanswered command or parameter read is sent again (default 0.3)")
+    p.add_argument("--command-tries", type=int, default=25,
+                   help="sends of a command before it counts as unanswered (default 25)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_gcs)
 
@@ -69,8 +99,11 @@ def check_ports(base: int, n: int, name: str) -> None:
 
 def cmd_gcs(args) -> int:
     for name, v in (("--log-hz", args.log_hz), ("--connect-timeout", args.connect_timeout),
-                    ("--stale", args.stale), ("--give-up", args.give_up)):
+                    ("--stale", args.stale), ("--give-up", args.give_up), ("--speedup", args.speedup),
+                    ("--command-timeout", args.command_timeout)):
         _positive(name, v)
+    if args.command_tries < 1:
+        raise CliError(f"--command-tries: got {args.command_tries}; must be >= 1")
     m = mission_for(args.mission, args.mass_error, args.seed)
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
@@ -83,7 +116,9 @@ def cmd_gcs(args) -> int:
                     vehicle_base=args.vehicle_base, zenoh_endpoint=args.zenoh, fleet=args.fleet,
                     lockstep=args.lockstep, out_dir=str(out), log_hz=args.log_hz, at_end=args.at_end,
                     connect_timeout_s=args.connect_timeout, stale_s=args.stale,
-                    give_up_s=args.give_up, progress=not args.quiet)
+                    give_up_s=args.give_up, progress=not args.quiet, speedup=args.speedup,
+                    predict=not args.no_predict, command_timeout_s=args.command_timeout,
+                    command_tries=args.command_tries)
     print(f"quadlift gcs: {m.name} ({m.source}), controller {kind}, mass error "
           f"{m.nominal.mass_error:+.0%}, {'lockstep' if args.lockstep else 'real time'}", file=sys.stderr)
     try:
@@ -104,6 +139,7 @@ def cmd_gcs(args) -> int:
     except GcsError as e:
         print(f"gcs: {e}", file=sys.stderr)
         status = "lost"
+        st.reason = str(e)
     finally:
         try:
             if st.fleet.vehicles[0].heartbeat is not None:
@@ -114,10 +150,7 @@ def cmd_gcs(args) -> int:
             st.flog.save(out / "flight.npz")
         finally:
             st.close()
+    print(status_line(summary))
     print(format_flight(summary) or "quadlift gcs: no control tick was flown")
     print(f"wrote {out / 'summary.json'}, {out / 'flight.npz'} and {out / 'gcs.tlog'}")
-    if status == "stopped":
-        return EXIT_INTERRUPTED
-    if status != "completed":
-        return EXIT_LOST
-    return 0 if summary["finite"] else EXIT_NONFINITE
+    return exit_status(status, summary["finite"])

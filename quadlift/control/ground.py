@@ -155,8 +155,13 @@ class GroundController:
             a = a - dds / self._blend_s**2 * self._start_offset
         return p, v, a
 
-    def update(self, t, p_p, v_p, q_p, quad_p, quad_v) -> np.ndarray:
-        """Targets (N, 4): roll, pitch, yaw (rad), thrust (N) for each vehicle at time t."""
+    def update(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float | None = None) -> np.ndarray:
+        """Targets (N, 4): roll, pitch, yaw (rad), thrust (N) for each vehicle at time t.
+
+        ``dt``: the time since the previous update when it is not one ground tick (a ground
+        station that missed ticks integrates its adaptive laws over the real interval)."""
+        if dt is not None:
+            self.dt = dt
         k = self.tick
         ref_p, ref_v, ref_a = self.reference(t)
         k.ref[:] = ref_p
@@ -217,6 +222,11 @@ class GroundController:
     def desired_directions(self) -> np.ndarray:
         """(N, 3) the desired cable directions commanded this tick (world; tilted if on)."""
         return self._nd
+
+    @property
+    def commanded_acceleration(self) -> np.ndarray:
+        """(3,) the payload's acceleration the last update commanded (the formation's feedforward)."""
+        return self._a_form
 
     @property
     def qp_fallbacks(self) -> int:

@@ -16,6 +16,15 @@ Clocks (:class:`Clock`):
   LOCAL_POSITION_NED, ATTITUDE_QUATERNION and the payload sample of that tick (so a
   ground station that joins late, or lost a packet, gets the state it must answer).
 
+Link impairments (the mission's ``[link]``, :mod:`sim.sitl.impair`): every datagram a
+vehicle sends, every datagram it receives and every payload record goes through its
+channel and is released at the tick its delivery time falls on. In lockstep the plant
+still waits for the station's answer to each tick as it reaches the socket (the handshake
+is the clock, not data), and a clock record on Zenoh tells the station each tick how much
+was released, so an impaired lockstep flight repeats bit for bit. Before its first tick a
+lockstep simulator's clock stands still; meanwhile (the station connecting) queued
+datagrams are released on the wall clock after the same delays.
+
 Sim time starts at 0; ``time_boot_ms = t_us // 1000`` and ``time_usec = t_us``.
 """
 
@@ -38,11 +47,13 @@ from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
 from sim.model import PlantModel
 from sim.simulator import Plant
 from sim.sitl import telemetry as tm
+from sim.sitl.impair import LinkImpairments
 from sim.sitl.vehicle import Vehicle
 from sim.state import initial_state
 from sim.wind import gusts_for
 
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
+M_SEVERITY_CRITICAL = 2
 GCS, API = 0, 1  # each vehicle's links, in this order
 
 
@@ -64,6 +75,7 @@ class SitlConfig:
     duration_s: float | None = None  # stop after this much sim time; None = until signalled
     status_s: float = 1.0  # status line period (wall), 0 = none
     gust_horizon_s: float = 3600.0
+    lockstep_timeout_s: float = 60.0  # lockstep: give up when the station, once flying, is silent this long
 
 
 class Clock:
@@ -100,9 +112,11 @@ class FleetProcess:
         self.steps = mission.rates.ground_steps
         self.tick_us = int(round(self.steps * self.plant.dt * 1e6))
         self.now_us = 0
+        self._started = False  # has the plant made its first tick?
         self.stop = False
         self._closed = False
         self.counters = Counter()
+        self.crashes: list[dict] = []
         self.tlogs: list[TlogWriter] = []
         self.unix_start_us = int(time.time() * 1e6)
         if cfg.log_dir:
@@ -136,6 +150,14 @@ class FleetProcess:
             for k, link in enumerate(pair):
                 self._fd_map[link.fileno()] = (i, k, link)
         self._fds = list(self._fd_map)
+        self.impair = LinkImpairments(mission.link, n, self.tick_us) if mission.link.active else None
+        self._up = [[None, None] for _ in range(n)]  # impaired channels per vehicle and link
+        self._down = [[None, None] for _ in range(n)]
+        self._raw_sp_ms = [-1] * n  # lockstep handshake: the stamp of the newest setpoint received
+        if self.impair is not None:
+            self._wire_impairments()
+        self._z_index = [POS + 2] + [o + POS + 2 for o in self.offsets]
+        self._crashed = [False] * (n + 1)
         self.zpub = None
         if cfg.zenoh_endpoint:
             from sim.sitl.payload_pub import PayloadPublisher
@@ -145,6 +167,44 @@ class FleetProcess:
         self.payload_every_us = self.tick_us if not ph else max(self.tick_us, int(round(1e6 / ph)))
         self._next_payload_us = 0
         self.wall_start = time.perf_counter()
+
+    def _wire_impairments(self) -> None:
+        """Route each impaired channel's datagrams through its model (perfect ones stay direct)."""
+        for i, pair in enumerate(self.links):
+            for k, link in enumerate(pair):
+                kind = "gcs" if k == GCS else "api"
+                down = self.impair.channel(i, kind, "down")
+                if down is not None:
+                    link.out_hook = self._offer_down(down)
+                self._down[i][k] = down
+                self._up[i][k] = self.impair.channel(i, kind, "up")
+
+    def _offer_down(self, ch):
+        def hook(link, buf, frames):
+            ch.offer(self.now_us, (link, buf, frames))
+        return hook
+
+    def release(self) -> None:
+        """Hand over what the impaired channels deliver by now (no-op on a perfect link)."""
+        imp = self.impair
+        if imp is None:
+            return
+        now, pre = self.now_us, self.cfg.lockstep and not self._started
+        for i, v in enumerate(self.vehicles):
+            for k in (GCS, API):
+                up = self._up[i][k]
+                if up is not None:
+                    for msgs in up.release(now, pre):
+                        for msg in msgs:
+                            v.handle(msg, k)
+                down = self._down[i][k]
+                if down is not None:
+                    for lk, buf, frames in down.release(now, pre):
+                        lk.send_datagram(buf, frames)
+        ch = imp.payload
+        if ch is not None and self.zpub is not None:
+            for data in ch.release(now, pre):
+                self.zpub.put(data)
 
     def _tlog_hook(self, tl):
         def hook(buf, _outgoing):
@@ -163,10 +223,22 @@ class FleetProcess:
         got = 0
         for fd in ready:
             i, k, link = self._fd_map[fd]
-            v = self.vehicles[i]
-            for msg in link.receive(1):  # one per ready socket (UdpLink.receive)
-                v.handle(msg, k)
-                got += 1
+            msgs = link.receive(1)  # one datagram per ready socket (UdpLink.receive)
+            got += len(msgs)
+            up = self._up[i][k]
+            if up is None:
+                v = self.vehicles[i]
+                for msg in msgs:
+                    v.handle(msg, k)
+                continue
+            if k == API:
+                for msg in msgs:  # the lockstep handshake sees the answer as it arrives
+                    if msg.get_type() == "SET_ATTITUDE_TARGET" and msg.target_system == i + 1:
+                        self._raw_sp_ms[i] = int(msg.time_boot_ms)
+            if msgs:
+                up.offer(self.now_us, msgs)
+        if self.impair is not None:
+            self.release()
         return got
 
     def _state(self, i):
@@ -184,16 +256,35 @@ class FleetProcess:
     def publish(self, force_payload: bool = False) -> None:
         """The payload sample first (its path through Zenoh is the slowest), then every API link
         (what a lockstep ground station waits for), then the GCS links while it computes."""
-        if self.zpub is not None and (force_payload or self.now_us >= self._next_payload_us):
+        zpub = self.zpub
+        if zpub is not None and (force_payload or self.now_us >= self._next_payload_us):
             x = self.plant.x
-            self.zpub.publish(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
+            rec = zpub.record(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
                               x[RATE:RATE + 3], self.plant.tension)
+            ch = None if self.impair is None else self.impair.payload
+            if ch is None:
+                zpub.put(rec)
+            else:
+                ch.offer(self.now_us, rec)
             self._next_payload_us = self.now_us + self.payload_every_us
         for k in (API, GCS):
             for v in self.vehicles:
                 v.emit_telemetry(self.now_us, (k,))
+        if self.impair is not None:
+            self.release()
+            if self.cfg.lockstep:
+                self.publish_clock()
+
+    def publish_clock(self) -> None:
+        """Impaired lockstep: the tick and what was released by it (payload_wire.clock_key)."""
+        if self.zpub is not None:
+            self.zpub.publish_clock(self.now_us, [pair[API].stats["tx_datagrams"] for pair in self.links])
 
     def republish_lockstep(self) -> None:
+        if self.impair is not None:  # the clock again (what was released stays released)
+            self.release()
+            self.publish_clock()
+            return
         for v in self.vehicles:
             s = v.snapshot()
             for link in v.links:
@@ -206,6 +297,7 @@ class FleetProcess:
     # ------------------------------------------------------------------ stepping
     def tick(self) -> None:
         gdt = self.steps * self.plant.dt
+        self._started = True
         for i, v in enumerate(self.vehicles):
             pos, vel, q, rate = self._state(i)
             v.update(self.now_us, pos, vel, q, rate, gdt)
@@ -215,7 +307,21 @@ class FleetProcess:
             self.log.error("plant state is no longer finite at t = %.3f s; stopping", self.t)
             self.counters["nonfinite"] += 1
             self.stop = True
+        elif self.plant.x[self._z_index].min() < 0.0:
+            self._note_crash()
         self._refresh()
+
+    def _note_crash(self) -> None:
+        """A body below z = 0 (there is no ground yet): said once per body, and kept flying."""
+        z = self.plant.x[self._z_index]
+        for j, zj in enumerate(z.tolist()):
+            if zj < 0.0 and not self._crashed[j]:
+                self._crashed[j] = True
+                body = "payload" if j == 0 else f"vehicle {j}"
+                self.crashes.append({"body": body, "t_s": self.t, "z_m": zj})
+                self.log.error("%s crashed: z = %.2f m < 0 at t = %.3f s", body, zj, self.t)
+                if j:
+                    self.vehicles[j - 1].statustext(M_SEVERITY_CRITICAL, f"crashed at t = {self.t:.2f} s")
 
     @property
     def t(self) -> float:
@@ -223,6 +329,8 @@ class FleetProcess:
 
     def lockstep_ready(self) -> bool:
         boot_ms = self.now_us // 1000
+        if self.impair is not None:
+            return all(ms == boot_ms for ms in self._raw_sp_ms)
         return all(v.last_sp_boot_ms == boot_ms for v in self.vehicles)
 
     def _lockstep_wait(self) -> bool:
@@ -237,11 +345,18 @@ class FleetProcess:
             self.poll(0.05)
         now = time.perf_counter()
         if self.lockstep_ready():
-            self._last_republish = now
+            self._last_republish = self._last_answer = now
             return True
         if now - self._last_republish > 0.5:
             self.republish_lockstep()
             self._last_republish = now
+            if self._started and now - self._last_answer > self.cfg.lockstep_timeout_s:
+                self.log.error("lockstep: no answer to sim time %.3f s in %g s; stopping", self.t,
+                               self.cfg.lockstep_timeout_s)
+                sys.stderr.write(f"quadlift sitl: lockstep: no answer to sim time {self.t:.3f} s in "
+                                 f"{self.cfg.lockstep_timeout_s:g} s; stopping\n")
+                self.counters["lockstep_timeout"] += 1
+                self.stop = True
         return False
 
     # ------------------------------------------------------------------ the loop
@@ -254,7 +369,7 @@ class FleetProcess:
         if ready_cb is not None:
             ready_cb(self)
         next_status = time.perf_counter() + cfg.status_s
-        self._last_republish = time.perf_counter()
+        self._last_republish = self._last_answer = time.perf_counter()
         end_us = None if cfg.duration_s is None else int(round(cfg.duration_s * 1e6))
         self.wall_start = time.perf_counter()
         try:
@@ -337,6 +452,9 @@ class FleetProcess:
             "finite": bool(np.isfinite(self.plant.x).all()),
             "link_counters": dict(self.link_counters()),
             "vehicle_counters": dict(self.vehicle_counters()),
+            "crashes": self.crashes,
+            "lockstep_timeout": bool(self.counters["lockstep_timeout"]),
+            "impairments": self.impair.summary() if self.impair is not None else {},
         }
 
     def close(self) -> None:
