@@ -49,6 +49,7 @@ class VehicleState:
         self.params: dict[str, float] = {}
         self.timesync: deque = deque(maxlen=64)  # (ts1 we sent, tc1 the vehicle stamped ns, wall s)
         self.hb_count = 0
+        self.clock_ms = -1  # time_boot_ms of the newest SYSTEM_TIME (impaired lockstep's marker)
         self.statustexts: deque = deque(maxlen=50)  # the station reports and clears them
 
 
@@ -123,6 +124,8 @@ class FleetLink:
                 v.gains[:] = np.asarray(msg.data[:6]).reshape(2, 3)
         elif t == "STATUSTEXT":
             v.statustexts.append(_text(msg.text))
+        elif t == "SYSTEM_TIME":
+            v.clock_ms = msg.time_boot_ms
         elif t == "TIMESYNC":
             if msg.tc1 != 0:
                 v.timesync.append((int(msg.ts1), int(msg.tc1), time.perf_counter()))

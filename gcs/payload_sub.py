@@ -6,9 +6,8 @@ queue and writes one byte to a socket pair, so the ground station's single ``sel
 wakes on payload data as on MAVLink datagrams. Records that fail to decode (wrong
 version or length) or hold non-finite values are dropped and counted.
 
-With ``clock=True`` it also takes the lockstep clock records of an impaired simulator
-(payload_wire.clock_key) into ``clocks``; ``received`` counts every payload record that
-arrived, good or bad, which is what the clock's "released" count is compared with.
+The lockstep clock records of an impaired simulator (payload_wire) arrive on the same
+key, in order after the records of their tick, and go to ``clocks`` (their t_us).
 """
 
 import math
@@ -20,7 +19,7 @@ from mavlink_bridge import payload_wire
 
 
 class PayloadSubscriber:
-    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447", clock: bool = False):
+    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447"):
         import zenoh  # heavy: only when subscribing
 
         self.key = payload_wire.payload_key(fleet)
@@ -32,21 +31,8 @@ class PayloadSubscriber:
         self._rx.setblocking(False)
         self._tx.setblocking(False)
         self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(connect=[endpoint])))
-        self.received = 0
         self.clocks: deque = deque(maxlen=4096)
         self.sub = self.session.declare_subscriber(self.key, self._on_sample)
-        self.clock_sub = (self.session.declare_subscriber(payload_wire.clock_key(fleet), self._on_clock)
-                          if clock else None)
-
-    def _on_clock(self, sample) -> None:
-        try:
-            c = payload_wire.decode_clock(bytes(sample.payload))
-        except ValueError:
-            self.counters["bad_clock"] += 1
-            return
-        with self._lock:
-            self.clocks.append(c)
-        self._wake()
 
     def _wake(self) -> None:
         try:
@@ -55,9 +41,14 @@ class PayloadSubscriber:
             pass
 
     def _on_sample(self, sample) -> None:
-        self.received += 1
+        data = bytes(sample.payload)
+        if len(data) == payload_wire.CLOCK.size and (t := payload_wire.clock_time(data)) is not None:
+            with self._lock:
+                self.clocks.append(t)
+            self._wake()
+            return
         try:
-            rec = payload_wire.decode(bytes(sample.payload))
+            rec = payload_wire.decode(data)
         except ValueError:
             self.counters["bad_record"] += 1
             return
@@ -94,8 +85,6 @@ class PayloadSubscriber:
 
     def close(self) -> None:
         try:
-            if self.clock_sub is not None:
-                self.clock_sub.undeclare()
             self.sub.undeclare()
             self.session.close()
         except Exception:  # noqa: BLE001  closing a broken session must not hide the run's result

@@ -122,7 +122,7 @@ class GroundStation:
         self._last_period_wall = None
         self._beat_mode = False  # an impaired lockstep simulator's clock records drive the ticks
         self.beat_us = -1
-        self._clock_rec, self._clock_rec_t = None, -1
+        self._clock_us = -1  # newest clock record (impaired lockstep)
         self._hold = self._offboard = None
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
@@ -205,8 +205,7 @@ class GroundStation:
             if bad := pend.refused():
                 raise GcsError(f"SET_MESSAGE_INTERVAL {mid} at {hz:g} Hz refused or unanswered: {bad}")
         try:
-            self.payload = PayloadSubscriber(cfg.fleet or self.mission.name, cfg.zenoh_endpoint,
-                                             clock=cfg.lockstep)
+            self.payload = PayloadSubscriber(cfg.fleet or self.mission.name, cfg.zenoh_endpoint)
         except Exception as e:  # noqa: BLE001  zenoh raises its own error types
             raise GcsError(f"cannot open a Zenoh session to {cfg.zenoh_endpoint}: {e}") from None
         while self.latest is None:
@@ -303,11 +302,10 @@ class GroundStation:
                 self.latest, self.latest_wall, newer = s, time.perf_counter(), True
             elif s.t_us == self.latest.t_us:
                 newer = newer or self.cfg.lockstep  # a repeated lockstep tick needs an answer
-        for c in self.payload.take_clocks():
-            self._beat_mode = True
-            if c.t_us >= self._clock_rec_t:
-                self._clock_rec, self._clock_rec_t = c, c.t_us
-                newer = True
+        for t_us in self.payload.take_clocks():
+            self._beat_mode = self.cfg.lockstep
+            if t_us > self._clock_us:
+                self._clock_us, newer = t_us, True
         return newer
 
     # ------------------------------------------------------------------ flying
@@ -330,18 +328,15 @@ class GroundStation:
     def _due(self) -> int | None:
         """Sim time (us) of the tick to answer now, or None.
 
-        Impaired lockstep: the newest clock record, once every datagram and record it says
-        was released has arrived. Lockstep: the newest payload sample, once every vehicle's
-        state of that tick is in. Real time: the newest payload sample, when it is new."""
+        Impaired lockstep: the newest clock record, once every vehicle's SYSTEM_TIME of that
+        tick is in (all the tick delivered came before them). Lockstep: the newest payload
+        sample, once every vehicle's state of that tick is in. Real time: the newest payload
+        sample, when it is new."""
         if self._beat_mode:
-            c = self._clock_rec
-            if c is None or c.t_us <= self.beat_us:
+            t_us = self._clock_us
+            if t_us <= self.beat_us or not all(v.clock_ms == t_us // 1000 for v in self.fleet.vehicles):
                 return None
-            if self.payload.received < c.payload_released or any(
-                    link.stats["rx_datagrams"] < n for link, n in zip(self.fleet.links, c.api_released,
-                                                                       strict=True)):
-                return None
-            return c.t_us
+            return t_us
         t_us = self.latest.t_us
         if t_us <= self.answered_us:
             return None
@@ -619,8 +614,8 @@ class GroundStation:
         pend = self.fleet.start_command(cmd, params, None, self._clock(), **self._retry)
         end = time.perf_counter() + wall_s
         while not pend.service(self._clock()) and time.perf_counter() < end:
-            if self._pump(0.01) and self._beat_mode and self._clock_rec is not None:
-                self.beat_us = max(self.beat_us, self._clock_rec.t_us)
+            if self._pump(0.01) and self._beat_mode and self._clock_us > self.beat_us:
+                self.beat_us = self._clock_us
                 self._answer_clock(self.beat_us)
         return pend.result
 

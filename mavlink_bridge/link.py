@@ -138,6 +138,15 @@ class UdpLink:
         self._emit(codec.pack(msg, mav.seq, mav.srcSystem, mav.srcComponent))
         mav.seq = (mav.seq + 1) % 256
 
+    def send_direct(self, msg) -> None:
+        """Encode and send at once, past ``out_hook`` and any batch (the lockstep clock marker)."""
+        mav = self.mav
+        buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        self.send_datagram(buf)
+        if self.on_frame is not None:
+            self.on_frame(buf, True)
+
     # ---- receiving
     def receive(self, max_datagrams: int = 256) -> list:
         """Valid messages from up to ``max_datagrams`` waiting datagrams (never blocks, never raises).

@@ -15,17 +15,13 @@ little-endian, fixed header then N tensions::
     120    8n    n x f64 simulated cable tensions, N (for logging and analysis only:
                          controllers must not use them, MODEL.md section 3)
 
-A lockstep simulator with link impairments also publishes, every tick, a clock record
-on ``quadlift/<fleet>/lockstep/clock`` (:func:`clock_key`), which no impairment touches::
-
-    0      2     uint16  version (= 1)
-    2      2     uint16  n, number of vehicles
-    4      4     uint32  payload records released so far (put on the payload key)
-    8      8     uint64  t_us, the tick's sim time
-    16     4n    n x uint32  datagrams released so far on each vehicle's API link
-
-The station answers tick t_us once it has received that many records and datagrams, so
-what it knows at a tick is what the impaired link delivered by then, bit for bit.
+A lockstep simulator with link impairments also puts, every tick and after the records
+that tick released, a 12-byte clock record on the same key (``version`` = CLOCK_VERSION,
+then uint16 0, then uint64 t_us), and each vehicle sends SYSTEM_TIME on its API link after
+that tick's datagrams; neither is impaired. Zenoh keeps a key's samples in order and a
+loopback UDP socket its datagrams, so a station that holds the clock record of t_us and
+every vehicle's SYSTEM_TIME of t_us has everything the impaired link delivered by t_us:
+an impaired lockstep flight repeats bit for bit.
 
 Frames are the project's (ENU inertial, payload body axes) since no MAVLink tool reads it.
 A reader must check ``version`` and reject records whose length is not 120 + 8 n.
@@ -42,40 +38,12 @@ HEADER = struct.Struct("<HHIQ13d")
 HEADER_SIZE = HEADER.size  # 120
 
 
-CLOCK = struct.Struct("<HHIQ")
+CLOCK = struct.Struct("<HHQ")
+CLOCK_VERSION = 0xC10C
 
 
 def payload_key(fleet: str) -> str:
     return f"quadlift/{fleet}/payload/state"
-
-
-def clock_key(fleet: str) -> str:
-    return f"quadlift/{fleet}/lockstep/clock"
-
-
-@dataclass
-class Clock:
-    t_us: int
-    payload_released: int
-    api_released: tuple[int, ...]
-
-
-def encode_clock(t_us: int, payload_released: int, api_released) -> bytes:
-    n = len(api_released)
-    return CLOCK.pack(VERSION, n, payload_released & 0xFFFFFFFF, int(t_us)) + struct.pack(
-        f"<{n}I", *(c & 0xFFFFFFFF for c in api_released))
-
-
-def decode_clock(data: bytes) -> Clock:
-    """Parse one clock record; raises ValueError on a wrong version or length."""
-    data = bytes(data)
-    if len(data) < CLOCK.size:
-        raise ValueError(f"clock record too short: {len(data)} bytes")
-    version, n, released, t_us = CLOCK.unpack_from(data)
-    if version != VERSION or len(data) != CLOCK.size + 4 * n:
-        raise ValueError(f"clock record version {version}, length {len(data)}: not version {VERSION} "
-                         f"with {CLOCK.size} + 4 x {n} bytes")
-    return Clock(t_us, released, struct.unpack_from(f"<{n}I", data, CLOCK.size))
 
 
 def peer_config(listen=None, connect=None) -> str:
@@ -86,6 +54,19 @@ def peer_config(listen=None, connect=None) -> str:
     if connect:
         c["connect"] = {"endpoints": list(connect)}
     return json.dumps(c)
+
+
+def encode_clock(t_us: int) -> bytes:
+    return CLOCK.pack(CLOCK_VERSION, 0, int(t_us))
+
+
+def clock_time(data: bytes) -> int | None:
+    """t_us of a clock record, or None if ``data`` is not one."""
+    if len(data) == CLOCK.size:
+        version, _, t_us = CLOCK.unpack(data)
+        if version == CLOCK_VERSION:
+            return t_us
+    return None
 
 
 @dataclass

@@ -20,8 +20,9 @@ Link impairments (the mission's ``[link]``, :mod:`sim.sitl.impair`): every datag
 vehicle sends, every datagram it receives and every payload record goes through its
 channel and is released at the tick its delivery time falls on. In lockstep the plant
 still waits for the station's answer to each tick as it reaches the socket (the handshake
-is the clock, not data), and a clock record on Zenoh tells the station each tick how much
-was released, so an impaired lockstep flight repeats bit for bit. Before its first tick a
+is the clock, not data), and unimpaired clock markers after each tick's releases
+(payload_wire) tell the station when it has all that tick delivered: an impaired lockstep
+flight repeats bit for bit. Before its first tick a
 lockstep simulator's clock stands still; meanwhile (the station connecting) queued
 datagrams are released on the wall clock after the same delays.
 
@@ -39,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pymavlink.dialects.v20 import common as M
 
 from mavlink_bridge.link import UdpLink
 from mavlink_bridge.tlog import TlogWriter
@@ -53,7 +55,7 @@ from sim.state import initial_state
 from sim.wind import gusts_for
 
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
-M_SEVERITY_CRITICAL = 2
+M_SEVERITY_CRITICAL = M.MAV_SEVERITY_CRITICAL
 GCS, API = 0, 1  # each vehicle's links, in this order
 
 
@@ -233,7 +235,8 @@ class FleetProcess:
                 continue
             if k == API:
                 for msg in msgs:  # the lockstep handshake sees the answer as it arrives
-                    if msg.get_type() == "SET_ATTITUDE_TARGET" and msg.target_system == i + 1:
+                    t = msg.get_type()
+                    if t == "SYSTEM_TIME" or t == "SET_ATTITUDE_TARGET" and msg.target_system == i + 1:
                         self._raw_sp_ms[i] = int(msg.time_boot_ms)
             if msgs:
                 up.offer(self.now_us, msgs)
@@ -276,12 +279,18 @@ class FleetProcess:
                 self.publish_clock()
 
     def publish_clock(self) -> None:
-        """Impaired lockstep: the tick and what was released by it (payload_wire.clock_key)."""
+        """Impaired lockstep: the tick's clock after what it released (payload_wire), unimpaired."""
         if self.zpub is not None:
-            self.zpub.publish_clock(self.now_us, [pair[API].stats["tx_datagrams"] for pair in self.links])
+            self.zpub.publish_clock(self.now_us)
+        boot_ms = (self.now_us // 1000) & 0xFFFFFFFF
+        msg = M.MAVLink_system_time_message(self.unix_start_us + self.now_us, boot_ms)
+        for pair in self.links:
+            pair[API].send_direct(msg)
 
     def republish_lockstep(self) -> None:
-        if self.impair is not None:  # the clock again (what was released stays released)
+        if self.impair is not None and self._started:
+            # in flight, the clock again (what was released stays released; more state would
+            # make what the station knows depend on the wall clock)
             self.release()
             self.publish_clock()
             return
@@ -347,7 +356,8 @@ class FleetProcess:
         if self.lockstep_ready():
             self._last_republish = self._last_answer = now
             return True
-        if now - self._last_republish > 0.5:
+        # an impaired simulator's clock records tell a connecting station which protocol runs
+        if now - self._last_republish > (0.1 if self.impair is not None and not self._started else 0.5):
             self.republish_lockstep()
             self._last_republish = now
             if self._started and now - self._last_answer > self.cfg.lockstep_timeout_s:

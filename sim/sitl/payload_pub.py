@@ -16,10 +16,7 @@ class PayloadPublisher:
         self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(listen=[endpoint])))
         # express: no batching, each sample leaves at once (lockstep waits for it every tick)
         self.pub = self.session.declare_publisher(self.key, express=True)
-        self.clock_pub = None
-        self.fleet = fleet
         self.seq = 0
-        self.released = 0  # records put on the wire (after any link impairment)
         self.errors = 0
 
     def record(self, t_us, position, velocity, quaternion, rate, tensions) -> bytes:
@@ -34,23 +31,18 @@ class PayloadPublisher:
     def put(self, data: bytes) -> None:
         try:
             self.pub.put(data)
-            self.released += 1
         except Exception:  # noqa: BLE001  a transport hiccup must not stop the flight
             self.errors += 1
 
-    def publish_clock(self, t_us: int, api_released) -> None:
-        """The lockstep clock record (payload_wire.clock_key): the tick and what was released."""
-        if self.clock_pub is None:
-            self.clock_pub = self.session.declare_publisher(payload_wire.clock_key(self.fleet), express=True)
+    def publish_clock(self, t_us: int) -> None:
+        """The lockstep clock record (payload_wire), after the records released by ``t_us``."""
         try:
-            self.clock_pub.put(payload_wire.encode_clock(t_us, self.released, api_released))
+            self.pub.put(payload_wire.encode_clock(t_us))
         except Exception:  # noqa: BLE001
             self.errors += 1
 
     def close(self) -> None:
         try:
-            if self.clock_pub is not None:
-                self.clock_pub.undeclare()
             self.pub.undeclare()
             self.session.close()
         except Exception:  # noqa: BLE001
