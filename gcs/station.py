@@ -34,7 +34,7 @@ from gcs.fleet_link import FleetLink
 from gcs.payload_sub import PayloadSubscriber
 from mavlink_bridge import px4
 from mavlink_bridge.tlog import TlogWriter
-from quadlift.control.align import predict, predict_fleet
+from quadlift.control.align import predict, predict_attitude, predict_fleet
 from quadlift.control.ground import GroundController
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
@@ -284,11 +284,16 @@ class GroundStation:
             return self.beat_us * 1e-6
         return time.perf_counter()
 
-    def _heartbeat(self) -> None:
+    def _heartbeat(self, t_us: int | None = None) -> None:
+        """HEARTBEAT and a TIMESYNC request every 0.5 s of the station's clock. In an impaired
+        lockstep flight they go out as tick ``t_us`` is answered, stamped with it (the
+        vehicles' answers then measure the uplink delay in ticks, deterministically)."""
+        if self._beat_mode and self.beat_us >= 0 and t_us is None:
+            return
         now = self._clock()
         if now >= self._next_hb:
             self.fleet.heartbeat()
-            self.fleet.timesync(int(now * 1e9))
+            self.fleet.timesync(t_us * 1000 if t_us is not None else int(now * 1e9))
             self._next_hb = now + 0.5
 
     def _pump(self, timeout: float) -> bool:
@@ -358,7 +363,8 @@ class GroundStation:
             now = time.perf_counter()
             self._heartbeat()
             self._relay_statustexts()
-            self._service_requests()
+            if not self._beat_mode:
+                self._service_requests()
             if cfg.lockstep and newer and not self._beat_mode and self.latest.t_us == self.answered_us \
                     and self.last_targets is not None:  # the simulator repeated the tick
                 self.fleet.send_attitude_targets(self.answered_us // 1000, self.last_targets, self.max_thrust)
@@ -377,6 +383,8 @@ class GroundStation:
             self._last_tick_wall = now
             wait_note = now + 2.0
             if self._beat_mode:
+                if self.beat_us < 0:  # the station's clock turns from wall to sim seconds
+                    self._next_hb = self._next_offboard = -math.inf
                 self.beat_us = t_us
             if t_us >= self.end_us:
                 return "completed"
@@ -415,6 +423,8 @@ class GroundStation:
         """Impaired lockstep: tell the simulator tick t_us is answered (SYSTEM_TIME, which the
         vehicles ignore), whether or not setpoints went out."""
         if self._beat_mode:
+            self._service_requests()
+            self._heartbeat(t_us)
             msg = M.MAVLink_system_time_message(0, (t_us // 1000) & 0xFFFFFFFF)
             for link in self.fleet.links:
                 link.send(msg)
@@ -498,9 +508,10 @@ class GroundStation:
         h_q = np.array([t_act_us * 1e-3 - v.boot_ms for v in fl.vehicles]) * 1e-3
         if self.cfg.predict:
             p_p, v_p = predict(s.position, s.velocity, a, h_p)
+            q_p = predict_attitude(s.quaternion, s.rate, h_p)
             quad_p, quad_v = predict_fleet(quad_p, quad_v, a, h_q)
         else:
-            p_p, v_p = s.position, s.velocity
+            p_p, v_p, q_p = s.position, s.velocity, s.quaternion
         self._age_p.append(h_p)
         self._age_q.append(float(h_q.max()))
         t = t_act_us * 1e-6
@@ -508,7 +519,7 @@ class GroundStation:
         if self._t_prev_us is not None:
             steps = min(max(int(round((t_act_us - self._t_prev_us) / self.tick_us)), 1), 8)
         self._t_prev_us = t_act_us
-        targets = self.ctrl.update(t, p_p, v_p, s.quaternion, quad_p, quad_v, dt=steps * self._dt)
+        targets = self.ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
         sent = time.perf_counter()
         self.latencies.append(sent - self.latest_wall)

@@ -20,6 +20,21 @@ def predict(p: np.ndarray, v: np.ndarray, a: np.ndarray, h: float) -> tuple[np.n
     return p + h * v + (0.5 * h * h) * a, v + h * a
 
 
+def predict_attitude(q: np.ndarray, rate_body: np.ndarray, h: float) -> np.ndarray:
+    """The attitude quaternion (w, x, y, z; body -> world) ``h`` seconds on at a constant body
+    rate: q exp(h w / 2). The payload's attachment points move with it; predicting its
+    position alone would misplace them by w x r h (cable stretches are a tenth of a mm)."""
+    if h == 0.0:
+        return q
+    wx, wy, wz = (0.5 * h * float(c) for c in rate_body)
+    a = (wx * wx + wy * wy + wz * wz) ** 0.5
+    c, k = (np.cos(a), np.sin(a) / a) if a > 1e-12 else (1.0, 1.0)
+    dw, dx, dy, dz = c, k * wx, k * wy, k * wz
+    w, x, y, z = (float(v) for v in q)
+    return np.array([w * dw - x * dx - y * dy - z * dz, w * dx + x * dw + y * dz - z * dy,
+                     w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw])
+
+
 def predict_fleet(p: np.ndarray, v: np.ndarray, a: np.ndarray,
                   h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The same for N bodies: p, v (N, 3), horizons h (N,), one common acceleration a (3,)."""

@@ -234,9 +234,10 @@ class FleetProcess:
                     v.handle(msg, k)
                 continue
             if k == API:
-                for msg in msgs:  # the lockstep handshake sees the answer as it arrives
-                    t = msg.get_type()
-                    if t == "SYSTEM_TIME" or t == "SET_ATTITUDE_TARGET" and msg.target_system == i + 1:
+                # the lockstep handshake, as it arrives: the station's SYSTEM_TIME, sent after
+                # everything else it had for this tick (all of which is then offered at this tick)
+                for msg in msgs:
+                    if msg.get_type() == "SYSTEM_TIME":
                         self._raw_sp_ms[i] = int(msg.time_boot_ms)
             if msgs:
                 up.offer(self.now_us, msgs)
