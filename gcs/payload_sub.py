@@ -66,22 +66,18 @@ class PayloadSubscriber:
     def fileno(self) -> int:
         return self._rx.fileno()
 
-    def take_clocks(self) -> list:
-        with self._lock:
-            out = list(self.clocks)
-            self.clocks.clear()
-        return out
-
-    def take(self) -> list:
-        """Every sample received since the last call, oldest first (clears the wake-up bytes)."""
+    def take(self) -> tuple[list, list]:
+        """(samples, clock times) received since the last call, oldest first, taken together: a
+        clock record is never seen before a sample that arrived ahead of it."""
         try:
             self._rx.recv(4096)  # one wake-up byte per sample; more than 4096 wake select again
         except BlockingIOError:
             pass
         with self._lock:
-            out = list(self._queue)
+            out, clocks = list(self._queue), list(self.clocks)
             self._queue.clear()
-        return out
+            self.clocks.clear()
+        return out, clocks
 
     def close(self) -> None:
         try:

@@ -302,12 +302,13 @@ class GroundStation:
         if not self.fleet.poll(timeout, extra):  # nothing from Zenoh (MAVLink is handled)
             return False
         newer = False
-        for s in self.payload.take():
+        samples, clocks = self.payload.take()
+        for s in samples:
             if self.latest is None or s.t_us > self.latest.t_us:
                 self.latest, self.latest_wall, newer = s, time.perf_counter(), True
             elif s.t_us == self.latest.t_us:
                 newer = newer or self.cfg.lockstep  # a repeated lockstep tick needs an answer
-        for t_us in self.payload.take_clocks():
+        for t_us in clocks:
             self._beat_mode = self.cfg.lockstep
             if t_us > self._clock_us:
                 self._clock_us, newer = t_us, True

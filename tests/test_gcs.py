@@ -30,7 +30,7 @@ ENV = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT))
 # everything else in summary.json must be identical between two lockstep flights
 WALL_FIELDS = {"wall_s", "realtime_factor", "loop_jitter_p99_ms", "loop_period_median_ms",
                "latency_median_ms", "latency_p99_ms", "fly_wall_s", "sim", "mission_source",
-               "link_counters", "payload_counters", "resent_ticks"}
+               "link_counters", "payload_counters", "resent_ticks", "keeping_up"}
 
 
 def short_paper(tmp_path, duration=14.0):
@@ -465,7 +465,7 @@ def test_bad_payload_records_are_dropped_and_counted():
         c = sub.counters
         while (c["samples"] < base + 1 or c["bad_value"] + c["bad_record"] < 5) and time.monotonic() < end:
             time.sleep(0.01)
-        got = sub.take()
+        got, _ = sub.take()
         assert [s.seq for s in got] == [6]
         assert sub.counters["bad_value"] == 3 and sub.counters["bad_record"] == 2
     finally:

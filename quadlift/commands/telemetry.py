@@ -49,7 +49,7 @@ def cmd_telemetry(args) -> int:
     try:
         while not stop["now"] and (args.count == 0 or shown < args.count):
             select.select([sub.fileno()], [], [], 0.2)
-            samples = sub.take()
+            samples, _ = sub.take()
             now = time.monotonic()
             if samples:
                 last_rx = now

@@ -22,9 +22,9 @@ channel and is released at the tick its delivery time falls on. In lockstep the 
 still waits for the station's answer to each tick as it reaches the socket (the handshake
 is the clock, not data), and unimpaired clock markers after each tick's releases
 (payload_wire) tell the station when it has all that tick delivered: an impaired lockstep
-flight repeats bit for bit. Before its first tick a
-lockstep simulator's clock stands still; meanwhile (the station connecting) queued
-datagrams are released on the wall clock after the same delays.
+flight repeats bit for bit. A lockstep simulator's clock stands still before its first
+tick, so there the link is perfect: connecting, parameters, arming and OFFBOARD at sim time
+0 are not impaired in lockstep (in real time and speed-up they are, from the start).
 
 Sim time starts at 0; ``time_boot_ms = t_us // 1000`` and ``time_usec = t_us``.
 """
@@ -183,7 +183,10 @@ class FleetProcess:
 
     def _offer_down(self, ch):
         def hook(link, buf, frames):
-            ch.offer(self.now_us, (link, buf, frames))
+            if self._started or not self.cfg.lockstep:
+                ch.offer(self.now_us, (link, buf, frames))
+            else:
+                link.send_datagram(buf, frames)
         return hook
 
     def release(self) -> None:
@@ -191,21 +194,21 @@ class FleetProcess:
         imp = self.impair
         if imp is None:
             return
-        now, pre = self.now_us, self.cfg.lockstep and not self._started
+        now = self.now_us
         for i, v in enumerate(self.vehicles):
             for k in (GCS, API):
                 up = self._up[i][k]
                 if up is not None:
-                    for msgs in up.release(now, pre):
+                    for msgs in up.release(now):
                         for msg in msgs:
                             v.handle(msg, k)
                 down = self._down[i][k]
                 if down is not None:
-                    for lk, buf, frames in down.release(now, pre):
+                    for lk, buf, frames in down.release(now):
                         lk.send_datagram(buf, frames)
         ch = imp.payload
         if ch is not None and self.zpub is not None:
-            for data in ch.release(now, pre):
+            for data in ch.release(now):
                 self.zpub.put(data)
 
     def _tlog_hook(self, tl):
@@ -227,18 +230,18 @@ class FleetProcess:
             i, k, link = self._fd_map[fd]
             msgs = link.receive(1)  # one datagram per ready socket (UdpLink.receive)
             got += len(msgs)
-            up = self._up[i][k]
-            if up is None:
-                v = self.vehicles[i]
-                for msg in msgs:
-                    v.handle(msg, k)
-                continue
-            if k == API:
+            if self.impair is not None and k == API:
                 # the lockstep handshake, as it arrives: the station's SYSTEM_TIME, sent after
                 # everything else it had for this tick (all of which is then offered at this tick)
                 for msg in msgs:
                     if msg.get_type() == "SYSTEM_TIME":
                         self._raw_sp_ms[i] = int(msg.time_boot_ms)
+            up = self._up[i][k]
+            if up is None or not self._started and self.cfg.lockstep:
+                v = self.vehicles[i]
+                for msg in msgs:
+                    v.handle(msg, k)
+                continue
             if msgs:
                 up.offer(self.now_us, msgs)
         if self.impair is not None:
@@ -266,7 +269,7 @@ class FleetProcess:
             rec = zpub.record(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
                               x[RATE:RATE + 3], self.plant.tension)
             ch = None if self.impair is None else self.impair.payload
-            if ch is None:
+            if ch is None or not self._started and self.cfg.lockstep:
                 zpub.put(rec)
             else:
                 ch.offer(self.now_us, rec)

@@ -14,7 +14,6 @@ bit, however many extra datagrams (heartbeats on the wall clock, retries) came b
 import hashlib
 import heapq
 import struct
-import time
 from collections import Counter
 
 LINK_KINDS = {"api": 0, "gcs": 1, "payload": 2}
@@ -44,7 +43,7 @@ class ChannelModel:
         self.delay_us, self.jitter_us = spec.delay_ms * 1e3, spec.jitter_ms * 1e3
         self.outages = [(int(a), int(b)) for a, b in outages]
         self.seed, self.key, self.tick_us = int(seed), int(key), int(tick_us)
-        self.queue: list = []  # heap of (release_us, order, enqueue wall time, wall delay s, item)
+        self.queue: list = []  # heap of (release_us, order, delay s, item)
         self._order = 0
         self._fifo_us = 0  # latest release time given to a FIFO datagram
         self._tick, self._index = -1, 0
@@ -84,28 +83,15 @@ class ChannelModel:
             t = max(t, self._fifo_us)
             self._fifo_us = t
         self._order += 1
-        heapq.heappush(self.queue, (t, self._order, time.perf_counter(), (t - now_us) * 1e-6, item))
+        heapq.heappush(self.queue, (t, self._order, (t - now_us) * 1e-6, item))
 
-    def release(self, now_us: int, wall_fallback: bool = False) -> list:
-        """Items due by ``now_us``. ``wall_fallback``: also those whose delay has passed on the
-        wall clock (a lockstep simulator frozen before its first tick, where sim time stands
-        still while the station connects)."""
+    def release(self, now_us: int) -> list:
+        """Items due by ``now_us``, in delivery order."""
         q, out = self.queue, []
         while q and q[0][0] <= now_us:
-            t, _, _, wall_d, item = heapq.heappop(q)
-            self._delivered(wall_d)
+            _, _, delay_s, item = heapq.heappop(q)
+            self._delivered(delay_s)
             out.append(item)
-        if wall_fallback and q:
-            now = time.perf_counter()
-            keep = []
-            for e in sorted(q):
-                if now - e[2] >= e[3]:
-                    self._delivered(e[3])
-                    out.append(e[4])
-                else:
-                    keep.append(e)
-            heapq.heapify(keep)
-            self.queue[:] = keep
         return out
 
     def _delivered(self, delay_s: float) -> None:

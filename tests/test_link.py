@@ -1,0 +1,148 @@
+"""A ground station over an impaired link: retransmission, determinism, the envelope, junk.
+
+Real processes and sockets: `quadlift fly` starts `quadlift sitl` and `quadlift gcs`; the
+retransmission test puts a pymavlink vehicle that ignores the first two commands on a
+real UDP socket against the station's FleetLink.
+"""
+
+import json
+import os
+import random
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+from pymavlink.dialects.v20 import common as M
+
+import mavlink_bridge  # noqa: F401
+from gcs.fleet_link import FleetLink
+from tests.sitl_proc import ROOT
+from tests.test_gcs import ENV, WALL_FIELDS, fly, short_paper
+
+
+def test_a_command_is_retransmitted_with_its_confirmation_counted_up():
+    """A vehicle that drops the first two COMMAND_LONGs: the third (confirmation 2) is acked,
+    and servicing never blocks (the station streams setpoints meanwhile)."""
+    veh = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    veh.bind(("127.0.0.1", 0))
+    veh.settimeout(0.05)
+    vport = veh.getsockname()[1]
+    fl = FleetLink(1, "127.0.0.1", 0, "127.0.0.1", vport)
+    parser, out = M.MAVLink(None), M.MAVLink(None, srcSystem=1, srcComponent=1)
+    seen, stop = [], threading.Event()
+
+    def vehicle():
+        while not stop.is_set():
+            try:
+                data, addr = veh.recvfrom(2048)
+            except TimeoutError:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "COMMAND_LONG":
+                    seen.append(m.confirmation)
+                    if len(seen) > 2:
+                        veh.sendto(M.MAVLink_command_ack_message(m.command, 0).pack(out), addr)
+
+    th = threading.Thread(target=vehicle, daemon=True)
+    th.start()
+    try:
+        t0 = time.perf_counter()
+        pend = fl.start_command(M.MAV_CMD_COMPONENT_ARM_DISARM, (1,), None, t0, timeout_s=0.1, tries=5)
+        calls, longest = 0, 0.0
+        while not pend.service(time.perf_counter()) and time.perf_counter() - t0 < 3.0:
+            c0 = time.perf_counter()
+            fl.poll(0.005)
+            longest = max(longest, time.perf_counter() - c0)
+            calls += 1
+        assert pend.result == {0: M.MAV_RESULT_ACCEPTED}
+        assert seen[:3] == [0, 1, 2]
+        assert fl.counters["command_retries"] == 2
+        assert calls > 20 and longest < 0.05  # never waited for the answer inside a call
+    finally:
+        stop.set()
+        th.join(1.0)
+        fl.close()
+        veh.close()
+
+
+def _impaired_args():
+    return ["--lockstep", "--link-delay", "10", "--link-jitter", "3", "--link-loss", "0.05",
+            "--link-duplicate", "0.02", "--link-reorder", "0.02", "--link-seed", "4"]
+
+
+def test_an_impaired_lockstep_flight_repeats_bit_for_bit(tmp_path):
+    mission = short_paper(tmp_path, duration=10.0)
+    runs = []
+    for k in range(2):
+        r = fly(mission, tmp_path / f"run{k}", *_impaired_args(), offset=610)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert r.stdout.splitlines()[0] == "status: completed"
+        runs.append(json.loads((tmp_path / f"run{k}" / "summary.json").read_text()))
+    a, b = ({k: v for k, v in s.items() if k not in WALL_FIELDS} for s in runs)
+    assert a == b
+    imp = [s["sim"]["impairments"] for s in runs]
+    assert imp[0] == imp[1] and imp[0]["api_down"]["lost"] > 0 and imp[0]["payload"]["mean_delay_ms"] > 5
+    assert a["link_delay"]["uplink_ms"] == 10.0
+
+
+def test_leaving_the_envelope_ends_diverged_with_the_fleet_in_hold(tmp_path):
+    mission = short_paper(tmp_path, duration=10.0)
+    text = mission.read_text().replace("[safety]", "[safety]\ncheck_from_s = 1.0")
+    mission.write_text(text.replace("payload_error_m = 2.0", "payload_error_m = 0.001"))
+    r = fly(mission, tmp_path / "out", "--lockstep", offset=620)
+    assert r.returncode == 5, r.stdout + r.stderr
+    first = r.stdout.splitlines()[0]
+    assert first.startswith("status: diverged: payload ") and "(bound 0.001 m)" in first
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["status"] == "diverged" and s["held_vehicles"] == [1, 2, 3, 4]
+    assert 1.0 <= s["duration_s"] < 1.1
+
+
+def test_junk_cannot_hang_a_lockstep_flight(tmp_path):
+    """Random, truncated, bit-flipped and replayed frames at every port of both processes: the
+    flight ends by itself (completed, or lost within the station's give-up bound)."""
+    mission = short_paper(tmp_path, duration=10.0)
+    off = 630
+    ports = [p + off + i for p in (18570, 14580, 14540) for i in range(4)]
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, 0, 3)
+    frames = [hb.pack(M.MAVLink(None, srcSystem=s, srcComponent=1)) for s in (1, 2, 255, 200)]
+    stop = threading.Event()
+
+    def junk():
+        rnd, sock, sent = random.Random(1), socket.socket(socket.AF_INET, socket.SOCK_DGRAM), 0
+        while not stop.is_set() and sent < 60000:
+            f = rnd.choice(frames)
+            kind = rnd.randrange(4)
+            data = (rnd.randbytes(rnd.randrange(1, 300)) if kind == 0 else f[:rnd.randrange(1, len(f))]
+                    if kind == 1 else bytes(b ^ (1 << rnd.randrange(8)) if rnd.random() < 0.05 else b
+                                            for b in f) if kind == 2 else f)
+            sock.sendto(data, ("127.0.0.1", rnd.choice(ports)))
+            sent += 1
+            if sent % 200 == 0:
+                time.sleep(0.01)
+
+    th = threading.Thread(target=junk, daemon=True)
+    th.start()
+    t0 = time.perf_counter()
+    try:
+        r = fly(mission, tmp_path / "out", "--lockstep", offset=off, timeout=200)
+    finally:
+        stop.set()
+        th.join(2.0)
+    assert time.perf_counter() - t0 < 150
+    assert r.returncode in (0, 3), r.stdout + r.stderr
+    assert r.stdout.splitlines()[0].startswith(("status: completed", "status: lost"))
+
+
+def test_bad_link_flags_get_one_line_errors(tmp_path):
+    cmd = [sys.executable, "-m", "quadlift.cli", "fly", "--link-loss", "1.5", "--out", str(tmp_path)]
+    r = subprocess.run(cmd, cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "--link-loss" in r.stderr and "got 1.5" in r.stderr
+    cmd[4:6] = ["--link-outage", "soon"]
+    r = subprocess.run(cmd, cwd=ROOT, env=dict(ENV, PYTHONPATH=str(ROOT)), capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "--link-outage: got 'soon'" in r.stderr
+    assert os.path.isdir(tmp_path)
