@@ -457,7 +457,10 @@ class GroundStation:
         """Why the flight left the mission's [safety] envelope this tick, or None."""
         sf, t = self.mission.safety, t_us * 1e-6
         err = float(np.linalg.norm(self.ctrl.tick.error))
-        bound = sf.payload_error_m if t >= self._check_from else sf.startup_error_m
+        # the tight bound from check_from_s of the station's own control on (a station that takes
+        # over a flight late, after a Hold, starts where the payload is)
+        since = t - (self.control_start_us or 0) * 1e-6
+        bound = sf.payload_error_m if since >= self._check_from else sf.startup_error_m
         if not err <= bound:
             return f"payload {err:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
         z = self._quad_p[:, 2]

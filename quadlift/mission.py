@@ -661,7 +661,7 @@ class Safety:
     payload_error_m: float = 2.0
     startup_error_m: float = 30.0
     check_from_s: float | None = None
-    altitude_floor_m: float = 0.0
+    altitude_floor_m: float = -5.0  # the paper starts the payload at z = 0, in free air
     max_cable_angle_deg: float = 60.0
 
     def check_time(self, mission: Mission) -> float:

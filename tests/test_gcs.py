@@ -193,7 +193,7 @@ def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
         assert all(np.isfinite(s.position).all() for s in after)
         gcs2 = gcs_proc(mission, tmp_path / "g2", base, endpoint, "--fleet", "k")
         link.drain()  # forget the OFFBOARD heartbeats sent before the failsafe
-        assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}
+        assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}, _dead(gcs2)
         t_back = watch.latest().t
         while watch.latest().t < t_back + 6.0:
             time.sleep(0.2)

@@ -115,7 +115,7 @@ def test_defaults_are_the_paper():
     # ours: a perfect link, and the ground station's safety envelope
     assert m.link == Link() and m.link.seed == 1 and not m.link.active
     assert m.safety == Safety(payload_error_m=2.0, startup_error_m=30.0, check_from_s=None,
-                              altitude_floor_m=0.0, max_cable_angle_deg=60.0)
+                              altitude_floor_m=-5.0, max_cable_angle_deg=60.0)
 
 
 def test_paper_toml_equals_defaults(repo_root):

@@ -263,7 +263,7 @@ def _merge(out: Path, wall: float) -> dict | None:
         if sim.get("crashes") and s.get("status") == "completed":
             c = sim["crashes"][0]
             s["status"] = "diverged"
-            s["reason"] = (f"the simulator saw {c['body']} crash (z = {c['z_m']:.2f} m < 0) at "
+            s["reason"] = (f"the simulator saw {c['body']} crash (z = {c['z_m']:.2f} m) at "
                            f"t = {c['t_s']:.2f} s")
     s["fly_wall_s"] = wall
     path.write_text(json.dumps(s, indent=2) + "\n")

@@ -160,6 +160,7 @@ class FleetProcess:
             self._wire_impairments()
         self._z_index = [POS + 2] + [o + POS + 2 for o in self.offsets]
         self._crashed = [False] * (n + 1)
+        self._floor = float(mission.safety.altitude_floor_m)
         self.zpub = None
         if cfg.zenoh_endpoint:
             from sim.sitl.payload_pub import PayloadPublisher
@@ -320,19 +321,21 @@ class FleetProcess:
             self.log.error("plant state is no longer finite at t = %.3f s; stopping", self.t)
             self.counters["nonfinite"] += 1
             self.stop = True
-        elif self.plant.x[self._z_index].min() < 0.0:
+        elif self.plant.x[self._z_index].min() < self._floor:
             self._note_crash()
         self._refresh()
 
     def _note_crash(self) -> None:
-        """A body below z = 0 (there is no ground yet): said once per body, and kept flying."""
+        """A body below the mission's altitude floor (there is no ground yet; the paper's payload
+        starts at z = 0 in free air, so the floor is [safety] altitude_floor_m): said once per
+        body, and kept flying."""
         z = self.plant.x[self._z_index]
         for j, zj in enumerate(z.tolist()):
-            if zj < 0.0 and not self._crashed[j]:
+            if zj < self._floor and not self._crashed[j]:
                 self._crashed[j] = True
                 body = "payload" if j == 0 else f"vehicle {j}"
                 self.crashes.append({"body": body, "t_s": self.t, "z_m": zj})
-                self.log.error("%s crashed: z = %.2f m < 0 at t = %.3f s", body, zj, self.t)
+                self.log.error("%s crashed: z = %.2f m below the floor at t = %.3f s", body, zj, self.t)
                 if j:
                     self.vehicles[j - 1].statustext(M_SEVERITY_CRITICAL, f"crashed at t = {self.t:.2f} s")
 
