@@ -371,6 +371,8 @@ class GroundStation:
                 self.fleet.send_attitude_targets(self.answered_us // 1000, self.last_targets, self.max_thrust)
                 self.counters["resent_ticks"] += 1
             t_us = self._due()
+            if t_us is None and not self._beat_mode and stale_since is None and self._stale(now, 0):
+                t_us = self.answered_us  # real time: silence is judged on the wall clock, tick or not
             if t_us is None:
                 if now - self._last_tick_wall > cfg.give_up_s:
                     self._say(f"no state to answer for {cfg.give_up_s:g} s (next sim time "
