@@ -192,23 +192,42 @@ class FleetLink:
             link.close()
 
 
+class Resends:
+    """When each request of a set (by key) is sent again: every ``timeout_s`` until it is
+    answered or ``tries`` sends are spent (the MAVLink command and parameter protocols)."""
+
+    def __init__(self, timeout_s: float, tries: int):
+        self.timeout_s, self.tries = timeout_s, tries
+        self.sent: Counter = Counter()
+        self.due: dict = {}
+
+    def attempt(self, key, now: float) -> int | None:
+        """The attempt number (0, 1, ...) if ``key`` is to be sent now (recorded as sent), else None."""
+        if now < self.due.get(key, -math.inf) or self.sent[key] >= self.tries:
+            return None
+        self.sent[key] += 1
+        self.due[key] = now + self.timeout_s
+        return self.sent[key] - 1
+
+    def waiting(self, key, now: float) -> bool:
+        """Unanswered ``key`` still has sends left, or its last send may still be answered."""
+        return self.sent[key] < self.tries or now < self.due[key]
+
+
 class PendingCommand:
-    """One COMMAND_LONG to some vehicles, resent every ``timeout_s`` until each answers
-    (any MAV_RESULT but IN_PROGRESS) or ``tries`` sends are spent."""
+    """One COMMAND_LONG to some vehicles, resent until each answers (any MAV_RESULT but
+    IN_PROGRESS) or its tries are spent; a resend's ``confirmation`` is its attempt number."""
 
     def __init__(self, fleet: FleetLink, cmd: int, params: list, idx: list, timeout_s: float, tries: int):
         self.fleet, self.cmd, self.params = fleet, cmd, params
-        self.timeout_s, self.tries = timeout_s, tries
+        self.resends = Resends(timeout_s, tries)
         self.result: dict[int, int | None] = dict.fromkeys(idx)
-        self.sent = dict.fromkeys(idx, 0)
-        self.due = dict.fromkeys(idx, -math.inf)
         for i in idx:
             fleet.vehicles[i].acks.pop(cmd, None)
 
     def service(self, now: float) -> bool:
         """Collect answers and resend where due; True when every vehicle answered or gave up."""
-        fl = self.fleet
-        busy = False
+        fl, busy = self.fleet, False
         for i, r in self.result.items():
             if r is not None:
                 continue
@@ -216,12 +235,10 @@ class PendingCommand:
             if ack is not None and ack != M.MAV_RESULT_IN_PROGRESS:
                 self.result[i] = ack
                 continue
-            if now >= self.due[i] and self.sent[i] < self.tries:
-                fl.send(i, M.MAVLink_command_long_message(i + 1, 1, self.cmd, self.sent[i], *self.params))
-                fl.counters["command_retries"] += self.sent[i] > 0
-                self.sent[i] += 1
-                self.due[i] = now + self.timeout_s
-            busy = busy or self.sent[i] < self.tries or now < self.due[i]
+            if (n := self.resends.attempt(i, now)) is not None:
+                fl.send(i, M.MAVLink_command_long_message(i + 1, 1, self.cmd, n, *self.params))
+                fl.counters["command_retries"] += n > 0
+            busy = busy or self.resends.waiting(i, now)
         return not busy
 
     def refused(self) -> dict:
@@ -233,23 +250,20 @@ class PendingParams:
     """PARAM_REQUEST_READ of ``names`` from every vehicle, resent until answered."""
 
     def __init__(self, fleet: FleetLink, names: list, timeout_s: float, tries: int):
-        self.fleet, self.names, self.timeout_s, self.tries = fleet, names, timeout_s, tries
-        self.sent: Counter = Counter()
-        self.due: dict = {}
-
-    def missing(self) -> list:
-        return [(i, n) for i, v in enumerate(self.fleet.vehicles) for n in self.names if n not in v.params]
+        self.fleet, self.names = fleet, names
+        self.resends = Resends(timeout_s, tries)
 
     def service(self, now: float) -> bool:
-        busy = False
-        for i, name in self.missing():
-            key = (i, name)
-            if now >= self.due.get(key, -math.inf) and self.sent[key] < self.tries:
-                self.fleet.send(i, M.MAVLink_param_request_read_message(i + 1, 1, name.encode(), -1))
-                self.fleet.counters["param_retries"] += self.sent[key] > 0
-                self.sent[key] += 1
-                self.due[key] = now + self.timeout_s
-            busy = busy or self.sent[key] < self.tries or now < self.due[key]
+        """Resend where due; True when every value arrived or its tries are spent."""
+        fl, busy = self.fleet, False
+        for i, v in enumerate(fl.vehicles):
+            for name in self.names:
+                if name in v.params:
+                    continue
+                if (n := self.resends.attempt((i, name), now)) is not None:
+                    fl.send(i, M.MAVLink_param_request_read_message(i + 1, 1, name.encode(), -1))
+                    fl.counters["param_retries"] += n > 0
+                busy = busy or self.resends.waiting((i, name), now)
         return not busy
 
     def values(self) -> list[dict]:

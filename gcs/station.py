@@ -124,17 +124,19 @@ class GroundStation:
         self.beat_us = -1
         self._clock_us = -1  # newest clock record (impaired lockstep)
         self._hold = self._offboard = None
+        self._stale_since = None  # station clock when the data went stale (it holds the fleet)
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
         self._hover, self._next_hover = None, 0.0
         self._deadline = math.inf
         self.reason = None
         self.held: list[int] = []
-        self._quad_p = np.zeros((self.n, 3))
+        self._quad_m = np.zeros((self.n, 3))
         self._age_p: list[float] = []
         self._age_q: list[float] = []
-        self._rtts: list[float] = []
-        self._up_us = 0
+        self._delays: list[float] = []  # TIMESYNC delay samples, s of sim time (_delay_us)
+        self._delay_est_us = 0
+        self._logged_us = -1  # sim time of the newest payload sample logged
         self._said_behind = False
         sf = mission.safety
         self._check_from = sf.check_time(mission)
@@ -263,7 +265,7 @@ class GroundStation:
         """Before control: heartbeats and, once the payload is seen, a hover setpoint stream
         (PX4 accepts OFFBOARD only while setpoints stream; retries must not starve it)."""
         self._heartbeat()
-        if self.latest is not None and getattr(self, "_hover", None) is not None:
+        if self.latest is not None and self._hover is not None:
             now = time.perf_counter()
             if now >= self._next_hover:
                 self._stream_hover()
@@ -316,19 +318,16 @@ class GroundStation:
 
     # ------------------------------------------------------------------ flying
     def _stale(self, now: float, t_us: int) -> str | None:
-        """Why the data is too old to fly on, or None. Lockstep: by sim time (deterministic);
-        real time: by wall time since the newest sample arrived."""
-        s = self.cfg.stale_s
+        """Why the data is too old to fly on, or None. Impaired lockstep: by the sim time of tick
+        ``t_us`` (deterministic); otherwise by wall time since the newest sample arrived."""
+        vs = self.fleet.vehicles
         if self._beat_mode:
-            ages = [(t_us - self.latest.t_us) * 1e-6, *((t_us * 1e-3 - v.boot_ms) * 1e-3
-                                                       for v in self.fleet.vehicles)]
-            what = ["payload stream", *(f"vehicle {v.sysid}" for v in self.fleet.vehicles)]
+            ages = [(t_us - self.latest.t_us) * 1e-6, *((t_us * 1e-3 - v.boot_ms) * 1e-3 for v in vs)]
         else:
-            ages = [now - self.latest_wall, *(now - (v.pos_wall or -math.inf) for v in self.fleet.vehicles)]
-            what = ["payload stream", *(f"vehicle {v.sysid}" for v in self.fleet.vehicles)]
-        for a, w in zip(ages, what, strict=True):
-            if a > s:
-                return f"{w} silent for {a:.2f} s"
+            ages = [now - self.latest_wall, *(now - (v.pos_wall or -math.inf) for v in vs)]
+        for age, what in zip(ages, ["payload stream", *(f"vehicle {v.sysid}" for v in vs)], strict=True):
+            if age > self.cfg.stale_s:
+                return f"{what} silent for {age:.2f} s"
         return None
 
     def _due(self) -> int | None:
@@ -357,7 +356,7 @@ class GroundStation:
         status. Every wait is bounded: ``give_up_s`` without a tick to answer ends it "lost"."""
         cfg = self.cfg
         self._wall0 = self._last_tick_wall = time.perf_counter()
-        stale_since = None
+        self._stale_since = None
         wait_note = time.perf_counter() + 2.0
         while not self.stop:
             newer = self._pump(0.05)
@@ -371,8 +370,36 @@ class GroundStation:
                 self.fleet.send_attitude_targets(self.answered_us // 1000, self.last_targets, self.max_thrust)
                 self.counters["resent_ticks"] += 1
             t_us = self._due()
-            if t_us is None and not self._beat_mode and stale_since is None and self._stale(now, 0):
-                t_us = self.answered_us  # real time: silence is judged on the wall clock, tick or not
+            if self._beat_mode and t_us is not None:
+                if self.beat_us < 0:  # the station's clock turns from wall to sim seconds
+                    self._next_hb = self._next_offboard = -math.inf
+                self.beat_us = t_us
+            if t_us is not None and t_us >= self.end_us:
+                return "completed"
+            # silence: on sim time at an impaired lockstep tick, on the wall clock in real time
+            # (tick or not: a frozen simulator sends none); a perfect lockstep link has none
+            if self._beat_mode:
+                why = None if t_us is None else self._stale(now, t_us)
+            else:
+                why = None if cfg.lockstep else self._stale(now, 0)
+            if why:
+                if self._stale_since is None:
+                    self._stale_since = self._clock()
+                    self.counters["stale_events"] += 1
+                    self._say(f"{why}: commanding Hold")
+                    self._hold = self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER, None, self._clock(),
+                                                     **self._retry)
+                    self._offboard = None
+                elif self._clock() - self._stale_since > cfg.give_up_s:
+                    self._say(f"{why}: giving up after {cfg.give_up_s:g} s")
+                    self.reason = f"{why} (gave up after {cfg.give_up_s:g} s)"
+                    if t_us is not None:
+                        self._answer_clock(t_us)
+                    return "lost"
+                if t_us is not None:
+                    self._last_tick_wall = now
+                    self._answer_clock(t_us)
+                continue
             if t_us is None:
                 if now - self._last_tick_wall > cfg.give_up_s:
                     self._say(f"no state to answer for {cfg.give_up_s:g} s (next sim time "
@@ -385,34 +412,12 @@ class GroundStation:
                 continue
             self._last_tick_wall = now
             wait_note = now + 2.0
-            if self._beat_mode:
-                if self.beat_us < 0:  # the station's clock turns from wall to sim seconds
-                    self._next_hb = self._next_offboard = -math.inf
-                self.beat_us = t_us
-            if t_us >= self.end_us:
-                return "completed"
-            why = self._stale(now, t_us)
-            if why:
-                if stale_since is None:
-                    stale_since = self._clock()
-                    self.counters["stale_events"] += 1
-                    self._say(f"{why}: commanding Hold")
-                    self._hold = self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER, None, self._clock(),
-                                                     **self._retry)
-                    self._offboard = None
-                elif self._clock() - stale_since > cfg.give_up_s:
-                    self._say(f"{why}: giving up after {cfg.give_up_s:g} s")
-                    self.reason = f"{why} (gave up after {cfg.give_up_s:g} s)"
-                    self._answer_clock(t_us)
-                    return "lost"
-                self._answer_clock(t_us)
-                continue
-            if stale_since is not None:
+            self._control(t_us, now)
+            if self._stale_since is not None:  # after the tick's setpoints: PX4 wants a stream
                 self._say("data fresh again: re-engaging OFFBOARD")
-                stale_since = None
+                self._stale_since = None
                 self.counters["reengaged"] += 1
                 self._request_offboard(range(self.n))
-            self._control(t_us, now)
             self._answer_clock(t_us)
             if (why := self._envelope(t_us)) is not None:
                 self.reason = why
@@ -435,11 +440,14 @@ class GroundStation:
     def _service_requests(self) -> None:
         """Retransmit what is unanswered; ask vehicles that left OFFBOARD (a failsafe) back."""
         now = self._clock()
-        for name in ("_hold", "_offboard"):
-            p = getattr(self, name)
-            if p is not None and p.service(now):
-                setattr(self, name, None)
-        if self._offboard is None and self._hold is None and self.control_start_us is not None:
+        if self._hold is not None and self._hold.service(now):
+            self._hold = None
+        if self._offboard is not None and self._offboard.service(now):
+            for i in self._offboard.result:  # modes are judged on heartbeats sent after the answer
+                self._hb_seen[i] = self.fleet.vehicles[i].hb_count
+            self._offboard = None
+        if (self._offboard is None and self._hold is None and self._stale_since is None
+                and self.control_start_us is not None):
             out = [i for i, v in enumerate(self.fleet.vehicles)
                    if v.heartbeat is not None and v.hb_count > self._hb_seen[i]
                    and v.heartbeat.custom_mode != px4.OFFBOARD_MODE]
@@ -450,8 +458,6 @@ class GroundStation:
 
     def _request_offboard(self, vehicles) -> None:
         now = self._clock()
-        for i in vehicles:
-            self._hb_seen[i] = self.fleet.vehicles[i].hb_count  # judge by heartbeats after the ack
         self._offboard = self.fleet.set_mode(px4.OFFBOARD, 0, list(vehicles), now, **self._retry)
         self._next_offboard = now + 2.0
 
@@ -465,7 +471,7 @@ class GroundStation:
         bound = sf.payload_error_m if since >= self._check_from else sf.startup_error_m
         if not err <= bound:
             return f"payload {err:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
-        z = self._quad_p[:, 2]
+        z = self._quad_m[:, 2]
         if not self.latest.position[2] >= sf.altitude_floor_m:
             return (f"payload at z = {self.latest.position[2]:.2f} m below the floor "
                     f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
@@ -473,8 +479,7 @@ class GroundStation:
             i = int(np.argmin(z))
             return (f"vehicle {i + 1} at z = {z[i]:.2f} m below the floor {sf.altitude_floor_m:g} m "
                     f"at t = {t:.2f} s")
-        s = self.latest
-        cable = self._quad_p - (s.position + self.ctrl.attach_body @ quat_to_matrix(s.quaternion).T)
+        cable = self._quad_m - self._attachments()
         cos = cable[:, 2] / np.maximum(np.linalg.norm(cable, axis=1), 1e-9)
         worst = int(np.argmin(cos))
         if not cos[worst] >= self._cos_cable:
@@ -501,23 +506,23 @@ class GroundStation:
         the command will act (quadlift.control.align), the controller, the setpoints."""
         s = self.latest
         fl = self.fleet
-        quad_p = np.array([v.pos for v in fl.vehicles])
+        quad_m = np.array([v.pos for v in fl.vehicles])  # as measured (logs, envelope)
         quad_v = np.array([v.vel for v in fl.vehicles])
-        if not self.cfg.predict or (self.cfg.lockstep and not self._beat_mode):
+        if self.cfg.lockstep and not self._beat_mode:
             t_act_us = t_us  # a perfect lockstep link: the command acts at the sample's tick
-        elif self._beat_mode:
-            t_act_us = t_us + self._uplink_us()
         else:
-            t_act_us = t_us + self._rtt_sim_us()
+            t_act_us = t_us + self._delay_us()
+        if not self.cfg.predict:
+            t_act_us = t_us
         a = self.ctrl.commanded_acceleration
         h_p = (t_act_us - s.t_us) * 1e-6
         h_q = np.array([t_act_us * 1e-3 - v.boot_ms for v in fl.vehicles]) * 1e-3
         if self.cfg.predict:
             p_p, v_p = predict(s.position, s.velocity, a, h_p)
             q_p = predict_attitude(s.quaternion, s.rate, h_p)
-            quad_p, quad_v = predict_fleet(quad_p, quad_v, a, h_q)
+            quad_p, quad_v = predict_fleet(quad_m, quad_v, a, h_q)
         else:
-            p_p, v_p, q_p = s.position, s.velocity, s.quaternion
+            p_p, v_p, q_p, quad_p = s.position, s.velocity, s.quaternion, quad_m
         self._age_p.append(h_p)
         self._age_q.append(float(h_q.max()))
         t = t_act_us * 1e-6
@@ -538,33 +543,32 @@ class GroundStation:
         self.last_targets = targets.copy()
         self.counters["ticks"] += 1
         self.limited_ticks += int(self.ctrl.tick.limited.any())
-        self._quad_p = quad_p
-        self._record(t_us, quad_p)
+        self._quad_m = quad_m
+        self._record(quad_m)
         self._keeping_up(t_us)
 
-    def _uplink_us(self) -> int:
-        """Impaired lockstep: the uplink delay the vehicles' TIMESYNC answers show (sim time
-        the vehicle stamped minus the tick we sent at), median of the recent ones."""
-        d = [tc1 // 1000 - ts1 // 1000 for v in self.fleet.vehicles for ts1, tc1, _ in v.timesync]
-        d = [x for x in d if 0 <= x < 10_000_000]  # answers to the wall-clock requests of connecting
-        if not d:
-            return 0
-        self._up_us = int(np.median(d[-32:]))
-        return max(0, int(round(self._up_us / self.tick_us)) * self.tick_us)
-
-    def _rtt_sim_us(self) -> int:
-        """Real time: the round trip TIMESYNC measured (wall, scaled to sim time by the
-        speed-up), the time from a sample's creation to its command's arrival if symmetric."""
+    def _delay_us(self) -> int:
+        """How long after its sample tick a command acts, from the TIMESYNC answers: impaired
+        lockstep, the uplink delay (the tick the vehicle stamped minus the tick we sent at, exact);
+        real time, the round trip on the wall clock scaled to sim time by the speed-up (a
+        symmetric link). The median of the latest 64, updated as answers arrive."""
+        new = False
         for v in self.fleet.vehicles:
             while v.timesync:
-                ts1, _, wall = v.timesync.popleft()
-                rtt = wall - ts1 * 1e-9
-                if 0.0 <= rtt < 10.0:
-                    self._rtts.append(rtt)
-        rtts = self._rtts[-64:]
-        if not rtts:
-            return 0
-        return int(round(float(np.median(rtts)) * self.cfg.speedup * 1e6))
+                ts1, tc1, wall = v.timesync.popleft()
+                if self._beat_mode:
+                    d = (tc1 // 1000 - ts1 // 1000) * 1e-6
+                else:
+                    d = (wall - ts1 * 1e-9) * self.cfg.speedup
+                if 0.0 <= d < 10.0:  # not an answer to a request of another clock (connecting)
+                    self._delays.append(d)
+                    new = True
+        if new:
+            est = float(np.median(self._delays[-64:])) * 1e6
+            if self._beat_mode:  # whole ticks: the simulator delivers on ticks
+                est = round(est / self.tick_us) * self.tick_us
+            self._delay_est_us = int(round(est))
+        return self._delay_est_us
 
     def _keeping_up(self, t_us: int) -> None:
         """Say once, after 2 s of sim time, if the station answers fewer than 95 % of ticks."""
@@ -579,10 +583,15 @@ class GroundStation:
                           f"({frac * hz:.0f} of {hz:g} Hz sim); missed ticks are integrated over")
             self._said_behind = True
 
-    def _record(self, t_us: int, quad_p: np.ndarray) -> None:
-        s, tick = self.latest, int(round(t_us / self.tick_us))
-        if tick >= self.n_ticks:
+    def _record(self, quad_p: np.ndarray) -> None:
+        """Log the newest payload sample at its own time (behind a delayed link, the tick's
+        states are older than the tick: the error is the payload's, when it was measured)."""
+        s = self.latest
+        t_us = s.t_us
+        tick = int(round(t_us / self.tick_us))
+        if tick >= self.n_ticks or t_us <= self._logged_us:  # each sample once (a lost one is reused)
             return
+        self._logged_us = t_us
         taut = s.tensions > 0.0
         if self._slack_prev is not None:
             new = int(np.count_nonzero(self._slack_prev & ~taut))
@@ -594,11 +603,16 @@ class GroundStation:
             self.flog.record_fast(tick, t_us * 1e-6, s.position)
             return
         fl = self.fleet
-        attach = s.position + self.ctrl.attach_body @ quat_to_matrix(s.quaternion).T
+        attach = self._attachments()
         rotors = np.array([np.mean(v.rotor_speeds) for v in fl.vehicles])
         gains = np.array([v.gains for v in fl.vehicles])
         self.flog.record(tick, t_us * 1e-6, s.position, s.quaternion, quad_p, attach, s.tensions, rotors,
                          self.ctrl, gains)
+
+    def _attachments(self) -> np.ndarray:
+        """(N, 3) the cable attachment points of the newest payload sample (world, ENU)."""
+        s = self.latest
+        return s.position + self.ctrl.attach_body @ quat_to_matrix(s.quaternion).T
 
     def _transient_s(self) -> float:
         w = self.mission.windows
@@ -683,8 +697,8 @@ class GroundStation:
                 "horizon_payload_ms_median": med(ap), "horizon_payload_ms_p99":
                     float(np.percentile(ap, 99) * 1e3) if ap.size else None,
                 "horizon_vehicle_ms_median": med(aq),
-                "timesync_rtt_ms_median": med(np.asarray(self._rtts[-1000:])) if self._rtts else None,
-                "uplink_ms": self._up_us * 1e-3 if self._beat_mode else None}
+                "timesync_rtt_ms_median": None if self._beat_mode else med(np.asarray(self._delays)),
+                "uplink_ms": self._delay_est_us * 1e-3 if self._beat_mode else None}
 
     def _rate_summary(self) -> dict:
         """Did the station answer every tick? (a speed-up the station cannot follow)"""

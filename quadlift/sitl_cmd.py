@@ -156,7 +156,9 @@ def link_note(link) -> str:
     if not link.active:
         return "perfect"
     parts = []
-    for name in ("api_up", "api_down", "gcs_up", "gcs_down", "payload"):
+    from quadlift.mission import CHANNELS
+
+    for name in CHANNELS:
         c = link.channel(name)
         if c.active:
             parts.append(f"{name} loss {c.loss:g} delay {c.delay_ms:g}+-{c.jitter_ms:g} ms "

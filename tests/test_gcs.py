@@ -243,7 +243,7 @@ def test_a_frozen_simulator_makes_the_station_hold_then_resume(tmp_path):
         assert "payload stream silent" in text and "commanding Hold" in text
         assert "data fresh again: re-engaging OFFBOARD" in text
         s = json.loads((tmp_path / "g" / "summary.json").read_text())
-        assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed"
+        assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed", text
     finally:
         if gcs is not None and gcs.poll() is None:
             gcs.kill()
@@ -285,7 +285,7 @@ def test_a_vehicle_that_stops_talking_is_named_and_the_flight_resumes(tmp_path):
         assert "vehicle 3 silent for" in text and "commanding Hold" in text, text
         assert "data fresh again: re-engaging OFFBOARD" in text
         s = json.loads((tmp_path / "g" / "summary.json").read_text())
-        assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed"
+        assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed", text
     finally:
         other.close()
         if gcs is not None and gcs.poll() is None:

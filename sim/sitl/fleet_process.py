@@ -55,7 +55,6 @@ from sim.state import initial_state
 from sim.wind import gusts_for
 
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
-M_SEVERITY_CRITICAL = M.MAV_SEVERITY_CRITICAL
 GCS, API = 0, 1  # each vehicle's links, in this order
 
 
@@ -155,7 +154,7 @@ class FleetProcess:
         self.impair = LinkImpairments(mission.link, n, self.tick_us) if mission.link.active else None
         self._up = [[None, None] for _ in range(n)]  # impaired channels per vehicle and link
         self._down = [[None, None] for _ in range(n)]
-        self._raw_sp_ms = [-1] * n  # lockstep handshake: the stamp of the newest setpoint received
+        self._answered_ms = [-1] * n  # impaired lockstep: the tick each vehicle's link last saw answered
         if self.impair is not None:
             self._wire_impairments()
         self._z_index = [POS + 2] + [o + POS + 2 for o in self.offsets]
@@ -182,9 +181,15 @@ class FleetProcess:
                 self._down[i][k] = down
                 self._up[i][k] = self.impair.channel(i, kind, "up")
 
+    @property
+    def _link_live(self) -> bool:
+        """Do the impairments apply now? Not before a lockstep plant's first tick (sim time
+        stands still there, so no delay could elapse)."""
+        return self._started or not self.cfg.lockstep
+
     def _offer_down(self, ch):
         def hook(link, buf, frames):
-            if self._started or not self.cfg.lockstep:
+            if self._link_live:
                 ch.offer(self.now_us, (link, buf, frames))
             else:
                 link.send_datagram(buf, frames)
@@ -236,9 +241,9 @@ class FleetProcess:
                 # everything else it had for this tick (all of which is then offered at this tick)
                 for msg in msgs:
                     if msg.get_type() == "SYSTEM_TIME":
-                        self._raw_sp_ms[i] = int(msg.time_boot_ms)
+                        self._answered_ms[i] = int(msg.time_boot_ms)
             up = self._up[i][k]
-            if up is None or not self._started and self.cfg.lockstep:
+            if up is None or not self._link_live:
                 v = self.vehicles[i]
                 for msg in msgs:
                     v.handle(msg, k)
@@ -270,7 +275,7 @@ class FleetProcess:
             rec = zpub.record(self.now_us, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4],
                               x[RATE:RATE + 3], self.plant.tension)
             ch = None if self.impair is None else self.impair.payload
-            if ch is None or not self._started and self.cfg.lockstep:
+            if ch is None or not self._link_live:
                 zpub.put(rec)
             else:
                 ch.offer(self.now_us, rec)
@@ -337,7 +342,7 @@ class FleetProcess:
                 self.crashes.append({"body": body, "t_s": self.t, "z_m": zj})
                 self.log.error("%s crashed: z = %.2f m below the floor at t = %.3f s", body, zj, self.t)
                 if j:
-                    self.vehicles[j - 1].statustext(M_SEVERITY_CRITICAL, f"crashed at t = {self.t:.2f} s")
+                    self.vehicles[j - 1].statustext(M.MAV_SEVERITY_CRITICAL, f"crashed at t = {self.t:.2f} s")
 
     @property
     def t(self) -> float:
@@ -346,7 +351,7 @@ class FleetProcess:
     def lockstep_ready(self) -> bool:
         boot_ms = self.now_us // 1000
         if self.impair is not None:
-            return all(ms == boot_ms for ms in self._raw_sp_ms)
+            return all(ms == boot_ms for ms in self._answered_ms)
         return all(v.last_sp_boot_ms == boot_ms for v in self.vehicles)
 
     def _lockstep_wait(self) -> bool:
