@@ -140,6 +140,7 @@ class GroundStation:
         self._said_behind = False
         sf = mission.safety
         self._check_from = sf.check_time(mission)
+        self._captured = False
         self._cos_cable = math.cos(math.radians(sf.max_cable_angle_deg))
 
     # ------------------------------------------------------------------ setup
@@ -468,7 +469,12 @@ class GroundStation:
         # the tight bound from check_from_s of the station's own control on (a station that takes
         # over a flight late, after a Hold, starts where the payload is)
         since = t - (self.control_start_us or 0) * 1e-6
-        bound = sf.payload_error_m if since >= self._check_from else sf.startup_error_m
+        if self._check_from is None:  # no windows: tight once the payload has been within it
+            self._captured = self._captured or err <= sf.payload_error_m
+            tight = self._captured
+        else:
+            tight = since >= self._check_from
+        bound = sf.payload_error_m if tight else sf.startup_error_m
         if not err <= bound:
             return f"payload {err:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
         z = self._quad_m[:, 2]

@@ -652,9 +652,9 @@ class Safety:
 
     Checked each ground control tick on the received states. ``payload_error_m`` bounds
     ``|r_P - r_Pd|`` from :meth:`check_time` on, ``startup_error_m`` (>= it) before.
-    ``check_from_s``: ``None`` = the start of the earliest ``[[windows]]`` (0 without
-    windows). Payload and vehicles must stay at or above ``altitude_floor_m`` (ENU z, m),
-    and every cable (vehicle minus attachment point) within ``max_cable_angle_deg``
+    ``check_from_s``: ``None`` = the start of the earliest ``[[windows]]``; without windows,
+    from the first tick the payload is within ``payload_error_m``. Payload and vehicles must
+    stay at or above ``altitude_floor_m`` (ENU z, m), and every cable (vehicle minus attachment point) within ``max_cable_angle_deg``
     (**degrees**, in (0, 180)) of the vertical.
     """
 
@@ -664,11 +664,12 @@ class Safety:
     altitude_floor_m: float = -5.0  # the paper starts the payload at z = 0, in free air
     max_cable_angle_deg: float = 60.0
 
-    def check_time(self, mission: Mission) -> float:
-        """When ``payload_error_m`` takes over from ``startup_error_m`` (s)."""
+    def check_time(self, mission: Mission) -> float | None:
+        """When ``payload_error_m`` takes over from ``startup_error_m`` (s); None: once the
+        payload has been within it (a mission without windows, whose start may be far off)."""
         if self.check_from_s is not None:
             return self.check_from_s
-        return min((w.t0_s for w in mission.windows), default=0.0)
+        return min((w.t0_s for w in mission.windows), default=None)
 
 
 PAPER_WINDOWS = (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))

@@ -578,7 +578,7 @@ def test_safety_defaults_given_and_round_trip(write):
     assert m.to_dict()["safety"] == {"payload_error_m": 2.0, "startup_error_m": 30.0,
                                      "altitude_floor_m": -5.0, "max_cable_angle_deg": 60.0}
     short = parse_mission({"duration_s": 20, "events": [], "windows": []}, "x")
-    assert short.safety.check_time(short) == 0.0
+    assert short.safety.check_time(short) is None  # the station: once the payload is within the bound
     later = parse_mission({"windows": [{"name": "b", "t0_s": 40, "t1_s": 50},
                                        {"name": "a", "t0_s": 5, "t1_s": 30}]}, "x")
     assert later.safety.check_time(later) == 5.0  # the earliest window, not the first listed
