@@ -654,8 +654,8 @@ class Safety:
     ``|r_P - r_Pd|`` from :meth:`check_time` on, ``startup_error_m`` (>= it) before.
     ``check_from_s``: ``None`` = the start of the earliest ``[[windows]]``; without windows,
     from the first tick the payload is within ``payload_error_m``. Payload and vehicles must
-    stay at or above ``altitude_floor_m`` (ENU z, m), and every cable (vehicle minus attachment point) within ``max_cable_angle_deg``
-    (**degrees**, in (0, 180)) of the vertical.
+    stay at or above ``altitude_floor_m`` (ENU z, m), and every cable (vehicle minus
+    attachment point) within ``max_cable_angle_deg`` (**degrees**, in (0, 180)) of the vertical.
     """
 
     payload_error_m: float = 2.0
