@@ -70,6 +70,7 @@ class FleetLink:
             raise
         self.vehicles = [VehicleState(i + 1) for i in range(n)]
         self.counters: Counter = Counter()
+        self.heartbeats = 0  # HEARTBEATs from every vehicle so far (a cheap "any news?" for modes)
         self._fds = [link.fileno() for link in self.links]
         self._index = {fd: i for i, fd in enumerate(self._fds)}
 
@@ -112,6 +113,7 @@ class FleetLink:
         elif t == "HEARTBEAT":
             v.heartbeat = msg
             v.hb_count += 1
+            self.heartbeats += 1
         elif t == "COMMAND_ACK":
             v.acks[msg.command] = msg.result
         elif t == "PARAM_VALUE":

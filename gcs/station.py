@@ -36,6 +36,7 @@ from mavlink_bridge import px4
 from mavlink_bridge.tlog import TlogWriter
 from quadlift.control.align import predict, predict_attitude, predict_fleet
 from quadlift.control.ground import GroundController
+from quadlift.envelope import lowest_and_steepest
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
@@ -127,6 +128,7 @@ class GroundStation:
         self._stale_since = None  # station clock when the data went stale (it holds the fleet)
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
+        self._hb_checked = -1  # FleetLink.heartbeats when modes were last looked at
         self._hover, self._next_hover = None, 0.0
         self._deadline = math.inf
         self.reason = None
@@ -158,6 +160,7 @@ class GroundStation:
             ctl.update(k * ctl.dt, p0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), quads,
                        np.zeros((self.n, 3)))
         self._update_ms = (time.perf_counter() - t0) / 50 * 1e3
+        lowest_and_steepest(quads, p0, np.array([1.0, 0.0, 0.0, 0.0]), ctl.attach_body)  # compile
 
     def _say(self, text: str) -> None:
         sys.stderr.write(f"\rgcs: {text}\n")
@@ -448,11 +451,14 @@ class GroundStation:
                 self._hb_seen[i] = self.fleet.vehicles[i].hb_count
             self._offboard = None
         if (self._offboard is None and self._hold is None and self._stale_since is None
-                and self.control_start_us is not None):
+                and self.control_start_us is not None and self.fleet.heartbeats != self._hb_checked):
+            self._hb_checked = self.fleet.heartbeats  # modes change only with a heartbeat
             out = [i for i, v in enumerate(self.fleet.vehicles)
                    if v.heartbeat is not None and v.hb_count > self._hb_seen[i]
                    and v.heartbeat.custom_mode != px4.OFFBOARD_MODE]
-            if out and now >= self._next_offboard:
+            if out and now < self._next_offboard:
+                self._hb_checked = -1  # look again once the pause is over
+            elif out:
                 self._say(f"vehicle(s) {[i + 1 for i in out]} left OFFBOARD: asking them back")
                 self.counters["reengaged"] += 1
                 self._request_offboard(out)
@@ -477,20 +483,18 @@ class GroundStation:
         bound = sf.payload_error_m if tight else sf.startup_error_m
         if not err <= bound:
             return f"payload {err:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
-        z = self._quad_m[:, 2]
-        if not self.latest.position[2] >= sf.altitude_floor_m:
-            return (f"payload at z = {self.latest.position[2]:.2f} m below the floor "
+        s = self.latest
+        if not s.position[2] >= sf.altitude_floor_m:
+            return (f"payload at z = {s.position[2]:.2f} m below the floor "
                     f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
-        if not (z >= sf.altitude_floor_m).all():
-            i = int(np.argmin(z))
-            return (f"vehicle {i + 1} at z = {z[i]:.2f} m below the floor {sf.altitude_floor_m:g} m "
+        low, low_z, steep, cos = lowest_and_steepest(self._quad_m, s.position, s.quaternion,
+                                                     self.ctrl.attach_body)
+        if not low_z >= sf.altitude_floor_m:
+            return (f"vehicle {low + 1} at z = {low_z:.2f} m below the floor {sf.altitude_floor_m:g} m "
                     f"at t = {t:.2f} s")
-        cable = self._quad_m - self._attachments()
-        cos = cable[:, 2] / np.maximum(np.linalg.norm(cable, axis=1), 1e-9)
-        worst = int(np.argmin(cos))
-        if not cos[worst] >= self._cos_cable:
-            ang = math.degrees(math.acos(max(-1.0, min(1.0, float(cos[worst])))))
-            return (f"cable {worst + 1} at {ang:.1f} deg from vertical at t = {t:.2f} s (bound "
+        if not cos >= self._cos_cable:
+            ang = math.degrees(math.acos(max(-1.0, min(1.0, cos)))) if math.isfinite(cos) else math.nan
+            return (f"cable {steep + 1} at {ang:.1f} deg from vertical at t = {t:.2f} s (bound "
                     f"{sf.max_cable_angle_deg:g} deg)")
         return None
 

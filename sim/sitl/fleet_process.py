@@ -157,7 +157,7 @@ class FleetProcess:
         self._answered_ms = [-1] * n  # impaired lockstep: the tick each vehicle's link last saw answered
         if self.impair is not None:
             self._wire_impairments()
-        self._z_index = [POS + 2] + [o + POS + 2 for o in self.offsets]
+        self._z_index = np.array([POS + 2] + [o + POS + 2 for o in self.offsets])  # payload, vehicles
         self._crashed = [False] * (n + 1)
         self._floor = float(mission.safety.altitude_floor_m)
         self.zpub = None
