@@ -218,7 +218,10 @@ class Resends:
 
 class PendingCommand:
     """One COMMAND_LONG to some vehicles, resent until each answers (any MAV_RESULT but
-    IN_PROGRESS) or its tries are spent; a resend's ``confirmation`` is its attempt number."""
+    IN_PROGRESS) or its tries are spent; a resend's ``confirmation`` is its attempt number.
+
+    A COMMAND_ACK names the command, not the request: keep one pending command of a kind per
+    vehicle (the MAVLink command protocol's rule), or an answer to one counts for another."""
 
     def __init__(self, fleet: FleetLink, cmd: int, params: list, idx: list, timeout_s: float, tries: int):
         self.fleet, self.cmd, self.params = fleet, cmd, params

@@ -71,7 +71,7 @@ class GcsConfig:
     progress: bool = True
     speedup: float = 1.0  # the simulator's sim seconds per wall second (real-time clock modes)
     predict: bool = True  # carry states forward to the time the command acts (control.align)
-    command_timeout_s: float = 0.3  # a command or parameter read unanswered this long is sent again
+    command_timeout_s: float = 0.15  # a request unanswered this long is sent again (> a radio round trip)
     command_tries: int = 25  # sends per request before it counts as unanswered
 
 
@@ -140,6 +140,8 @@ class GroundStation:
         self._delay_est_us = 0
         self._logged_us = -1  # sim time of the newest payload sample logged
         self._said_behind = False
+        self._arrived = 0  # newer payload samples that arrived while flying
+        self._flying = False
         sf = mission.safety
         self._check_from = sf.check_time(mission)
         self._captured = False
@@ -205,9 +207,9 @@ class GroundStation:
                    (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, cfg.log_hz),
                    (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, cfg.log_hz)]
         streams += [(mid, 0) for mid in UNUSED_STREAMS]
-        pends = [(mid, hz, fl.set_interval(mid, hz, self._clock(), **self._retry)) for mid, hz in streams]
-        self._await([p for _, _, p in pends], "message intervals")
-        for mid, hz, pend in pends:
+        for mid, hz in streams:  # one at a time: a COMMAND_ACK names only the command, not which one
+            pend = fl.set_interval(mid, hz, self._clock(), **self._retry)
+            self._await([pend], "message intervals")
             if bad := pend.refused():
                 raise GcsError(f"SET_MESSAGE_INTERVAL {mid} at {hz:g} Hz refused or unanswered: {bad}")
         try:
@@ -312,6 +314,7 @@ class GroundStation:
         for s in samples:
             if self.latest is None or s.t_us > self.latest.t_us:
                 self.latest, self.latest_wall, newer = s, time.perf_counter(), True
+                self._arrived += self._flying
             elif s.t_us == self.latest.t_us:
                 newer = newer or self.cfg.lockstep  # a repeated lockstep tick needs an answer
         for t_us in clocks:
@@ -358,6 +361,13 @@ class GroundStation:
     def fly(self) -> str:
         """Fly until the mission's end, the envelope is left, or a stop request; returns the end
         status. Every wait is bounded: ``give_up_s`` without a tick to answer ends it "lost"."""
+        self._flying = True
+        try:
+            return self._fly()
+        finally:
+            self._flying = False
+
+    def _fly(self) -> str:
         cfg = self.cfg
         self._wall0 = self._last_tick_wall = time.perf_counter()
         self._stale_since = None
@@ -580,18 +590,25 @@ class GroundStation:
             self._delay_est_us = int(round(est))
         return self._delay_est_us
 
+    def _answer_stats(self) -> tuple[float, float]:
+        """(fraction of the ground ticks since control began that were answered, fraction of the
+        payload samples that arrived meanwhile that were answered). A lost sample lowers the
+        first only; a station too slow for its clock, both."""
+        span = (self.answered_us - self.control_start_us) / self.tick_us + 1
+        return self.counters["ticks"] / span, self.counters["ticks"] / max(self._arrived, 1)
+
     def _keeping_up(self, t_us: int) -> None:
-        """Say once, after 2 s of sim time, if the station answers fewer than 95 % of ticks."""
-        if self._said_behind or self.cfg.lockstep or self.control_start_us is None:
+        """Say once, after 2 s of sim time, if the station answers fewer than 95 % of the samples
+        that arrive (real time: it answers the newest, so a slow station skips some)."""
+        if self._said_behind or self.cfg.lockstep or t_us - self.control_start_us < 2e6:
             return
-        span = (t_us - self.control_start_us) / self.tick_us
-        if span >= 2e6 / self.tick_us:
-            frac = self.counters["ticks"] / (span + 1)
-            if frac < 0.95:
-                hz = self.mission.rates.ground_hz
-                self._say(f"cannot keep up at speedup {self.cfg.speedup:g}: answering {frac:.0%} of ticks "
-                          f"({frac * hz:.0f} of {hz:g} Hz sim); missed ticks are integrated over")
-            self._said_behind = True
+        rate, answered = self._answer_stats()
+        if answered < 0.95:
+            hz = self.mission.rates.ground_hz
+            self._say(f"cannot keep up at speedup {self.cfg.speedup:g}: answering {answered:.0%} of the "
+                      f"payload samples that arrive (control at {rate * hz:.0f} of {hz:g} Hz sim); missed "
+                      f"ticks are integrated over")
+        self._said_behind = True
 
     def _record(self, quad_p: np.ndarray) -> None:
         """Log the newest payload sample at its own time (behind a delayed link, the tick's
@@ -711,15 +728,15 @@ class GroundStation:
                 "uplink_ms": self._delay_est_us * 1e-3 if self._beat_mode else None}
 
     def _rate_summary(self) -> dict:
-        """Did the station answer every tick? (a speed-up the station cannot follow)"""
-        ticks, hz = self.counters["ticks"], self.mission.rates.ground_hz
-        if self.control_start_us is None or not ticks:
+        """Did the station answer every sample it got? (a speed-up it cannot follow)"""
+        hz = self.mission.rates.ground_hz
+        if self.control_start_us is None or not self.counters["ticks"]:
             return {"answered_fraction": None}
-        span = (self.answered_us - self.control_start_us) / self.tick_us + 1
-        frac = ticks / span if span > 0 else None
-        return {"speedup": None if self.cfg.lockstep else self.cfg.speedup, "answered_fraction": frac,
-                "achieved_rate_hz": None if frac is None else frac * hz, "ground_hz": hz,
-                "keeps_up": None if frac is None else bool(frac >= 0.95),
+        rate, answered = self._answer_stats()
+        real = not self.cfg.lockstep
+        return {"speedup": self.cfg.speedup if real else None, "achieved_rate_hz": rate * hz, "ground_hz": hz,
+                "answered_fraction": answered if real else None,
+                "keeps_up": bool(answered >= 0.95) if real else None,
                 "controller_ms_per_tick": self._update_ms}
 
     def _close_files(self) -> None:

@@ -79,8 +79,9 @@ def register(sub) -> None:
                         "used to scale the measured round trip to sim time")
     p.add_argument("--no-predict", action="store_true",
                    help="fly on the states as received (no carrying forward over the link delay)")
-    p.add_argument("--command-timeout", type=float, default=0.3,
-                   help="seconds before an unanswered command or parameter read is sent again (default 0.3)")
+    p.add_argument("--command-timeout", type=float, default=0.15,
+                   help="seconds before an unanswered command or parameter read is sent again "
+                        "(default 0.15: above a 50 ms round trip)")
     p.add_argument("--command-tries", type=int, default=25,
                    help="sends of a command before it counts as unanswered (default 25)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
