@@ -34,7 +34,7 @@ from gcs.fleet_link import FleetLink
 from gcs.payload_sub import PayloadSubscriber
 from mavlink_bridge import px4
 from mavlink_bridge.tlog import TlogWriter
-from quadlift.control.align import predict, predict_attitude, predict_fleet
+from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.ground import GroundController
 from quadlift.envelope import lowest_and_steepest
 from quadlift.flightlog import FlightLog
@@ -136,6 +136,7 @@ class GroundStation:
         self._quad_m = np.zeros((self.n, 3))
         self._age_p: list[float] = []
         self._age_q: list[float] = []
+        self._history = CommandHistory(self.n + 1)  # what the station commanded (control.align)
         self._delays: list[float] = []  # TIMESYNC delay samples, s of sim time (_delay_us)
         self._delay_est_us = 0
         self._logged_us = -1  # sim time of the newest payload sample logged
@@ -534,13 +535,14 @@ class GroundStation:
             t_act_us = t_us + self._delay_us()
         if not self.cfg.predict:
             t_act_us = t_us
-        a = self.ctrl.commanded_acceleration
         h_p = (t_act_us - s.t_us) * 1e-6
         h_q = np.array([t_act_us * 1e-3 - v.boot_ms for v in fl.vehicles]) * 1e-3
         if self.cfg.predict:
-            p_p, v_p = predict(s.position, s.velocity, a, h_p)
+            t_act = t_act_us * 1e-6
+            p, v = self._history.carry(np.vstack([s.position, quad_m]), np.vstack([s.velocity, quad_v]),
+                                       t_act - np.append(h_p, h_q), t_act)
+            p_p, v_p, quad_p, quad_v = p[0], v[0], p[1:], v[1:]
             q_p = predict_attitude(s.quaternion, s.rate, h_p)
-            quad_p, quad_v = predict_fleet(quad_m, quad_v, a, h_q)
         else:
             p_p, v_p, q_p, quad_p = s.position, s.velocity, s.quaternion, quad_m
         self._age_p.append(h_p)
@@ -551,6 +553,8 @@ class GroundStation:
             steps = min(max(int(round((t_act_us - self._t_prev_us) / self.tick_us)), 1), 8)
         self._t_prev_us = t_act_us
         targets = self.ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
+        if self.cfg.predict and t_act_us != t_us:
+            self._history.add(t, self.ctrl.accelerations(p_p, quad_p))
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
         sent = time.perf_counter()
         self.latencies.append(sent - self.latest_wall)

@@ -146,3 +146,17 @@ def test_bad_link_flags_get_one_line_errors(tmp_path):
                        text=True, timeout=60)
     assert r.returncode == 2 and "--link-outage: got 'soon'" in r.stderr
     assert os.path.isdir(tmp_path)
+
+
+def test_the_smith_predictor_flies_a_radio_link_that_diverges_without_it(tmp_path):
+    """25 +- 5 ms one way (a 50 ms round trip), +50 % mass error: the formation loop's 20 rad/s
+    velocity loop loses its phase margin to the delay unless the station carries the states
+    through what it commanded (quadlift.control.align.CommandHistory)."""
+    mission = short_paper(tmp_path, duration=14.0)
+    link = ["--lockstep", "--link-delay", "25", "--link-jitter", "5"]
+    r = fly(mission, tmp_path / "smith", *link, offset=630)
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == "status: completed", r.stdout + r.stderr
+    s = json.loads((tmp_path / "smith" / "summary.json").read_text())
+    assert s["windows"][0]["rms_m"]["norm"] < 0.15
+    r = fly(mission, tmp_path / "raw", *link, "--no-predict", offset=640)
+    assert r.returncode == 5 and r.stdout.startswith("status: diverged: "), r.stdout + r.stderr

@@ -5,19 +5,12 @@ times, and its command reaches the vehicles one uplink delay later. Mixing state
 different ages inside one control law makes relative quantities wrong (a cable's length
 from a vehicle sampled 5 ms after the payload is off by 5 ms of relative motion, which
 the slack-cable hold turns into thrust), and acting on old states adds the round trip to
-every loop. Each state is carried forward to the actuation time at constant acceleration,
-with the acceleration the station itself commanded (what it knows of the motion to come).
-A zero horizon returns the state unchanged, bit for bit.
+every loop. Each state is carried forward to the actuation time through the accelerations
+the station itself commanded over that interval (what it knows of the motion to come: a
+Smith predictor). A zero horizon returns the state unchanged, bit for bit.
 """
 
 import numpy as np
-
-
-def predict(p: np.ndarray, v: np.ndarray, a: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """(position, velocity) ``h`` seconds after a sample (p, v), at acceleration ``a``."""
-    if h == 0.0:
-        return p, v
-    return p + h * v + (0.5 * h * h) * a, v + h * a
 
 
 def predict_attitude(q: np.ndarray, rate_body: np.ndarray, h: float) -> np.ndarray:
@@ -35,10 +28,47 @@ def predict_attitude(q: np.ndarray, rate_body: np.ndarray, h: float) -> np.ndarr
                      w * dy - x * dz + y * dw + z * dx, w * dz + x * dy - y * dx + z * dw])
 
 
-def predict_fleet(p: np.ndarray, v: np.ndarray, a: np.ndarray,
-                  h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The same for N bodies: p, v (N, 3), horizons h (N,), one common acceleration a (3,)."""
-    if not h.any():
-        return p, v
-    hh = h[:, None]
-    return p + hh * v + (0.5 * hh * hh) * a, v + hh * a
+class CommandHistory:
+    """The accelerations the station commanded, each from the sim time it acts until the next:
+    what the bodies do between their sample and the actuation time (a Smith predictor's model).
+
+    A state sampled one round trip ago has since felt every command of that round trip, not
+    just the newest: carrying it forward at the newest acceleration alone is exact only while
+    the commands do not change, and the formation loop's change tick to tick. ``carry``
+    integrates the piecewise-constant history exactly. Bodies: rows of the (M, 3) arrays
+    (the payload and each vehicle)."""
+
+    def __init__(self, bodies: int, size: int = 64):
+        self._t = np.full(size, np.nan)  # sim time each command acts from, s (ring)
+        self._a = np.zeros((size, bodies, 3))
+        self._k = 0  # entries written
+
+    def add(self, t: float, a: np.ndarray) -> None:
+        """The command acting from ``t`` (s; not before the previous one's) with accelerations ``a``."""
+        i = self._k % self._t.size
+        self._t[i] = t
+        self._a[i] = a
+        self._k += 1
+
+    def carry(self, p: np.ndarray, v: np.ndarray, t_from: np.ndarray,
+              t_to: float) -> tuple[np.ndarray, np.ndarray]:
+        """(p, v) (M, 3) sampled at ``t_from`` (M,) brought to ``t_to`` through the history;
+        before its first entry the oldest command is assumed, with none the bodies coast."""
+        if not (t_from != t_to).any():
+            return p, v
+        n = min(self._k, self._t.size)
+        if n == 0:
+            return p + (t_to - t_from)[:, None] * v, v
+        order = (np.arange(self._k - n, self._k)) % self._t.size
+        start = self._t[order]  # (n,) ascending
+        end = np.append(start[1:], np.inf)
+        start = start.copy()
+        start[0] = -np.inf
+        lo = np.maximum(start[:, None], t_from[None, :])  # (n, M)
+        hi = np.minimum(end[:, None], t_to)
+        d = np.maximum(hi - lo, 0.0)
+        tail = np.where(d > 0.0, t_to - hi, 0.0)  # time from each segment's end to t_to
+        a = self._a[order]  # (n, M, 3)
+        dv = np.einsum("nm,nmj->mj", d, a)
+        dp = np.einsum("nm,nmj->mj", d * tail + 0.5 * d * d, a)
+        return p + (t_to - t_from)[:, None] * v + dp, v + dv

@@ -223,10 +223,33 @@ class GroundController:
         """(N, 3) the desired cable directions commanded this tick (world; tilted if on)."""
         return self._nd
 
-    @property
-    def commanded_acceleration(self) -> np.ndarray:
-        """(3,) the payload's acceleration the last update commanded (the formation's feedforward)."""
-        return self._a_form
+    def accelerations(self, p_p: np.ndarray, quad_p: np.ndarray) -> np.ndarray:
+        """(1 + N, 3) the acceleration the last targets give the payload (row 0) and each
+        vehicle, as this controller models the bodies: for a Smith predictor (``p_p``/``quad_p``
+        the positions the last update flew on).
+
+        A body's force is what the law commanded of it: u_P for the payload; for a vehicle its
+        thrust along the commanded body z (after the tilt and thrust limits), less its cable's
+        desired tension and the residual share meant for the payload. Over the nominal mass,
+        less gravity and the adaptive bias (it stands for the weight the nominal mass gets
+        wrong, not for motion), that is the acceleration the law asked for; the body realises
+        it scaled by m^ / m, which the vertical bias measures once it has settled:
+        m^ (b_z + g) = m g, so m^ / m = g / (g + b_z) (bounded to [0.1, 10]; 1 without a bias,
+        as for the "sm" and "fl" laws). With a -50 % nominal mass, leaving the ratio out
+        doubled the predicted response (after the drop: 0.278 m RMS against 0.178 m at 25 ms)."""
+        k = self.tick
+        out = np.empty((self.n + 1, 3))
+        out[0] = self._a_form
+        roll, pitch, yaw, thrust = k.targets.T
+        cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+        z = np.stack([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr], axis=1)
+        cable = quad_p - (p_p + self._att_w)
+        length = np.linalg.norm(cable, axis=1)
+        f = thrust[:, None] * z - (k.tension_d / length)[:, None] * cable - k.residual / self.n
+        out[1:] = f / self.m_q_hat[:, None] - self.bias_f
+        out[1:, 2] -= self.g
+        out[1:] *= np.clip(self.g / np.maximum(self.g + self.bias_f[:, 2], 1e-9), 0.1, 10.0)[:, None]
+        return out
 
     @property
     def qp_fallbacks(self) -> int:
