@@ -241,7 +241,8 @@ class GroundController:
         out = np.empty((self.n + 1, 3))
         out[0] = self._a_form
         roll, pitch, yaw, thrust = k.targets.T
-        cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
+        cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+        cy, sy = np.cos(yaw), np.sin(yaw)
         z = np.stack([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr], axis=1)
         cable = quad_p - (p_p + self._att_w)
         length = np.linalg.norm(cable, axis=1)
