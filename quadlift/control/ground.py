@@ -232,14 +232,17 @@ class GroundController:
         thrust along the commanded body z (after the tilt and thrust limits), less its cable's
         desired tension and the residual share meant for the payload. Over the nominal mass,
         less gravity and the adaptive bias (it stands for the weight the nominal mass gets
-        wrong, not for motion), that is the acceleration the law asked for; the body realises
-        it scaled by m^ / m, which the vertical bias measures once it has settled:
-        m^ (b_z + g) = m g, so m^ / m = g / (g + b_z) (bounded to [0.1, 10]; 1 without a bias,
-        as for the "sm" and "fl" laws). With a -50 % nominal mass, leaving the ratio out
-        doubled the predicted response (after the drop: 0.278 m RMS against 0.178 m at 25 ms)."""
+        wrong, not for motion), that is the acceleration the law asked for. A vehicle realises
+        it scaled by m^ / m, which its vertical bias measures once settled: m^ (b_z + g) = m g,
+        so m^ / m = g / (g + b_z) (bounded to [0.1, 10]; 1 without a bias, as for the "sm" and
+        "fl" laws). The payload's is left unscaled: its vertical bias also carries the
+        vehicles' weight error along the cables (the tension the vehicles fail to add), so the
+        same formula misjudges it threefold after the drop (25 ms, -50 %: 0.216 m RMS after the
+        drop against 0.165 m unscaled, 0.278 m without the vehicles' ratio)."""
         k = self.tick
         out = np.empty((self.n + 1, 3))
-        out[0] = self._a_form
+        out[0] = k.force / self.m_p_hat - self.bias_p
+        out[0, 2] -= self.g
         roll, pitch, yaw, thrust = k.targets.T
         cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
         cy, sy = np.cos(yaw), np.sin(yaw)
