@@ -36,7 +36,7 @@ from mavlink_bridge import px4
 from mavlink_bridge.tlog import TlogWriter
 from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.ground import GroundController
-from quadlift.envelope import lowest_and_steepest
+from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
@@ -143,10 +143,7 @@ class GroundStation:
         self._said_behind = False
         self._arrived = 0  # newer payload samples that arrived while flying
         self._flying = False
-        sf = mission.safety
-        self._check_from = sf.check_time(mission)
-        self._captured = False
-        self._cos_cable = math.cos(math.radians(sf.max_cable_angle_deg))
+        self._env = Envelope(mission, self.ctrl.attach_body)
 
     # ------------------------------------------------------------------ setup
     def _warm_up(self) -> None:
@@ -481,33 +478,11 @@ class GroundStation:
 
     def _envelope(self, t_us: int) -> str | None:
         """Why the flight left the mission's [safety] envelope this tick, or None."""
-        sf, t = self.mission.safety, t_us * 1e-6
-        err = float(np.linalg.norm(self.ctrl.tick.error))
-        # the tight bound from check_from_s of the station's own control on (a station that takes
-        # over a flight late, after a Hold, starts where the payload is)
-        since = t - (self.control_start_us or 0) * 1e-6
-        if self._check_from is None:  # no windows: tight once the payload has been within it
-            self._captured = self._captured or err <= sf.payload_error_m
-            tight = self._captured
-        else:
-            tight = since >= self._check_from
-        bound = sf.payload_error_m if tight else sf.startup_error_m
-        if not err <= bound:
-            return f"payload {err:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
+        t = t_us * 1e-6
         s = self.latest
-        if not s.position[2] >= sf.altitude_floor_m:
-            return (f"payload at z = {s.position[2]:.2f} m below the floor "
-                    f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
-        low, low_z, steep, cos = lowest_and_steepest(self._quad_m, s.position, s.quaternion,
-                                                     self.ctrl.attach_body)
-        if not low_z >= sf.altitude_floor_m:
-            return (f"vehicle {low + 1} at z = {low_z:.2f} m below the floor {sf.altitude_floor_m:g} m "
-                    f"at t = {t:.2f} s")
-        if not cos >= self._cos_cable:
-            ang = math.degrees(math.acos(max(-1.0, min(1.0, cos)))) if math.isfinite(cos) else math.nan
-            return (f"cable {steep + 1} at {ang:.1f} deg from vertical at t = {t:.2f} s (bound "
-                    f"{sf.max_cable_angle_deg:g} deg)")
-        return None
+        return self._env.breach(t, t - (self.control_start_us or 0) * 1e-6,
+                                float(np.linalg.norm(self.ctrl.tick.error)), s.position, s.quaternion,
+                                self._quad_m)
 
     def _relay_statustexts(self) -> None:
         """The vehicles' own words (failsafes, refusals) go to the user as they come."""

@@ -42,6 +42,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.plot:register",  # quadlift plot DIR       figures 3-12
     "quadlift.commands.gcs:register",  # quadlift gcs MISSION    the ground station
     "quadlift.commands.fly:register",  # quadlift fly MISSION    sitl + gcs, one command
+    "quadlift.commands.sweep:register",  # quadlift sweep CAMPAIGN  many flights; quadlift report DIR
     "quadlift.commands.telemetry:register",  # quadlift telemetry   the payload stream, live
     "quadlift.commands.health:register",  # quadlift health DIR...  slack, tension spread, cable angles
     "quadlift.commands.demand:register",  # quadlift demand MISSION what the gusts demand of the cables

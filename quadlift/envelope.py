@@ -1,11 +1,53 @@
-"""The geometry the safety envelope checks each control tick, compiled (it runs every tick).
+"""The mission's [safety] envelope, checked each control tick on measured states.
 
-Pure math on measured states: the lowest vehicle and the cable farthest from vertical.
-The station (gcs.station) turns what it returns into its one-line reasons.
+The ground station (gcs.station) and the in-process runner (quadlift.inprocess) both end a
+flight that leaves it, with the same one-line reason, so a diverged flight never reads as
+completed whichever way it was flown. The geometry (the lowest vehicle, the cable farthest
+from vertical) is compiled: it runs every tick.
 """
+
+import math
 
 import numpy as np
 from numba import njit
+
+
+class Envelope:
+    """``breach(...)`` says why a tick is outside the envelope, or None."""
+
+    def __init__(self, mission, attach_body: np.ndarray):
+        self.safety = mission.safety
+        self._check_from = self.safety.check_time(mission)
+        self._captured = False
+        self._cos_cable = math.cos(math.radians(self.safety.max_cable_angle_deg))
+        self._attach = attach_body
+
+    def breach(self, t: float, since: float, error: float, p_p: np.ndarray, q_p: np.ndarray,
+               quad_p: np.ndarray) -> str | None:
+        """At sim time ``t``, ``since`` seconds after control began (a station that takes over
+        late, after a Hold, starts where the payload is), with the payload ``error`` m from its
+        reference, the payload at ``p_p`` / ``q_p`` and the vehicles at ``quad_p``."""
+        sf = self.safety
+        if self._check_from is None:  # no windows: tight once the payload has been within it
+            self._captured = self._captured or error <= sf.payload_error_m
+            tight = self._captured
+        else:
+            tight = since >= self._check_from
+        bound = sf.payload_error_m if tight else sf.startup_error_m
+        if not error <= bound:
+            return f"payload {error:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
+        if not p_p[2] >= sf.altitude_floor_m:
+            return (f"payload at z = {p_p[2]:.2f} m below the floor "
+                    f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
+        low, low_z, steep, cos = lowest_and_steepest(quad_p, p_p, q_p, self._attach)
+        if not low_z >= sf.altitude_floor_m:
+            return (f"vehicle {low + 1} at z = {low_z:.2f} m below the floor {sf.altitude_floor_m:g} m "
+                    f"at t = {t:.2f} s")
+        if not cos >= self._cos_cable:
+            ang = math.degrees(math.acos(max(-1.0, min(1.0, cos)))) if math.isfinite(cos) else math.nan
+            return (f"cable {steep + 1} at {ang:.1f} deg from vertical at t = {t:.2f} s (bound "
+                    f"{sf.max_cable_angle_deg:g} deg)")
+        return None
 
 
 @njit(cache=True)

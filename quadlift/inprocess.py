@@ -4,11 +4,13 @@ Fast and deterministic, for Table 1 and Monte Carlo. The ground controller is th
 same object the MAVLink ground station drives; here it reads the plant state directly.
 """
 
+import math
 import time
 
 import numpy as np
 
 from quadlift.control.ground import GroundController
+from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
@@ -22,7 +24,12 @@ from sim.wind import gusts_for
 
 
 def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False):
-    """Fly the mission in process; returns (summary dict, FlightLog)."""
+    """Fly the mission in process; returns (summary dict, FlightLog).
+
+    The mission's [safety] envelope is checked every tick as the ground station checks it: the
+    first breach makes the status ``diverged`` with the station's one-line reason. Unlike the
+    station, which holds a real fleet there, the in-process flight flies on to the end (nothing
+    is at stake, and Table 1 compares whole flights: the paper's SM and FL rows are far off)."""
     kind = kind or mission.controller.kind
     model = PlantModel.from_mission(mission)
     x0, w0, _ = initial_state(mission, model)
@@ -41,12 +48,18 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     transient_s = min(w.t0_s for w in mission.windows) if mission.windows else 0.0
     slack_mark = None
     limited_ticks = 0
+    envelope = Envelope(mission, ctrl.attach_body)
+    reason = None
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
         quad_p = x[pos_idx]
         quad_v = x[vel_idx]
         targets = ctrl.update(t, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4], quad_p, quad_v)
+        if reason is None:  # the first breach is the flight's status; it flies on (see run_mission)
+            e = ctrl.tick.error
+            reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]),
+                                     x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p)
         onboard.targets[:] = targets
         if log.wants(tick):
             _record(log, tick, t, x, plant, ctrl, onboard, qo)
@@ -84,7 +97,10 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         },
     }
     finite = finite and bool(np.isfinite(x).all())
-    return summarize(mission, kind, log, wall, finite, counters), log
+    summary = summarize(mission, kind, log, wall, finite, counters)
+    summary["status"] = "diverged" if reason or not finite else "completed"
+    summary["reason"] = reason if reason or finite else "the state went non-finite"
+    return summary, log
 
 
 def _record(log, tick, t, x, plant, ctrl, onboard, qo):

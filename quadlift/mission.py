@@ -75,6 +75,7 @@ __all__ = [
     "default_attachments",
     "default_formation",
     "load_mission",
+    "read_mission_data",
     "parse_mission",
 ]
 
@@ -903,8 +904,14 @@ class Mission:
 
 def load_mission(path: str | Path | None) -> Mission:
     """Load and validate a mission file; ``None`` gives the paper's scenario."""
+    return parse_mission(*read_mission_data(path))
+
+
+def read_mission_data(path: str | Path | None) -> tuple[dict, str]:
+    """(the file's TOML as a dict, its source name) without validating it; ``None`` gives
+    ({}, "<defaults>"). For callers that change keys before :func:`parse_mission`."""
     if path is None:
-        return parse_mission({}, "<defaults>")
+        return {}, "<defaults>"
     src = str(path)
     p = Path(path)
     try:
@@ -923,7 +930,7 @@ def load_mission(path: str | Path | None) -> Mission:
                            source=src) from None
     except tomllib.TOMLDecodeError as e:
         raise MissionError(f"{src}: invalid TOML: {e}", source=src) from None
-    return parse_mission(data, src)
+    return data, src
 
 
 def parse_mission(data: dict, source: str) -> Mission:

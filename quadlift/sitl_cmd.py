@@ -109,7 +109,8 @@ def _run(args, CliError) -> int:
     from quadlift.commands.link_flags import apply_link_flags
     from quadlift.commands.run import mission_for
 
-    mission = apply_link_flags(mission_for(args.mission, args.mass_error, args.seed), args, CliError)
+    mission = mission_for(args.mission, args.mass_error, args.seed, args.sets)
+    mission = apply_link_flags(mission, args, CliError)
     if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number (or use --free)")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):

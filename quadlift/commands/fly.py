@@ -67,7 +67,7 @@ def _py(*args) -> list:
 
 
 def cmd_fly(args) -> int:
-    m = apply_link_flags(mission_for(args.mission, args.mass_error, args.seed), args, CliError)
+    m = apply_link_flags(mission_for(args.mission, args.mass_error, args.seed, args.sets), args, CliError)
     if not args.lockstep and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number")
     if not 0 <= args.port_offset <= 40000:
@@ -79,7 +79,8 @@ def cmd_fly(args) -> int:
         (out / stale).unlink(missing_ok=True)
     pt = ports(args.port_offset)
     common = ([args.mission] if args.mission else []) + (
-        ["--seed", str(m.wind.seed), "--mass-error", repr(m.nominal.mass_error)])
+        ["--seed", str(m.wind.seed), "--mass-error", repr(m.nominal.mass_error)]) + [
+        a for s in args.sets for a in ("--set", s)]
     sitl_cmd = _py("quadlift.sitl_cmd", *common, "--log-dir", str(out), "--status", "0",
                    "--gcs-port", str(pt["gcs"]), "--gcs-local-base", str(pt["gcs_local"]),
                    "--api-remote-base", str(pt["api"]), "--api-local-base", str(pt["vehicle"]),

@@ -105,7 +105,7 @@ def cmd_gcs(args) -> int:
         _positive(name, v)
     if args.command_tries < 1:
         raise CliError(f"--command-tries: got {args.command_tries}; must be >= 1")
-    m = mission_for(args.mission, args.mass_error, args.seed)
+    m = mission_for(args.mission, args.mass_error, args.seed, args.sets)
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
     kind = args.controller or m.controller.kind

@@ -1,12 +1,10 @@
 """``quadlift run`` (one in-process flight) and ``quadlift table1`` (the paper's comparison)."""
 
-import dataclasses
 import json
 import sys
 from pathlib import Path
 
 from quadlift.cli import CliError
-from quadlift.mission import load_mission
 
 CONTROLLERS = ("asm", "sm", "fl")
 
@@ -17,6 +15,9 @@ def add_overrides(p) -> None:
                    help="nominal-parameter error: nominal = true * (1 + E), e.g. +0.5 or -0.5 "
                         "(default: the mission's [nominal] mass_error)")
     p.add_argument("--seed", type=int, default=None, help="gust seed (default: the mission's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
+                   help="set a mission key as if written in the file, e.g. wind.payload_force_n=12 "
+                        "or events[0].t_s=50 (repeatable; docs/MISSION_FORMAT.md)")
 
 
 def add_controller(p) -> None:
@@ -31,14 +32,17 @@ def format_flight(s: dict) -> str | None:
     return f"{format_summary(s)}\n{format_table1([s])}" if s["ticks"] else None
 
 
-def mission_for(path, mass_error=None, seed=None):
-    """The mission with command-line overrides applied (and validated again)."""
-    m = load_mission(path)
+def mission_for(path, mass_error=None, seed=None, sets=()):
+    """The mission with command-line overrides applied: ``--set KEY=VALUE`` strings, then
+    --seed and --mass-error (quadlift.overrides; validated like the file)."""
+    from quadlift.overrides import mission_with, parse_assignment
+
+    over = dict(parse_assignment(s) for s in sets)
     if seed is not None:
-        m = m.with_seed(seed)
+        over["seed"] = seed
     if mass_error is not None:
-        m = m.replace(nominal=dataclasses.replace(m.nominal, mass_error=mass_error))
-    return m
+        over["mass_error"] = mass_error
+    return mission_with(path, over)
 
 
 def register(sub) -> None:
@@ -62,7 +66,7 @@ def register(sub) -> None:
 def cmd_run(args) -> int:
     if args.log_hz <= 0:
         raise CliError(f"--log-hz: got {args.log_hz}; must be a positive number")
-    m = mission_for(args.mission, args.mass_error, args.seed)
+    m = mission_for(args.mission, args.mass_error, args.seed, args.sets)
     kind = args.controller or m.controller.kind
     out = Path(args.out or f"runs/{m.name}-{kind}")
     out.mkdir(parents=True, exist_ok=True)
@@ -70,12 +74,15 @@ def cmd_run(args) -> int:
 
     print(f"quadlift run: {m.name} ({m.source}), controller {kind}, mass error "
           f"{m.nominal.mass_error:+.0%}, gust seed {m.wind.seed}", file=sys.stderr)
+    from quadlift.commands.gcs import exit_status, status_line
+
     summary, log = run_mission(m, kind, log_hz=args.log_hz, progress=not args.quiet)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     log.save(out / "flight.npz")
+    print(status_line(summary))
     print(format_summary(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'flight.npz'}")
-    return 0 if summary["finite"] else 1
+    return exit_status(summary["status"], summary["finite"])
 
 
 def format_summary(s: dict) -> str:
@@ -96,15 +103,15 @@ def format_summary(s: dict) -> str:
 
 
 def _one(job):
-    path, mass_error, seed, kind = job
+    path, mass_error, seed, sets, kind = job
     from quadlift.inprocess import run_mission
 
-    return run_mission(mission_for(path, mass_error, seed), kind)[0]
+    return run_mission(mission_for(path, mass_error, seed, sets), kind)[0]
 
 
-def table1_rows(path, mass_error, seed, jobs: int = 2) -> list[dict]:
+def table1_rows(path, mass_error, seed, jobs: int = 2, sets=()) -> list[dict]:
     """Summaries of ASM, SM and FL on one mission (runs in parallel processes)."""
-    work = [(path, mass_error, seed, k) for k in CONTROLLERS]
+    work = [(path, mass_error, seed, tuple(sets), k) for k in CONTROLLERS]
     if jobs <= 1:
         return [_one(w) for w in work]
     from concurrent.futures import ProcessPoolExecutor
@@ -124,17 +131,17 @@ def format_table1(rows: list[dict]) -> str:
             paper = PAPER_TABLE1.get(s["controller"], {}).get(w["name"])
             ours = ["n/a"] * 4 if r["norm"] is None else [f"{r[a]:.3f}" for a in ("x", "y", "z", "norm")]
             ps = "" if paper is None else f"{paper[3]:.2f} ({paper[0]}, {paper[1]}, {paper[2]})"
-            flag = "" if s["finite"] else " (diverged)"
+            flag = "" if s.get("status", "completed") == "completed" and s["finite"] else " (diverged)"
             out.append(f"| {s['controller'].upper()}{flag} | {w['name']} {w['t0']:g}-{w['t1']:g} s | "
                        + " | ".join(ours) + f" | {ps} |")
     return "\n".join(out)
 
 
 def cmd_table1(args) -> int:
-    m = mission_for(args.mission, args.mass_error, args.seed)  # validate before starting
+    m = mission_for(args.mission, args.mass_error, args.seed, args.sets)  # validate before starting
     print(f"quadlift table1: {m.name}, mass error {m.nominal.mass_error:+.0%}, gust seed "
           f"{m.wind.seed}; running ASM, SM, FL ...", file=sys.stderr)
-    rows = table1_rows(args.mission, args.mass_error, args.seed, args.jobs)
+    rows = table1_rows(args.mission, args.mass_error, args.seed, args.jobs, args.sets)
     print(format_table1(rows))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")

@@ -1,0 +1,71 @@
+"""``quadlift sweep CAMPAIGN`` (many flights, one row each) and ``quadlift report DIR``."""
+
+from pathlib import Path
+
+from quadlift.cli import CliError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="fly a campaign (a grid and/or random draws over mission keys) on all cores "
+                      "or a Dask cluster",
+        description="Fly every flight of a campaign file (docs/CAMPAIGNS.md) and write one row per "
+        "flight to OUT/results.parquet, then OUT/report.md and OUT/rms.png. Every flight is "
+        "validated before any flies. A diverged or failed flight is a row with its status. Exit "
+        "status: 0 every flight has an outcome, 1 some could not be flown (status error), 2 bad "
+        "input, 130 interrupted (the results file stays valid; --resume continues it).")
+    p.add_argument("campaign", help="campaign TOML file")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: every CPU in process mode, one per two "
+                        "CPUs for fly mode, whose flights are two processes each)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a Dask scheduler to send the flights to, e.g. tcp://10.0.0.5:8786 "
+                        "(default: a local cluster on loopback)")
+    p.add_argument("--out", default=None, help="output folder (default runs/sweep-<campaign name>)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the flights OUT/results.parquet already has, fly the rest")
+    p.add_argument("--keep-logs", action="store_true",
+                   help="also keep each flight's files in OUT/flights/NNNNN/ (local workers only)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+    r = sub.add_parser("report", help="rebuild a campaign's report.md and rms.png from its results",
+                       description="Rebuild DIR/report.md and DIR/rms.png from DIR/results.parquet "
+                       "and DIR/campaign.json (as `quadlift sweep` wrote them).")
+    r.add_argument("results", help="the sweep's output folder, or its results.parquet")
+    r.set_defaults(func=cmd_report)
+
+
+def cmd_sweep(args) -> int:
+    from quadlift.campaign import CampaignError, load_campaign
+    from quadlift.sweep import RESULTS, sweep
+
+    try:
+        camp = load_campaign(args.campaign)
+    except CampaignError as e:
+        raise CliError(str(e)) from None
+    if args.workers is not None and args.workers < 1:
+        raise CliError(f"--workers: got {args.workers}; must be >= 1")
+    if args.scheduler and args.keep_logs:
+        raise CliError("--keep-logs: only with local workers (remote ones do not share OUT)")
+    if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "ws://", "wss://")):
+        raise CliError(f"--scheduler: got {args.scheduler!r}; must be an address like tcp://host:8786")
+    out = Path(args.out or f"runs/sweep-{camp.name}")
+    if (out / RESULTS).exists() and not args.resume:
+        raise CliError(f"{out / RESULTS} exists: --resume to continue it, or another --out")
+    return sweep(camp, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                 keep_logs=args.keep_logs, progress=not args.quiet)
+
+
+def cmd_report(args) -> int:
+    from quadlift.report import write_report
+    from quadlift.sweep import META, RESULTS
+
+    out = Path(args.results)
+    if out.name == RESULTS:
+        out = out.parent
+    for need in (RESULTS, META):
+        if not (out / need).exists():
+            raise CliError(f"{out / need}: not found (give the folder `quadlift sweep` wrote)")
+    print(f"wrote {write_report(out)}")
+    return 0

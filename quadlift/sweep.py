@@ -1,0 +1,338 @@
+"""Fly a campaign on a Dask cluster and keep one row per flight in a Parquet file.
+
+Dask, not Ray, measured here (2 cores, one no-op task at a time, median of 500):
+LocalCluster start 1.1 s and 1.9 ms a task; Ray start 4.1 s plus 0.56 s before its
+workers answer, 1.0 ms a task, and a 246 MB install against 25 MB. A flight takes seconds,
+so the per-task cost is noise either way; Dask starts faster, installs smaller and joins a
+cluster by its scheduler's address (``--scheduler tcp://host:8786``) with the same code.
+
+A flight never raises out of its task: whatever happens (a mission that diverged, a
+simulator that failed, a timeout) becomes its row's status and error text. The results file
+is rewritten whole (to a temporary file, then renamed) as rows arrive, so it is valid at
+every moment, Ctrl-C and SIGTERM included.
+"""
+
+import contextlib
+import fcntl
+import json
+import logging
+import os
+import platform
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from quadlift.campaign import Campaign, Flight
+from quadlift.overrides import toml_literal
+
+RESULTS = "results.parquet"
+META = "campaign.json"
+DONE = ("completed", "diverged", "lost", "non-finite", "stopped")  # a flight's outcome (not "error")
+PORT_SLOTS = 200  # fly mode: port offsets PORT_BASE + 100 k, one per concurrently flying slot
+PORT_BASE = 1000
+
+
+# ---------------------------------------------------------------------------------------------
+# one flight, on a worker
+
+
+def flight_task(spec: dict) -> dict:
+    """Fly one flight; its row (never raises)."""
+    t0 = time.perf_counter()
+    row = {"flight": spec["index"], "key": spec["key"], **{k: _cell(v) for k, v in spec["values"].items()},
+           "worker": f"{socket.gethostname()}:{os.getpid()}", "command": spec["command"]}
+    try:
+        summary = (_run if spec["mode"] == "run" else _fly)(spec)
+        row.update({k: v for k, v in flatten(summary).items() if k not in row})
+        row.setdefault("error", None)
+    except Exception as e:  # noqa: BLE001 - the row says what went wrong; the campaign goes on
+        row.update(status="error", reason=None, error=f"{type(e).__name__}: {e}"[-2000:])
+    row["flight_wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _mission(spec):
+    import tomllib
+
+    from quadlift.overrides import mission_from
+
+    data = tomllib.loads(spec["mission_text"]) if spec["mission_text"] is not None else {}
+    return mission_from(data, spec["mission_name"], spec["overrides"])
+
+
+def _run(spec) -> dict:
+    from quadlift.inprocess import run_mission
+
+    m = _mission(spec)
+    summary, log = run_mission(m, m.controller.kind)
+    if spec["keep"]:
+        keep = Path(spec["keep"])
+        keep.mkdir(parents=True, exist_ok=True)
+        (keep / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        log.save(keep / "flight.npz")
+    return summary
+
+
+def _fly(spec) -> dict:
+    m = _mission(spec)  # validated on the worker too: a bad flight fails here, not in a subprocess
+    with tempfile.TemporaryDirectory(prefix="quadlift-flight-") as tmp, _port_slot() as slot:
+        out = Path(spec["keep"]) if spec["keep"] else Path(tmp) / "out"
+        cmd = [sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet", "--out", str(out),
+               "--port-offset", str(PORT_BASE + 100 * slot)]
+        if not spec["pin"]:
+            cmd.append("--no-pin")
+        if spec["mission_text"] is not None:
+            path = Path(tmp) / "mission.toml"
+            path.write_text(spec["mission_text"])
+            cmd.append(str(path))
+        for k, v in spec["overrides"].items():
+            cmd += ["--set", f"{k}={toml_literal(v)}"]
+        budget = 120.0 + 20.0 * m.duration_s  # a lockstep flight at 1/20 real time still ends
+        try:
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=budget,
+                               env=dict(os.environ, MAVLINK20="1"))
+        except subprocess.TimeoutExpired:
+            raise RuntimeError(f"quadlift fly did not end within {budget:.0f} s") from None
+        path = out / "summary.json"
+        if not path.exists():
+            tail = (r.stderr or r.stdout).strip().splitlines()[-3:]
+            raise RuntimeError(f"quadlift fly exited {r.returncode} without a summary: " + " | ".join(tail))
+        return json.loads(path.read_text())
+
+
+@contextlib.contextmanager
+def _port_slot():
+    """A port slot no other flight on this host holds (an flock'd file, freed if we die)."""
+    d = Path(tempfile.gettempdir()) / "quadlift-port-slots"
+    d.mkdir(exist_ok=True)
+    for k in range(PORT_SLOTS):
+        f = open(d / f"{k}.lock", "w")  # noqa: SIM115 - held for the flight
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        try:
+            yield k
+        finally:
+            f.close()
+        return
+    raise RuntimeError(f"all {PORT_SLOTS} port slots of this host are in use")
+
+
+def flatten(summary: dict) -> dict:
+    """A summary as columns: windows as ``rms.<window>.<axis>``, nested tables joined by dots,
+    lists as JSON text."""
+    out = {}
+    for w in summary.get("windows", []):
+        for axis, v in w["rms_m"].items():
+            if axis != "samples":
+                out[f"rms.{w['name']}.{axis}"] = v
+
+    def walk(d, pre):
+        for k, v in d.items():
+            if pre == "" and k == "windows":
+                continue
+            if isinstance(v, dict):
+                walk(v, f"{pre}{k}.")
+            else:
+                out[f"{pre}{k}"] = _cell(v)
+
+    walk(summary, "")
+    return out
+
+
+def _cell(v):
+    return json.dumps(v) if isinstance(v, list | dict) else v
+
+
+# ---------------------------------------------------------------------------------------------
+# the campaign, on the client
+
+
+def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: str | None = None,
+          resume: bool = False, keep_logs: bool = False, progress: bool = True) -> int:
+    """Fly every flight not already done; returns the exit status (0: every flight has an
+    outcome, 1: some could not be flown, 130: interrupted)."""
+    from quadlift.report import write_report
+
+    out.mkdir(parents=True, exist_ok=True)
+    results = out / RESULTS
+    rows = read_rows(results) if resume and results.exists() else []
+    done = {r["key"] for r in rows if r.get("status") in DONE}
+    rows = [r for r in rows if r["key"] in done]
+    todo = [f for f in camp.flights if f.key not in done]
+    cpus = os.cpu_count() or 1
+    if workers is None:
+        workers = max(1, cpus // 2) if camp.mode == "fly" else cpus
+    meta = _meta(camp, workers, scheduler)
+    (out / META).write_text(json.dumps(meta, indent=2) + "\n")
+    specs = [_spec(camp, f, out if keep_logs else None, pin=camp.mode == "fly" and workers == 1
+                   and not scheduler and cpus >= 2) for f in todo]
+    say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
+    say(f"quadlift sweep: {camp.name}: {len(camp.flights)} flights ({len(done)} done before), mode "
+        f"{camp.mode}, {'scheduler ' + scheduler if scheduler else f'{workers} local workers'} -> {out}/")
+    interrupted = False
+    if todo:
+        interrupted = _fly_all(specs, rows, results, workers, scheduler, progress, len(camp.flights))
+    write_rows(rows, results)
+    report = write_report(out)
+    counts = _counts(rows)
+    line = ", ".join(f"{n} {s}" for s, n in counts.items())
+    status = "interrupted" if interrupted else "done"
+    print(f"sweep: {status}: {len(rows)} of {len(camp.flights)} flights: {line or 'none'}")
+    print(f"wrote {results} and {report}")
+    if interrupted:
+        return 130
+    return 1 if counts.get("error") else 0
+
+
+def _spec(camp: Campaign, f: Flight, keep_root: Path | None, pin: bool) -> dict:
+    over = camp.overrides(f)
+    base, text = camp.base(f)
+    words = ["quadlift", "run" if camp.mode == "run" else "fly --lockstep"]
+    if base:
+        words.append(_rel(base))
+    words += [f"--set '{k}={toml_literal(v)}'" for k, v in over.items()]
+    return {"index": f.index, "key": f.key, "values": f.values, "overrides": over, "mode": camp.mode,
+            "mission_text": text, "mission_name": base or "<defaults>",
+            "command": " ".join(words), "pin": pin,
+            "keep": str(keep_root / "flights" / f"{f.index:05d}") if keep_root else None}
+
+
+def _rel(path: str) -> str:
+    with contextlib.suppress(ValueError):
+        return str(Path(path).relative_to(Path.cwd()))
+    return path
+
+
+def _fly_all(specs, rows, results, workers, scheduler, progress, total) -> bool:
+    """Submit, collect, write as rows arrive; True if interrupted (Ctrl-C, SIGTERM)."""
+    from distributed import Client, LocalCluster, as_completed
+
+    def on_term(_s, _f):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    cluster = None
+    t0 = time.monotonic()
+    start = len(rows)
+    last_write = 0.0
+    try:
+        if scheduler:
+            client = Client(scheduler, timeout="20s")
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+            client = Client(cluster)
+        futures = client.map(flight_task, specs, pure=False)
+        try:
+            for fut in as_completed(futures):
+                try:
+                    row = fut.result()
+                except Exception as e:  # noqa: BLE001 - a worker that died: the row says so
+                    row = {"status": "error", "error": f"{type(e).__name__}: {e}"}
+                    row.update({"flight": -1, "key": fut.key})
+                rows.append(row)
+                now = time.monotonic()
+                if now - last_write > 2.0:
+                    write_rows(rows, results)
+                    last_write = now
+                if progress:
+                    _progress(len(rows), total, len(rows) - start, len(specs), now - t0)
+            return False
+        except KeyboardInterrupt:
+            client.cancel(futures)
+            return True
+        finally:
+            if progress:
+                sys.stderr.write("\n")
+            client.close()
+    except KeyboardInterrupt:
+        return True
+    finally:
+        if cluster is not None:
+            cluster.close()
+        signal.signal(signal.SIGTERM, old)
+
+
+def _progress(done, total, new, todo, elapsed) -> None:
+    eta = elapsed / new * (todo - new) if new else float("nan")
+    frac = done / total if total else 1.0
+    sys.stderr.write(f"\r  [{'#' * int(30 * frac):<30}] {done}/{total} flights, "
+                     f"{elapsed:.0f} s, ETA {eta:.0f} s ")
+    sys.stderr.flush()
+
+
+def _counts(rows) -> dict:
+    counts = {}
+    for r in rows:
+        s = r.get("status") or "?"
+        counts[s] = counts.get(s, 0) + 1
+    return dict(sorted(counts.items()))
+
+
+def _meta(camp: Campaign, workers, scheduler) -> dict:
+    return {"name": camp.name, "description": camp.description, "campaign": _rel(camp.source),
+            "mission": ", ".join(_rel(p) if p else "the built-in paper scenario"
+                                 for p, _ in camp.missions.values()), "mode": camp.mode,
+            "flights": len(camp.flights), "grid": list(camp.grid_keys), "random": list(camp.random_keys),
+            "cells": list(camp.cell_keys), "sets": camp.sets, "commit": _commit(),
+            "machine": {"host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),
+                        "platform": platform.platform()},
+            "engine": {"scheduler": scheduler, "workers": None if scheduler else workers},
+            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def _commit() -> str | None:
+    git = shutil.which("git")
+    if not git:
+        return None
+    try:
+        r = subprocess.run([git, "describe", "--always", "--dirty"], capture_output=True, text=True,
+                           cwd=Path(__file__).parent, timeout=5)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return r.stdout.strip() or None
+
+
+# ---------------------------------------------------------------------------------------------
+# the results file
+
+
+def write_rows(rows: list[dict], path: Path) -> None:
+    """All rows, atomically (a temporary file renamed over the old one)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols: dict[str, list] = {}
+    for r in rows:
+        for k in r:
+            cols.setdefault(k, [])
+    for k, col in cols.items():
+        col.extend(r.get(k) for r in rows)
+    table = pa.table({k: _column(v) for k, v in cols.items()})
+    tmp = path.with_suffix(".parquet.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def _column(values: list):
+    import pyarrow as pa
+
+    try:
+        return pa.array(values)
+    except (pa.ArrowInvalid, pa.ArrowTypeError):  # mixed kinds in one column (a varied key): as text
+        return pa.array([None if v is None else json.dumps(v) if not isinstance(v, str) else v
+                         for v in values])
+
+
+def read_rows(path: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
