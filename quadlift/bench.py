@@ -202,6 +202,47 @@ def fly_lockstep(args) -> dict:
             "fly_lockstep_cpus": len(cpus)}
 
 
+@benchmark("sweep")
+def sweep_bench(args) -> dict:
+    """Campaign throughput: ``sweep_flights`` (default 2 per CPU) 100 s paper missions in process
+    through `quadlift sweep` on every CPU (``sweep_flights_per_hour``, cluster start included),
+    against the same flights in a bare loop of ``run_mission`` on one CPU.
+    ``sweep_overhead_s`` is the engine's cost per flight: the sweep's CPU-seconds per flight
+    (wall x workers / flights) less the bare loop's seconds per flight."""
+    import tempfile
+    import time
+
+    from quadlift.campaign import load_campaign
+    from quadlift.inprocess import run_mission
+    from quadlift.overrides import mission_with
+    from quadlift.sweep import sweep
+
+    cpus = getattr(args, "all_cpus", None) or os.sched_getaffinity(0)
+    n = max(1, getattr(args, "sweep_flights", 2 * len(cpus)))
+    run_mission(mission_with(None, {"duration_s": 2.0, "events": [], "windows": []}))  # kernels
+    t0 = time.perf_counter()
+    for seed in range(1, n + 1):
+        run_mission(mission_with(None, {"seed": seed}))
+    bare = (time.perf_counter() - t0) / n
+    pinned = os.sched_getaffinity(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.toml"
+        path.write_text(f'name = "bench"\n[grid]\nseed = {{ from = 1, to = {n} }}\n')
+        camp = load_campaign(path)
+        os.sched_setaffinity(0, cpus)  # the cluster's workers inherit it
+        try:
+            t0 = time.perf_counter()
+            code, _ = sweep(camp, Path(tmp) / "out", workers=len(cpus), progress=False)
+            wall = time.perf_counter() - t0
+        finally:
+            os.sched_setaffinity(0, pinned)
+    if code != 0:
+        raise RuntimeError(f"quadlift sweep exited {code}")
+    return {"sweep_flights": n, "sweep_workers": len(cpus), "sweep_wall_s": wall,
+            "sweep_flights_per_hour": n / wall * 3600.0, "sweep_bare_flight_s": bare,
+            "sweep_overhead_s": wall * len(cpus) / n - bare}
+
+
 # --------------------------------------------------------------------------------------
 # running, environment, output
 

@@ -156,9 +156,9 @@ def _cell(v):
 
 
 def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: str | None = None,
-          resume: bool = False, keep_logs: bool = False, progress: bool = True) -> int:
-    """Fly every flight not already done; returns the exit status (0: every flight has an
-    outcome, 1: some could not be flown, 130: interrupted)."""
+          resume: bool = False, keep_logs: bool = False, progress: bool = True) -> tuple[int, list[str]]:
+    """Fly every flight not already done; returns (the exit status: 0 every flight has an
+    outcome, 1 some could not be flown, 130 interrupted; the lines that say how it ended)."""
     from quadlift.report import write_report
 
     out.mkdir(parents=True, exist_ok=True)
@@ -185,11 +185,9 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
     counts = _counts(rows)
     line = ", ".join(f"{n} {s}" for s, n in counts.items())
     status = "interrupted" if interrupted else "done"
-    print(f"sweep: {status}: {len(rows)} of {len(camp.flights)} flights: {line or 'none'}")
-    print(f"wrote {results} and {report}")
-    if interrupted:
-        return 130
-    return 1 if counts.get("error") else 0
+    code = 130 if interrupted else 1 if counts.get("error") else 0
+    return code, [f"sweep: {status}: {len(rows)} of {len(camp.flights)} flights: {line or 'none'}",
+                  f"wrote {results} and {report}"]
 
 
 def _spec(camp: Campaign, f: Flight, keep_root: Path | None, pin: bool) -> dict:
@@ -227,8 +225,10 @@ def _fly_all(specs, rows, results, workers, scheduler, progress, total) -> bool:
         if scheduler:
             client = Client(scheduler, timeout="20s")
         else:
+            # every socket on loopback (the scheduler's and the workers' HTTP servers included)
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                                   host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                   worker_dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
             client = Client(cluster)
         futures = client.map(flight_task, specs, pure=False)
         try:

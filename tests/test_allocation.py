@@ -286,11 +286,11 @@ def test_returned_array_is_a_copy():
 
 def test_shape_errors_raise():
     alloc = TensionAllocator(4, t_max=T_MAX)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^expected directions \(3, 4\) and u \(3,\)$"):
         alloc.solve(D0[:, :3], np.zeros(3))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^need finite t_min < t_max$"):
         TensionAllocator(4, t_max=1.0, t_min=2.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^weights must be finite and positive$"):
         TensionAllocator(4, t_max=1.0, weights=[1, 1, 0, 1])
 
 
@@ -390,7 +390,7 @@ def test_vertical_row_weight_keeps_the_horizontal_force_when_infeasible():
     u_ok = np.array([3.0, -2.0, M_P * G])
     np.testing.assert_allclose(weighted.solve(D0, u_ok), brute_force_qp(D0, u_ok, 5.0, T_MAX), atol=1e-6)
     assert weighted.last_status == "optimal"
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^row_weights must be finite and positive$"):
         TensionAllocator(4, t_max=T_MAX, row_weights=(1.0, 1.0, 0.0))
 
 

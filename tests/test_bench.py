@@ -56,12 +56,13 @@ def test_registry_is_the_extension_point(monkeypatch, tmp_path):
     data = json.loads(out.read_text())
     assert data["dummy_rtf"] == 6.0 and "plant_rtf" not in data
     assert data["keys_by_benchmark"] == {"dummy": ["dummy_rtf", "dummy_samples"]}
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^benchmark 'dummy' registered twice$"):
         bench.benchmark("dummy")(dummy)
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--only", "nope"], "--only: unknown benchmark 'nope'; known: plant, closed_loop, sitl, fly_lockstep"),
+    (["--only", "nope"],
+     "--only: unknown benchmark 'nope'; known: plant, closed_loop, sitl, fly_lockstep, sweep"),
     (["--repeat", "0"], "--repeat: got 0; must be an integer >= 1"),
     (["--steps", "-1"], "--steps: got -1; must be an integer >= 1"),
 ])

@@ -31,7 +31,7 @@ def test_param_table_validates():
     assert not t.set("RO", int_to_wire(2), INT32) and t["RO"] == 1
     assert not t.set("NOPE", 1.0)
     assert [p.name for p in t] == ["A", "B", "RO"] and t.index("B") == 1
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^parameter name 'XXXXXXXXXXXXXXXXX' is longer than 16 characters$"):
         t.add("X" * 17, REAL32, 0.0)
 
 
@@ -52,9 +52,9 @@ def test_payload_record_roundtrip_and_layout():
     assert s.seq == 7 and s.t == pytest.approx(1.234567)
     np.testing.assert_array_equal(s.position, [1, 2, 3])
     np.testing.assert_array_equal(s.tensions, [10, 20, 30, 40])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^payload record length 151 != 120 \+ 8 x 4$"):
         payload_wire.decode(data[:-1])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^payload record version 2, this reader knows 1$"):
         payload_wire.decode(struct.pack("<H", 2) + data[2:])
     assert payload_wire.payload_key("f") == "quadlift/f/payload/state"
 

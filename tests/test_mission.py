@@ -529,7 +529,8 @@ def test_link_shorthand_overrides_and_outages(write):
     assert lk.payload == Channel(loss=0.1, delay_ms=10.0, jitter_ms=5.0, reorder=1.0)
     assert [lk.channel(c) for c in CHANNELS] == [lk.api_up, lk.api_down, lk.gcs_up, lk.gcs_down,
                                                  lk.payload]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^channel must be one of api_up, api_down, gcs_up, gcs_down, "
+                                         "payload, got 'api'$"):
         lk.channel("api")
     assert lk.outages == (Outage(30.0, 2.0, (1, 3), ("api", "payload")),
                           Outage(80.5, 40.0, (), OUTAGE_LINKS))

@@ -80,6 +80,34 @@ def test_plot_writes_every_figure(tmp_path, capsys):
         assert str(run / "figures" / name) in out
 
 
+def test_the_figures_draw_the_logged_quantities(tmp_path, monkeypatch):
+    """What is drawn, not only that a file exists: fig. 3's magnitude line and its window RMS
+    marks, fig. 7's tension of every cable, from the run's own arrays."""
+    import quadlift.plots as plots
+
+    drawn = {}
+    save = plots._save
+    monkeypatch.setattr(plots, "_save",
+                        lambda fig, path: drawn.setdefault(path.name, fig) and save(fig, path))
+    run = write_run(tmp_path / "run")
+    assert main(["plot", str(run)]) == 0
+    d = np.load(run / "flight.npz")
+    t, mag = d["t"], np.linalg.norm(d["payload_err"], axis=1)
+    ax_mag = drawn["fig03_error.png"].axes[3]
+    (line,) = [ln for ln in ax_mag.get_lines() if ln.get_label() == "$|e|$"]
+    np.testing.assert_allclose(line.get_ydata(), mag)
+    sel = (t >= 10.0) & (t <= 60.0)
+    rms = float(np.sqrt(np.mean(mag[sel] ** 2)))
+    assert any(a.get_text() == f"before RMS {rms:.3g} m" for a in ax_mag.texts)
+    lo, hi = ax_mag.get_ylim()
+    assert lo <= 0.0 < mag[t >= 10.0].max() <= hi  # the windows' errors are in view
+    ax_t = drawn["fig07_tensions.png"].axes[0]
+    lines = [ln for ln in ax_t.get_lines() if ln.get_label().startswith("cable")]
+    assert [ln.get_label() for ln in lines] == ["cable 1", "cable 2", "cable 3", "cable 4"]
+    for i, ln in enumerate(lines):
+        np.testing.assert_allclose(ln.get_ydata(), d["tension"][:, i])
+
+
 def test_plot_out_and_compare(tmp_path, capsys):
     a = write_run(tmp_path / "asm", "asm")
     b = write_run(tmp_path / "sm", "sm", seed=1)

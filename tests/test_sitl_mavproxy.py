@@ -75,7 +75,8 @@ def test_mavproxy_lists_four_vehicles(tmp_path):
     out = "".join(lines)
     assert seen == {1, 2, 3, 4}, out[-2000:]
     assert got_params, out[-2000:]
-    assert "ARMED" in out and "Mode LOITER" in out, out[-2000:]  # PX4 AUTO.LOITER = Hold
+    # MAVProxy's own words for the target vehicle ("DISARMED" must not count as "ARMED")
+    assert re.search(r"(?<!DIS)ARMED", out) and "Mode LOITER" in out, out[-2000:]  # AUTO.LOITER = Hold
     parm = (tmp_path / f"mav_{TARGET}_1.parm").read_text()
     assert re.search(rf"^MAV_SYS_ID\s+{TARGET}$", parm, re.M), parm[:500]
     assert len(parm.strip().splitlines()) == N_PARAMS

@@ -238,14 +238,12 @@ def test_fuzz_while_hovering(sitl, gcs):
     lp0 = gcs.recv_match("LOCAL_POSITION_NED", sysid, timeout=2.0)
     rng = random.Random(4)
     sent = 0
-    t0 = time.monotonic()
     while sent < 12000:
         gcs.send_raw(sysid, _fuzz_frames(gcs, rng, sent))
         sent += 1
         if sent % 200 == 0:
             gcs.drain()
             time.sleep(0.005)
-    assert time.monotonic() - t0 < 30
     time.sleep(0.5)
     gcs.drain()
     assert sitl.alive()

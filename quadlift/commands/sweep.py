@@ -31,8 +31,11 @@ def register(sub) -> None:
 
     r = sub.add_parser("report", help="rebuild a campaign's report.md and rms.png from its results",
                        description="Rebuild DIR/report.md and DIR/rms.png from DIR/results.parquet "
-                       "and DIR/campaign.json (as `quadlift sweep` wrote them).")
-    r.add_argument("results", help="the sweep's output folder, or its results.parquet")
+                       "and DIR/campaign.json (as `quadlift sweep` wrote them); with --into, one "
+                       "document of every DIR's report (how docs/RESULTS.md is made).")
+    r.add_argument("results", nargs="+", help="a sweep's output folder, or its results.parquet")
+    r.add_argument("--into", default=None, metavar="FILE",
+                   help="write one markdown document of all the reports (e.g. docs/RESULTS.md)")
     r.set_defaults(func=cmd_report)
 
 
@@ -53,19 +56,28 @@ def cmd_sweep(args) -> int:
     out = Path(args.out or f"runs/sweep-{camp.name}")
     if (out / RESULTS).exists() and not args.resume:
         raise CliError(f"{out / RESULTS} exists: --resume to continue it, or another --out")
-    return sweep(camp, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                 keep_logs=args.keep_logs, progress=not args.quiet)
+    code, lines = sweep(camp, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                        keep_logs=args.keep_logs, progress=not args.quiet)
+    print("\n".join(lines))
+    return code
 
 
 def cmd_report(args) -> int:
-    from quadlift.report import write_report
+    from quadlift.report import write_collection, write_report
     from quadlift.sweep import META, RESULTS
 
-    out = Path(args.results)
-    if out.name == RESULTS:
-        out = out.parent
-    for need in (RESULTS, META):
-        if not (out / need).exists():
-            raise CliError(f"{out / need}: not found (give the folder `quadlift sweep` wrote)")
-    print(f"wrote {write_report(out)}")
+    dirs = []
+    for given in args.results:
+        out = Path(given)
+        if out.name == RESULTS:
+            out = out.parent
+        for need in (RESULTS, META):
+            if not (out / need).exists():
+                raise CliError(f"{out / need}: not found (give the folder `quadlift sweep` wrote)")
+        dirs.append(out)
+    for out in dirs:
+        print(f"wrote {write_report(out)}")
+    if args.into:
+        command = " ".join(["quadlift report", *args.results, "--into", args.into])
+        print(f"wrote {write_collection(dirs, Path(args.into), command)}")
     return 0
