@@ -35,7 +35,7 @@ from gcs.payload_sub import PayloadSubscriber
 from mavlink_bridge import px4
 from mavlink_bridge.tlog import TlogWriter
 from quadlift.control.align import CommandHistory, predict_attitude
-from quadlift.control.ground import GroundController
+from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
@@ -80,7 +80,7 @@ class GroundStation:
         self.mission, self.cfg = mission, cfg
         self.kind = kind or mission.controller.kind
         self.n = mission.vehicle_count
-        self.ctrl = GroundController(mission, self.kind)
+        self.ctrl = make_controller(mission, self.kind)
         self._warm_up()
         self.tick_us = int(round(1e6 / mission.rates.ground_hz))
         self.end_us = int(round(mission.duration_s * 1e6))
@@ -150,7 +150,7 @@ class GroundStation:
         """Compile (or load) the controller's kernels on a throwaway copy, before connecting:
         a first compile takes seconds, which a lockstep simulator would wait out tick 0 for
         and a real-time fleet would fly without its ground station."""
-        m, ctl = self.mission, GroundController(self.mission, self.kind)
+        m, ctl = self.mission, make_controller(self.mission, self.kind)
         p0 = np.asarray(m.initial.payload_position_m, float)
         quads = (p0 + np.asarray(m.payload.attachments_m, float)
                  + np.asarray(m.formation.desired_directions()) * m.cables.rest_length_m)

@@ -18,6 +18,7 @@ status. Rules for command modules:
 """
 
 import argparse
+import contextlib
 import importlib
 import json
 import math
@@ -84,6 +85,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (MissionError, CliError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `quadlift ... | head`: the reader left; nothing more to say
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 # --------------------------------------------------------------------------------------

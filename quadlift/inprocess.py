@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from quadlift.control.ground import GroundController
+from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
@@ -34,9 +34,9 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     model = PlantModel.from_mission(mission)
     x0, w0, _ = initial_state(mission, model)
     plant = Plant(model, x0, mission.rates.physics_dt_s, gusts=gusts_for(mission), wcmd=w0)
-    ctrl = GroundController(mission, kind)
+    ctrl = make_controller(mission, kind)
     thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
-    onboard = Onboard(mission, kind, x0, thrust0)
+    onboard = Onboard(mission, onboard_kind(kind), x0, thrust0)
     n = mission.vehicle_count
     steps = mission.rates.ground_steps
     n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))

@@ -67,7 +67,6 @@ __all__ = [
     "CHANNELS",
     "OUTAGE_LINKS",
     "REFERENCE_KINDS",
-    "CONTROLLER_KINDS",
     "NOMINAL_APPLIES_TO",
     "PAYLOAD_SHAPES",
     "HOVER_THRUST_MARGIN",
@@ -80,7 +79,6 @@ __all__ = [
 ]
 
 REFERENCE_KINDS = ("circle", "hover", "paper", "waypoints")
-CONTROLLER_KINDS = ("asm", "fl", "sm")
 NOMINAL_APPLIES_TO = ("all", "payload")
 PAYLOAD_SHAPES = ("box",)
 
@@ -1055,6 +1053,14 @@ class _Parser:
             self.bad(key, s, "must be one of " + ", ".join(json.dumps(a) for a in allowed))
         return s
 
+    def controller_kind(self, v: Any) -> str:
+        """A built-in controller or an import path (imported only when it flies)."""
+        from quadlift.control.registry import HELP, is_spec
+
+        if not (isinstance(v, str) and is_spec(v)):
+            self.bad("controller.kind", v, f"must be {HELP}")
+        return v
+
     def boolean(self, v: Any, key: str) -> bool:
         if not isinstance(v, bool):
             self.bad(key, v, "must be true or false", typed=True)
@@ -1446,7 +1452,7 @@ class _Parser:
             formation_tilt_disturbance_infeasible_only=self.boolean(
                 form.get("tilt_disturbance_infeasible_only", b.formation_tilt_disturbance_infeasible_only),
                 "controller.formation.tilt_disturbance_infeasible_only"),
-            kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
+            kind=self.controller_kind(t.get("kind", b.kind)),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
             max_tilt_deg=top("max_tilt_deg", lo=0.0, hi=80.0, what="must be a tilt in (0, 80] degrees"),
             rotor_lag_target_s=top("rotor_lag_target_s", lo=0.0, lo_open=False, hi=1.0,

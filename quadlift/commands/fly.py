@@ -22,6 +22,7 @@ from quadlift.cli import CliError
 from quadlift.commands.gcs import EXIT_DIVERGED, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
+from quadlift.overrides import toml_literal
 
 SITL_READY = "quadlift sitl: ready"
 
@@ -67,12 +68,13 @@ def _py(*args) -> list:
 
 
 def cmd_fly(args) -> int:
-    m = apply_link_flags(mission_for(args.mission, args.mass_error, args.seed, args.sets), args, CliError)
+    m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
+    m = apply_link_flags(m, args, CliError)
     if not args.lockstep and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number")
     if not 0 <= args.port_offset <= 40000:
         raise CliError(f"--port-offset: got {args.port_offset}; must be in 0..40000")
-    kind = args.controller or m.controller.kind
+    kind = m.controller.kind
     out = Path(args.out or f"runs/{m.name}-fly")
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sitl_summary.json"):
@@ -87,6 +89,7 @@ def cmd_fly(args) -> int:
                    "--zenoh", pt["zenoh"])
     sitl_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
     sitl_cmd += _link_args(args)
+    sitl_cmd += ["--set", f"controller.kind={toml_literal(kind)}"]  # its onboard attitude loop
     gcs_cmd = _py("quadlift.cli", "gcs", *common, "--controller", kind, "--out", str(out),
                   "--api-base", str(pt["api"]), "--vehicle-base", str(pt["vehicle"]),
                   "--zenoh", pt["zenoh"], "--at-end", "disarm")

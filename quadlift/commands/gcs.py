@@ -105,10 +105,10 @@ def cmd_gcs(args) -> int:
         _positive(name, v)
     if args.command_tries < 1:
         raise CliError(f"--command-tries: got {args.command_tries}; must be >= 1")
-    m = mission_for(args.mission, args.mass_error, args.seed, args.sets)
+    m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
-    kind = args.controller or m.controller.kind
+    kind = m.controller.kind
     out = Path(args.out or f"runs/{m.name}-gcs")
 
     from gcs.station import GcsConfig, GcsError, GroundStation

@@ -6,8 +6,6 @@ from pathlib import Path
 
 from quadlift.cli import CliError
 
-CONTROLLERS = ("asm", "sm", "fl")
-
 
 def add_overrides(p) -> None:
     """--mass-error and --seed, as every flying command takes them."""
@@ -22,9 +20,10 @@ def add_overrides(p) -> None:
 
 def add_controller(p) -> None:
     """--controller, as every flying command takes it."""
-    p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="asm (paper), sm (constant gains), fl (feedback linearisation); "
-                        "default: the mission's")
+    from quadlift.control.registry import HELP
+
+    p.add_argument("--controller", default=None, metavar="NAME",
+                   help=f"{HELP}; default: the mission's controller.kind")
 
 
 def format_flight(s: dict) -> str | None:
@@ -32,9 +31,12 @@ def format_flight(s: dict) -> str | None:
     return f"{format_summary(s)}\n{format_table1([s])}" if s["ticks"] else None
 
 
-def mission_for(path, mass_error=None, seed=None, sets=()):
+def mission_for(path, mass_error=None, seed=None, sets=(), controller=None):
     """The mission with command-line overrides applied: ``--set KEY=VALUE`` strings, then
-    --seed and --mass-error (quadlift.overrides; validated like the file)."""
+    --seed, --mass-error and --controller (quadlift.overrides; validated like the file), its
+    controller imported and checked (a user's class that cannot be flown is refused here)."""
+    from quadlift.control.registry import ControllerError, controller_class
+    from quadlift.mission import MissionError
     from quadlift.overrides import mission_with, parse_assignment
 
     over = dict(parse_assignment(s) for s in sets)
@@ -42,7 +44,15 @@ def mission_for(path, mass_error=None, seed=None, sets=()):
         over["seed"] = seed
     if mass_error is not None:
         over["mass_error"] = mass_error
-    return mission_with(path, over)
+    if controller is not None:
+        over["controller"] = controller
+    m = mission_with(path, over)
+    try:
+        controller_class(m.controller.kind)
+    except ControllerError as e:
+        raise MissionError(f"{m.source}: controller.kind: {e}", source=m.source, key="controller.kind",
+                           problem=str(e)) from None
+    return m
 
 
 def register(sub) -> None:
@@ -66,8 +76,8 @@ def register(sub) -> None:
 def cmd_run(args) -> int:
     if args.log_hz <= 0:
         raise CliError(f"--log-hz: got {args.log_hz}; must be a positive number")
-    m = mission_for(args.mission, args.mass_error, args.seed, args.sets)
-    kind = args.controller or m.controller.kind
+    m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
+    kind = m.controller.kind
     out = Path(args.out or f"runs/{m.name}-{kind}")
     out.mkdir(parents=True, exist_ok=True)
     from quadlift.inprocess import run_mission
@@ -111,7 +121,9 @@ def _one(job):
 
 def table1_rows(path, mass_error, seed, jobs: int = 2, sets=()) -> list[dict]:
     """Summaries of ASM, SM and FL on one mission (runs in parallel processes)."""
-    work = [(path, mass_error, seed, tuple(sets), k) for k in CONTROLLERS]
+    from quadlift.control.registry import BUILTIN
+
+    work = [(path, mass_error, seed, tuple(sets), k) for k in BUILTIN]
     if jobs <= 1:
         return [_one(w) for w in work]
     from concurrent.futures import ProcessPoolExecutor

@@ -1,17 +1,16 @@
 """The ground-side controller: payload loop, tension distribution, formation loop.
 
-One object, one method: ``update(t, payload state, vehicle states) -> targets``.
-Both the in-process runner and the MAVLink ground station call it, so it reads
-only what a ground station can measure (no tensions, no true parameters) and
-imports nothing from ``sim``.
+The paper's controller (and its SM and FL baselines) under the protocol every runner flies
+(``quadlift.control.base``): ``update(t, payload state, vehicle states) -> targets``, called
+alike by the in-process runner and the MAVLink ground station; ``self._nd`` holds the
+tick's (possibly tilted) desired cable directions.
 """
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from quadlift.control.allocation import TensionAllocator
 from quadlift.control.asm import MODES, adapt_feedforward_mass, initial_gains, law_params
+from quadlift.control.base import GroundControl
 from quadlift.control.loops import (
     formation_frame,
     formation_targets,
@@ -23,23 +22,7 @@ from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
 
-@dataclass
-class GroundTick:
-    """What one update decided, for logs and plots (arrays are reused between ticks)."""
-
-    ref: np.ndarray  # (3,) reference the payload loop tracked this tick
-    error: np.ndarray  # (3,) payload position error e_P
-    s: np.ndarray  # (3,) payload sliding variable
-    force: np.ndarray  # (3,) u_P, total cable force commanded
-    tension_d: np.ndarray  # (N,) desired tensions
-    residual: np.ndarray  # (3,) part of u_P the bounded tensions cannot carry
-    formation_error: np.ndarray  # (N, 3)
-    thrust_vector: np.ndarray  # (N, 3) u_Qi
-    limited: np.ndarray  # (N,) tilt/thrust limited this tick
-    targets: np.ndarray  # (N, 4) roll, pitch, yaw (rad), thrust (N)
-
-
-class GroundController:
+class GroundController(GroundControl):
     """Adaptive sliding-mode payload and formation control with QP tension distribution.
 
     ``kind`` is "asm", "sm" or "fl" (see ``quadlift.control.asm``). Nominal masses
@@ -47,29 +30,21 @@ class GroundController:
     """
 
     def __init__(self, mission, kind: str | None = None):
-        self.mission = mission
         ctl = mission.controller
-        self.kind = kind or ctl.kind
+        super().__init__(mission, kind or ctl.kind)
         self.mode = MODES[self.kind]
-        n = self.n = mission.vehicle_count
-        self.dt = 1.0 / mission.rates.ground_hz
-        self.g = float(mission.gravity_m_s2)
-        self.m_p_hat = mission.payload.mass_kg * mission.nominal.factor("payload")
-        self.m_q_hat = np.full(n, mission.vehicle.mass_kg * mission.nominal.factor("vehicle"))
+        n = self.n
         self.yaw = float(ctl.yaw_rad)
         self.max_tilt = np.radians(mission.controller.max_tilt_deg)
         self.max_thrust = mission.vehicle.max_thrust_n
         self.par_p = law_params(ctl.payload)
         self.par_f = law_params(ctl.formation)
         self.gains_p = initial_gains(self.par_p)
-        self.bias_p = np.zeros(3)  # adaptive bias b^ of the payload loop (m/s^2)
         # learned ratio theta of the payload loop's feedforward mass (m^ (1 + theta) r_d'', x/y)
         self.ff_mass = np.zeros(1)
         self._ff_tau = float(ctl.feedforward_mass_tau_s)
         self.gains_f = np.stack([initial_gains(self.par_f) for _ in range(n)])
-        self.bias_f = np.zeros((n, 3))  # adaptive bias of each vehicle's formation loop (m/s^2)
         f = mission.formation
-        self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
         self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
         self._nd_body = self._d_body.T.copy()
         cab = mission.cables
@@ -99,7 +74,6 @@ class GroundController:
         self._r_p = np.eye(3)
         self._att_w = np.zeros((n, 3))
         self._lvl_w = np.zeros((n, 3))
-        self._nd = np.zeros((n, 3))
         self._u_local = np.zeros(3)
         # Tilting formation (``controller.formation_tilt``; loops.formation_tilt; README, Deviation
         # 14): the desired cable directions and the level attachment points are rotated by R_T,
@@ -135,10 +109,6 @@ class GroundController:
         self._lvl_ddot = np.zeros((n, 3))
         self._nd_ddot = np.zeros((n, 3))
         self._u_bal = np.zeros(3)
-        z3 = np.zeros(3)
-        self.tick = GroundTick(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(),
-                               np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, dtype=np.bool_),
-                               np.zeros((n, 4)))
 
     def reference(self, t: float):
         """(p, v, a) the payload loop tracks: the mission's reference, blended in from the start.
@@ -217,11 +187,6 @@ class GroundController:
         # saturated only when the vehicles are (tilt or thrust limit).
         self._payload_ok = not k.limited.any()
         return k.targets
-
-    @property
-    def desired_directions(self) -> np.ndarray:
-        """(N, 3) the desired cable directions commanded this tick (world; tilted if on)."""
-        return self._nd
 
     def accelerations(self, p_p: np.ndarray, quad_p: np.ndarray) -> np.ndarray:
         """(1 + N, 3) the acceleration the last targets give the payload (row 0) and each

@@ -44,6 +44,7 @@ from pymavlink.dialects.v20 import common as M
 
 from mavlink_bridge.link import UdpLink
 from mavlink_bridge.tlog import TlogWriter
+from quadlift.control.registry import onboard_kind
 from sim.fleet import Onboard
 from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
 from sim.model import PlantModel
@@ -109,7 +110,7 @@ class FleetProcess:
                            gusts=gusts_for(mission, horizon), wcmd=w0)
         self.n = n = mission.n
         thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
-        self.arr = Onboard(mission, mission.controller.kind, x0, thrust0)
+        self.arr = Onboard(mission, onboard_kind(mission.controller.kind), x0, thrust0)
         self.steps = mission.rates.ground_steps
         self.tick_us = int(round(self.steps * self.plant.dt * 1e6))
         self.now_us = 0

@@ -1,0 +1,90 @@
+"""What a ground controller is to quadlift: the protocol every runner flies (docs/CONTROLLERS.md).
+
+The in-process runner, the MAVLink ground station and the campaigns call the same object:
+``Controller(mission, kind)``, then once per ground tick
+``update(t, p_p, v_p, q_p, quad_p, quad_v, dt=None) -> targets`` with
+
+- ``t``: the sim time (s) the targets are for;
+- ``p_p``, ``v_p`` (3,): the payload's position and velocity (world ENU, m, m/s);
+- ``q_p`` (4,): its attitude quaternion (w, x, y, z; body -> world);
+- ``quad_p``, ``quad_v`` (N, 3): each vehicle's position and velocity;
+- ``dt``: the time since the previous update when it is not one ground tick (a ground
+  station that missed ticks), else None;
+- ``targets`` (N, 4): each vehicle's roll, pitch, yaw (rad) and collective thrust (N), which
+  the vehicles' onboard attitude loops fly.
+
+It reads only what a ground station measures (no tensions, no true parameters) and must
+not import ``sim``. :class:`GroundControl` supplies everything else the runners read, so a
+new controller subclasses it and writes ``update``: ``tick`` (what the logs and the safety
+envelope record: fill at least ``tick.ref`` and ``tick.error``), the nominal masses, the
+attachment points, the desired cable directions, gain and bias arrays for the logs (empty
+unless the controller adapts), and ``accelerations`` for the station's Smith predictor
+(default: none known, the states coast).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadlift.geometry import cable_directions
+
+
+@dataclass
+class GroundTick:
+    """What one update decided, for logs and plots (arrays are reused between ticks)."""
+
+    ref: np.ndarray  # (3,) reference the payload loop tracked this tick
+    error: np.ndarray  # (3,) payload position error e_P = reference - position
+    s: np.ndarray  # (3,) payload sliding variable
+    force: np.ndarray  # (3,) u_P, total cable force commanded
+    tension_d: np.ndarray  # (N,) desired tensions
+    residual: np.ndarray  # (3,) part of u_P the bounded tensions cannot carry
+    formation_error: np.ndarray  # (N, 3)
+    thrust_vector: np.ndarray  # (N, 3) u_Qi
+    limited: np.ndarray  # (N,) tilt/thrust limited this tick
+    targets: np.ndarray  # (N, 4) roll, pitch, yaw (rad), thrust (N)
+
+    @classmethod
+    def zeros(cls, n: int) -> "GroundTick":
+        z3 = np.zeros(3)
+        return cls(z3.copy(), z3.copy(), z3.copy(), z3.copy(), np.zeros(n), z3.copy(), np.zeros((n, 3)),
+                   np.zeros((n, 3)), np.zeros(n, dtype=np.bool_), np.zeros((n, 4)))
+
+
+class GroundControl:
+    """The base of every ground controller: the protocol's state and defaults."""
+
+    def __init__(self, mission, kind: str):
+        self.mission = mission
+        self.kind = kind
+        n = self.n = mission.vehicle_count
+        self.dt = 1.0 / mission.rates.ground_hz
+        self.g = float(mission.gravity_m_s2)
+        self.m_p_hat = mission.payload.mass_kg * mission.nominal.factor("payload")
+        self.m_q_hat = np.full(n, mission.vehicle.mass_kg * mission.nominal.factor("vehicle"))
+        self.attach_body = np.asarray(mission.payload.attachments_m, dtype=float)
+        f = mission.formation
+        self._nd = cable_directions(f.desired_roll_rad, f.desired_pitch_rad).T.copy()
+        self.gains_p = np.zeros((2, 3))  # adaptive gains q^, k^ of the payload loop (logs)
+        self.gains_f = np.zeros((n, 2, 3))  # of each vehicle's formation loop
+        self.bias_p = np.zeros(3)  # adaptive biases (m/s^2)
+        self.bias_f = np.zeros((n, 3))
+        self.tick = GroundTick.zeros(n)
+
+    def update(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float | None = None) -> np.ndarray:
+        raise NotImplementedError(f"{type(self).__name__} must implement update()")
+
+    @property
+    def desired_directions(self) -> np.ndarray:
+        """(N, 3) the desired cable directions of this tick (world; default: the mission's)."""
+        return self._nd
+
+    @property
+    def qp_fallbacks(self) -> int:
+        """Ticks the tension distribution fell back to its infeasible-request branch."""
+        return 0
+
+    def accelerations(self, p_p: np.ndarray, quad_p: np.ndarray) -> np.ndarray:
+        """(1 + N, 3) the acceleration the last targets give the payload and each vehicle, for
+        the station's Smith predictor (quadlift.control.align); default: none known."""
+        return np.zeros((self.n + 1, 3))
