@@ -13,7 +13,7 @@ little-endian, fixed header then N tensions::
     64     32    4 x f64 attitude quaternion (w, x, y, z), payload body -> ENU
     96     24    3 x f64 body angular rate, rad/s, payload body frame
     120    8n    n x f64 simulated cable tensions, N (for logging and analysis only:
-                         controllers must not use them, MODEL.md section 3)
+                         controllers must not use them, docs/MODEL.md section 3)
 
 A lockstep simulator with link impairments also puts, every tick and after the records
 that tick released, a 12-byte clock record on the same key (``version`` = CLOCK_VERSION,

@@ -10,7 +10,7 @@ quasi-static: no swing, no payload moments). That force is handed to the project
 tension distribution (``TensionAllocator``, the mission's bounds) for two formations:
 
 * the paper's fixed square (the mission's desired cable angles, heading 0), and
-* the tilting formation of README Deviation 14, turned toward F itself (its tilt bounded
+* the tilting formation of docs/DEVIATIONS.md, Deviation 14, turned toward F itself (its tilt bounded
   by ``formation_tilt_max_deg``) as a tilt told the exact gust would turn it.
 
 Reported per window: the median tension spread (max - min) / mean, the time during which

@@ -69,7 +69,7 @@ def tension_spread(tensions: np.ndarray) -> np.ndarray:
 def health(arrays, slack_windows=((20.0, 60.0), (70.0, 100.0)),
            spread_windows=((20.0, 60.0), (70.0, 100.0)), angle_from_s: float = 20.0,
            drop_s: float | None = 60.0) -> dict:
-    """The "Health" numbers of README's Results, from one flight.npz (``arrays``: a mapping).
+    """The "Health" numbers of docs/DEVIATIONS.md, from one flight.npz (``arrays``: a mapping).
 
     All from the decimated log (50 Hz by default), each row standing for one log period:
 

@@ -1,10 +1,10 @@
 """Mission files: one TOML file = one scenario, validated into frozen dataclasses.
 
-Every key has a default equal to the paper's scenario (``paper/MODEL.md`` section 6),
+Every key has a default equal to the paper's scenario (``docs/MODEL.md`` section 6),
 so an empty file *is* the paper's scenario and a file only says what differs.
 The file format is documented key by key in ``docs/MISSION_FORMAT.md``.
 
-Conventions (``DESIGN.md``):
+Conventions:
 
 * SI units everywhere; inertial frame ENU (z up).
 * Angles are radians in the dataclasses. In the file, a key ending in ``_deg`` is
@@ -115,7 +115,7 @@ class MissionError(Exception):
 def cable_direction(roll, pitch) -> np.ndarray:
     """Unit cable direction ``R_C e3`` for cable roll ``phi`` and pitch ``theta`` (rad).
 
-    With zero cable yaw (MODEL.md section 1): ``[cos phi sin theta, -sin phi,
+    With zero cable yaw (docs/MODEL.md section 1): ``[cos phi sin theta, -sin phi,
     cos phi cos theta]``. Scalars give shape (3,); arrays of shape (N,) give (N, 3).
     """
     phi = np.asarray(roll, dtype=float)
@@ -241,7 +241,7 @@ class Cables:
     ``tension_min_n`` and ``tension_max_n`` bound the desired tensions of the
     distribution QP (eqs. 46-48); neither is given by the paper. The lower bound,
     5 N, keeps every cable taut; the upper, 400 N, is about 11x the hover tension of
-    35.8 N (FINDINGS.md item 1). ``0 <= tension_min_n < tension_max_n``.
+    35.8 N (docs/DEVIATIONS.md, finding 1). ``0 <= tension_min_n < tension_max_n``.
     """
 
     stiffness_n_m: float = 1e5
@@ -386,7 +386,7 @@ class LoopGains:
     ``epsilon`` = adaptation dead-band, ``mu`` = boundary-layer width, ``q0``/``k0`` =
     initial gains (also the floor of Remark 5). ``q_max``/``k_max`` cap the adaptive
     gains: not in the paper, added because unbounded adaptation runs away against the
-    rotor lag (FINDINGS.md item 3); ``inf`` disables a cap.
+    rotor lag (docs/DEVIATIONS.md, finding 3); ``inf`` disables a cap.
 
     ``tau_b`` (s) and ``b_max`` (m/s^2 for the position loops) are ours: the adaptive
     bias of ``quadlift.control.asm`` (b^' = (k^ s + q^ sat(s)) / tau_b inside the
@@ -442,7 +442,7 @@ class Controller:
     thrust vector is turned into roll/pitch (eqs. 56-57): a request tilting further
     has its horizontal part shortened.
 
-    The gain caps (q_max, k_max) are this project's addition (FINDINGS.md item 3):
+    The gain caps (q_max, k_max) are this project's addition (docs/DEVIATIONS.md, finding 3):
     payload q<=30, k<=3; formation q<=3, k<=2; attitude q<=20, k<=10 (k <= 30 is the
     attitude loop's stability limit with the 50 ms rotor lag at lambda = 60). The
     formation caps keep the formation loop slower than the attitude loop it drives

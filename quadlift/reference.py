@@ -8,7 +8,7 @@ Pure numpy, no state. Two entry points over the same formulas:
 
 Kinds (see :class:`quadlift.mission.Reference`):
 
-* ``paper``: ``[1.2 sin(0.2 pi t), 4.2 cos(0.1 pi t), 15]`` (MODEL.md section 6);
+* ``paper``: ``[1.2 sin(0.2 pi t), 4.2 cos(0.1 pi t), 15]`` (docs/MODEL.md section 6);
 * ``hover``: ``position_m``, constant;
 * ``circle``: ``center_m + radius_m [cos(w t), sin(w t), 0]``, ``w = 2 pi / period_s``;
 * ``waypoints``: ``points_m[k]`` at ``times_s[k]``; between two waypoints the position

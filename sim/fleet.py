@@ -13,7 +13,7 @@ attitude step h, commands c = w_est + (w_mix - w_est) (1 - exp(-h/lead)) /
 (1 - exp(-h/tau)), clipped to the rotor speed range, so the rotor speed moves toward
 the mixer's output w_mix as a lag of time constant ``lead`` would. With the 50 ms
 rotor lag alone the attitude loop's rate gain lambda = 60 leaves its poles
-damped at zeta ~ 0.05-0.3 (FINDINGS.md item 3); with lead = 10 ms, zeta >= 0.4 for
+damped at zeta ~ 0.05-0.3 (docs/DEVIATIONS.md, finding 3); with lead = 10 ms, zeta >= 0.4 for
 k^ <= 20 and nominal inertias 0.5-1.5 x the true ones. ``lead = 0`` commands the
 mixer's output directly (the model still tracks the rotors).
 """

@@ -15,7 +15,7 @@ Law (a PID on position with a load feed-forward):
   its cable's pull, so it is a feed-forward of gravity and the (unmeasured) cable load;
   the integral term absorbs what that estimate misses (the cable load changes as the
   formation moves, an event changes the payload mass);
-* the force vector becomes roll/pitch at the held yaw by MODEL.md eqs. 56-57 and
+* the force vector becomes roll/pitch at the held yaw by docs/MODEL.md eqs. 56-57 and
   thrust ``|F|``, with the tilt limited to ``tilt_max`` and thrust to ``[0, thrust_max]``.
 
 Defaults: k_p = 16 s^-2, k_d = 24 s^-1, k_i = 2 s^-3; |int(e)| is clamped to ``i_max`` m s.
@@ -78,7 +78,7 @@ class PositionHold:
 
 
 def force_to_attitude(f, yaw: float, tilt_max: float, thrust_max: float):
-    """(roll, pitch, yaw, thrust) making the body-z force ``f`` (ENU), MODEL.md eqs. 56-57."""
+    """(roll, pitch, yaw, thrust) making the body-z force ``f`` (ENU), docs/MODEL.md eqs. 56-57."""
     u1, u2, u3 = float(f[0]), float(f[1]), max(float(f[2]), 1e-6)
     # limit the tilt by shrinking the horizontal part
     h = math.hypot(u1, u2)

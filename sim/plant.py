@@ -1,6 +1,6 @@
 """Compiled rigid-body plant: payload + N quadrotors on unilateral spring-damper cables.
 
-Equations of motion are those of MODEL.md section 2 (Newton-Euler, eqs. 5-13),
+Equations of motion are those of docs/MODEL.md section 2 (Newton-Euler, eqs. 5-13),
 written as scalar loops over a flat state vector (see ``sim.layout``) so that one
 RK4 step costs microseconds, not the ~1.6 ms a numpy-on-3-vectors version costs.
 

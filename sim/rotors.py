@@ -1,6 +1,6 @@
 """Rotor map of the X quadrotor and its inverse, the onboard mixer.
 
-Forward (MODEL.md eqs. 9-12), rotors 1 front-right, 2 front-left, 3 rear-left,
+Forward (docs/MODEL.md eqs. 9-12), rotors 1 front-right, 2 front-left, 3 rear-left,
 4 rear-right, F_j = c_T w_j^2:
     T   = F1 + F2 + F3 + F4
     t_x = l (F2 + F3 - F1 - F4)

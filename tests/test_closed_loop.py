@@ -3,7 +3,7 @@
 The default case is the paper's +50 % nominal error with gust seed 1 (the full 100 s,
 the payload drop included); -50 % is flown too, and gust seed 2 of both signs (the
 seed whose after-drop error was worst before the bias and feedforward-mass changes:
-0.30 / 0.34 m). Five seeds of both signs are in the README (Results); these tests pin
+0.30 / 0.34 m). Five seeds of both signs are in docs/RESULTS.md; these tests pin
 what holds here, with margin.
 """
 
@@ -76,7 +76,11 @@ def test_asm_holds_the_formation_and_a_level_payload(asm_flights, e):
     # measured 1.49 deg (+50 %), 1.63 deg (-50 %); the fixed formation 1.52 / 1.62 (against
     # the mission's static angles, which ignore the heading filter: 1.88 / 1.70)
     assert np.degrees(np.sqrt(np.mean(roll_err**2 + pitch_err**2))) < 2.0
-    assert np.degrees(np.abs(a["payload_euler"][sel][:, :2])).max() < 20.0
+    # the payload stays level: measured largest roll/pitch after 20 s 3.96 / 3.89 deg before the
+    # drop and 14.7 / 13.4 deg after it (+50 % / -50 %, at 87.5 s): the 2.5 kg payload, with half
+    # the inertia, tilts under the same cable-tension swings the 12 kg one barely feels
+    tilt = np.degrees(np.abs(a["payload_euler"][:, :2])).max(axis=1)
+    assert tilt[sel & (a["t"] < 60.0)].max() < 5.0 and tilt[sel].max() < 16.0
 
 
 @pytest.mark.parametrize("e", [0.5, -0.5])

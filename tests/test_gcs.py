@@ -73,13 +73,17 @@ def rms(summary: dict) -> list[float]:
 
 
 def test_lockstep_fly_matches_the_in_process_run(tmp_path):
-    """missions/paper.toml, seed 1: both windows within 10% (or 0.02 m) of `quadlift run`."""
+    """missions/paper.toml, seed 1: the payload's path within 2.5 mm of `quadlift run`'s over the
+    100 s (measured 2.2 mm: MAVLink's float32 fields), so both windows' RMS within 1 mm."""
     r = fly(ROOT / "missions" / "paper.toml", tmp_path / "fly", "--lockstep", offset=1100)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "fly" / "summary.json").read_text())
-    ref, _ = run_mission(mission_for(ROOT / "missions" / "paper.toml"))
+    ref, ref_log = run_mission(mission_for(ROOT / "missions" / "paper.toml"))
+    path = np.load(tmp_path / "fly" / "flight.npz")["fast_payload_pos"]
+    gap = np.linalg.norm(path - ref_log.arrays()["fast_payload_pos"], axis=1).max()
+    assert gap < 2.5e-3, gap
     for got, want in zip(rms(s), rms(ref), strict=True):
-        assert abs(got - want) <= max(0.1 * want, 0.02), (rms(s), rms(ref))
+        assert abs(got - want) < 1e-3, (rms(s), rms(ref))
     assert s["clock"] == "lockstep" and s["status"] == "completed" and s["finite"]
     assert s["ticks"] == 20000 and s["missed_ticks"] == 0
     assert s["control_start_s"] == 0.0

@@ -1,4 +1,4 @@
-"""quadlift.metrics.health: the README's Health numbers from a flight log."""
+"""quadlift.metrics.health: the Health numbers of docs/DEVIATIONS.md from a flight log."""
 
 import numpy as np
 import pytest

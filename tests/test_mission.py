@@ -54,7 +54,7 @@ def error_of(text: str, write) -> str:
 
 
 # --------------------------------------------------------------------------------------
-# defaults = the paper (MODEL.md section 6)
+# defaults = the paper (docs/MODEL.md section 6)
 
 
 def test_defaults_are_the_paper():
@@ -93,7 +93,7 @@ def test_defaults_are_the_paper():
     assert (m.nominal.mass_error, m.nominal.applies_to) == (0.5, "all")
     ctl = m.controller
     assert ctl.kind == "asm" and ctl.yaw_rad == 0.0 and ctl.max_tilt_deg == 45.0
-    # ours (README, Deviations): rotor-lag compensation, fallback weighting, caps, bias, k0
+    # ours (docs/DEVIATIONS.md): rotor-lag compensation, fallback weighting, caps, bias, k0
     assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s,
             ctl.feedforward_mass_tau_s, ctl.formation_command_feedforward,
             ctl.cable_hold_omega_rad_s) == (0.01, 0.02, 1.0, 5.0, 1.0, 20.0)
@@ -627,7 +627,7 @@ def test_paper_cables_lean_outward():
 
 
 def test_hover_tension_matches_findings():
-    # FINDINGS.md item 1: m_P g / (4 cos(phi) cos(theta)) = 35.83 N
+    # docs/DEVIATIONS.md, finding 1: m_P g / (4 cos(phi) cos(theta)) = 35.83 N
     m = load_mission(None)
     d = m.formation.desired_directions().T
     f = np.linalg.lstsq(d, [0, 0, m.payload.mass_kg * m.gravity_m_s2], rcond=None)[0]

@@ -1,6 +1,6 @@
 """The compiled plant (sim.plant via sim.simulator.Plant) against physical laws.
 
-Every expected value here comes from mechanics (MODEL.md section 2), not from a
+Every expected value here comes from mechanics (docs/MODEL.md section 2), not from a
 stored run: static equilibrium, conservation of momentum and energy, the
 spring-damper cable law, determinism, the payload-drop event and the RK4
 stability limit of the linearised plant.
@@ -62,7 +62,7 @@ def cable_geometry(model, x):
 
 
 def reference_derivative(model, x, wcmd):
-    """Newton-Euler of MODEL.md section 2 in plain numpy (no gusts): the kernel's spec."""
+    """Newton-Euler of docs/MODEL.md section 2 in plain numpy (no gusts): the kernel's spec."""
     dx = np.zeros_like(x)
     rp = quat_to_matrix(x[QUAT:QUAT + 4])
     force_p = np.array([0.0, 0.0, -model.payload[0] * model.gravity])
@@ -123,7 +123,7 @@ def test_hover_equilibrium_holds_and_tensions_match_statics(model, mission):
     # cos(phi) cos(theta) and four equal tensions carry m_P g: T = m_P g / (N cos phi cos theta).
     phi, theta = np.radians(25.0), np.radians(25.0)
     expected = mission.payload.mass_kg * G / (4 * np.cos(phi) * np.cos(theta))
-    assert expected == pytest.approx(35.83, abs=0.01)  # FINDINGS.md item 1
+    assert expected == pytest.approx(35.83, abs=0.01)  # docs/DEVIATIONS.md, finding 1
     np.testing.assert_allclose(tens, expected, rtol=1e-3)
     np.testing.assert_allclose(plant.tension, expected, rtol=1e-3)
     assert plant.slack_steps.sum() == 0 and plant.slack_events.sum() == 0

@@ -23,7 +23,7 @@ T_GRID = np.arange(0.0, MISSION.duration_s + 1.0, 0.01)  # a bit past the end: n
 
 
 def paper_bounds(n):
-    """MODEL.md section 2: +-10 N / +-0.01 N m on the payload, +-2 N / +-0.005 N m per quadrotor."""
+    """docs/MODEL.md section 2: +-10 N / +-0.01 N m on the payload, +-2 N / +-0.005 N m per quadrotor."""
     return np.concatenate([[10.0] * 3, [0.01] * 3] + [[2.0] * 3 + [0.005] * 3] * n)
 
 

@@ -1,4 +1,4 @@
-"""``quadlift health DIR...``: README's "Health" table (slack, tension spread, cable angles).
+"""``quadlift health DIR...``: the "Health" table of docs/DEVIATIONS.md (slack, tension spread, cable angles).
 
 One markdown row per run folder (its summary.json and flight.npz), computed by
 ``quadlift.metrics.health``; ``--json FILE`` also writes the numbers.

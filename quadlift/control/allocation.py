@@ -9,7 +9,7 @@ columns) with the least weighted effort::
 ``A`` is positive diagonal (``weights``, default all ones). With N = 4 cables
 and rank-3 ``D`` the feasible set is a segment of a line, so the QP is tiny; it
 runs every control tick, so the solver object is built once and only the data
-that changed is pushed into it (see DESIGN.md, "Performance budget").
+that changed is pushed into it (a tick has microseconds, not milliseconds, to spare).
 
 The paper gives no ``T_max``; the caller chooses it (``t_max`` is required).
 """

@@ -1,4 +1,4 @@
-"""The generic adaptive sliding-mode law (MODEL.md section 4, Theorem 1, Remarks 5-6).
+"""The generic adaptive sliding-mode law (docs/MODEL.md section 4, Theorem 1, Remarks 5-6).
 
 For M x'' = u + b + ..., with e = x_d - x and s = e' + lam e:
     u = M^ (x_d'' + lam e' + k^ s + q^ sat(s)) - b^
@@ -7,10 +7,10 @@ For M x'' = u + b + ..., with e = x_d - x and s = e' + lam e:
 This module computes the bracket (a commanded acceleration) and integrates the
 gains; each loop multiplies by its own nominal M^ and adds its own b^.
 
-Our additions, each a named parameter (see README, "Deviations"):
+Our additions, each a named parameter (docs/DEVIATIONS.md):
 - caps q_max, k_max (projection): the floor of Remark 5 keeps gains from falling
   below their initial values; nothing in the paper stops them from rising past
-  what the 50 ms rotor lag tolerates (FINDINGS.md item 3).
+  what the 50 ms rotor lag tolerates (docs/DEVIATIONS.md, finding 3).
 - conditional adaptation (anti-windup): while the loop's actuator is saturated,
   gains may fall but not rise, since a larger gain cannot buy more force.
 - an adaptive bias b^ (``tau_b`` > 0; 0 = off, the paper's law): an acceleration

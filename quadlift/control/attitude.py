@@ -1,4 +1,4 @@
-"""The onboard attitude loop (MODEL.md eqs. 58-60): ASM on Z-Y-X Euler angles.
+"""The onboard attitude loop (docs/MODEL.md eqs. 58-60): ASM on Z-Y-X Euler angles.
 
     u_Theta = J^ (Theta_d'' + lam e' + k^ s + q^ sat(s)) + w x (J^ w)
 

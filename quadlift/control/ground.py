@@ -75,7 +75,7 @@ class GroundController(GroundControl):
         self._att_w = np.zeros((n, 3))
         self._lvl_w = np.zeros((n, 3))
         self._u_local = np.zeros(3)
-        # Tilting formation (``controller.formation_tilt``; loops.formation_tilt; README, Deviation
+        # Tilting formation (``controller.formation_tilt``; loops.formation_tilt; docs/DEVIATIONS.md
         # 14): the desired cable directions and the level attachment points are rotated by R_T,
         # the vertical turned toward the payload's reference acceleration minus gravity,
         # r_Pd'' - g (mass-free: the direction of the cable force the payload needs to follow its
@@ -115,7 +115,7 @@ class GroundController(GroundControl):
 
         With ``takeoff_blend_s`` > 0 the offset between the payload's initial position
         and the reference's first point fades out along a quintic minimum-jerk law, so
-        the start is a feasible climb rather than a 16 m step (see README, Deviations).
+        the start is a feasible climb rather than a 16 m step (see docs/DEVIATIONS.md).
         """
         p, v, a = reference_state(self._ref, t)
         if t < self._blend_s:

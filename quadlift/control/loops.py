@@ -69,7 +69,7 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, lvl_dot, lvl_dd
     Desired quadrotor position (eq. 52): r_Qd = r_P + Rz(psi_P) b_i + L_i n_di, i.e. the
     attachment point of a *level* payload with the measured heading (``level_attach``),
     not of the measured tilted one: with R_P the quadrotors chase the payload's tilt
-    and cancel the cables' restoring moment (FINDINGS.md item 2). L_i is the measured
+    and cancel the cables' restoring moment (docs/DEVIATIONS.md, finding 2). L_i is the measured
     cable length (from ``attach`` = R_P b_i). Its derivatives: r_Qd' = r_P' + (Rz b_i)' + L_i n_di'
     and r_Qd'' = r_Pd'' + (Rz b_i)'' + L_i n_di'' (the length rate and the heading's rotation are
     neglected: the cables are stiff; ``lvl_dot``/``lvl_ddot`` and ``nd_dot``/``nd_ddot`` are the
