@@ -82,3 +82,31 @@ def tilt_to(direction: np.ndarray, yaw: float = 0.0) -> np.ndarray:
     y = np.cross(z, x_c)
     y /= np.linalg.norm(y)
     return np.column_stack([np.cross(y, z), y, z])
+
+
+#: a start may be this far from exact static balance (fraction of the payload's weight): the
+#: plant starts a hair off equilibrium and settles, as a real lift does
+BALANCE_TOL = 0.01
+
+
+def static_tensions(attach_body: np.ndarray, directions: np.ndarray, payload_r: np.ndarray,
+                    weight: float) -> tuple[np.ndarray, float]:
+    """(tensions, residual): the cable tensions (least norm, non-negative) that hold a payload of
+    ``weight`` (N) still, net force up and zero moment, and what of that 6-D balance they miss
+    (N). ``attach_body`` (N, 3) in the payload frame, ``directions`` (3, N) in the world,
+    ``payload_r`` the payload's attitude matrix."""
+    n = directions.shape[1]
+    a = np.zeros((6, n))
+    a[:3] = directions
+    for i in range(n):
+        a[3:, i] = np.cross(attach_body[i], payload_r.T @ directions[:, i])
+    rhs = np.array([0.0, 0.0, weight, 0.0, 0.0, 0.0])
+    # least norm (a symmetric formation: equal tensions); the cutoff is relative, since a
+    # radial formation's moment rows repeat its force rows (rank 3) and numpy's default
+    # cutoff takes rounding noise for rank
+    t = np.linalg.pinv(a, rcond=1e-9) @ rhs
+    if (t < 0.0).any():  # another balance may hold with every cable pulling
+        from scipy.optimize import nnls
+
+        t = nnls(a, rhs)[0]
+    return t, float(np.linalg.norm(a @ t - rhs))

@@ -148,19 +148,24 @@ def default_formation(n: int, tilt_deg: float) -> tuple[tuple[float, ...], tuple
     """Default cable (roll, pitch) angles in degrees for ``n`` cables leaning outward.
 
     ``n == 4``: the paper's square, roll = tilt*(+1, -1, -1, +1), pitch =
-    tilt*(+1, +1, -1, -1). Otherwise cable i (azimuth ``a = -45 deg + 360 deg i / n``)
-    gets pitch ``tilt*sqrt(2)*cos(a)`` and roll ``-tilt*sqrt(2)*sin(a)``, the formula
-    that reproduces the square for n = 4.
+    tilt*(+1, +1, -1, -1). Otherwise cable i leans straight outward at the azimuth of its
+    default attachment point (``a = -45 deg + 360 deg i / n``), as far from the vertical as
+    the square's cables (cos = cos(tilt)^2): a regular N-gon of radial cables, in exact
+    static balance with equal tensions (a first-order roll/pitch formula missed it by 0.1 %
+    of the weight for N = 3, and the start could not be built).
     """
     t = float(tilt_deg)
     if n == 4:
         return (t, -t, -t, t), (t, t, -t, -t)
+    c = math.cos(math.radians(t)) ** 2
+    s = math.sqrt(1.0 - c * c)
     roll, pitch = [], []
     for i in range(n):
         a = math.radians(-45.0 + 360.0 * i / n)
+        nx, ny = s * math.cos(a), s * math.sin(a)
         # rounded so that float noise (1e-15, -0.0) does not show up in printed missions
-        pitch.append(round(t * math.sqrt(2.0) * math.cos(a), 12) + 0.0)
-        roll.append(round(-t * math.sqrt(2.0) * math.sin(a), 12) + 0.0)
+        roll.append(round(math.degrees(-math.asin(ny)), 12) + 0.0)
+        pitch.append(round(math.degrees(math.atan2(nx, c)), 12) + 0.0)
     return tuple(roll), tuple(pitch)
 
 
@@ -1137,6 +1142,7 @@ class _Parser:
                     link=self.link(d.get("link", {}), seed, count, duration),
                     safety=self.safety(d.get("safety", {}), duration))
         self.check_formation(m)
+        self.check_balance(m)
         self.check_hover_thrust(m)
         return m
 
@@ -1651,6 +1657,22 @@ class _Parser:
                       f"with non-negative tensions (residual {residual:.3g} of a unit load); "
                       "cables must lean so that straight up lies inside the cone they span, "
                       "e.g. each leaning outward from the payload's centre")
+
+    def check_balance(self, m: Mission) -> None:
+        """The start is built as a static hover at the initial cable angles and attitude: refuse
+        one that cannot hold the payload still (within geometry.BALANCE_TOL of its weight)."""
+        from quadlift.geometry import BALANCE_TOL, cable_directions, euler_to_matrix, static_tensions
+
+        f, att = m.formation, m.initial.payload_attitude_rad
+        dirs = cable_directions(f.initial_roll_rad, f.initial_pitch_rad, att[2])
+        weight = m.payload.mass_kg * m.gravity_m_s2
+        t, resid = static_tensions(np.asarray(m.payload.attachments_m, float), dirs, euler_to_matrix(*att),
+                                   weight)
+        if resid > BALANCE_TOL * weight or (t < 0.0).any():
+            self.fail("formation.initial_roll_deg", f"the initial cable angles cannot hold the payload "
+                      f"still (balance missed by {resid:.3g} N of its {weight:.3g} N weight, tensions "
+                      f"{np.round(t, 2).tolist()} N); the start is a static hover: give angles whose "
+                      f"cables balance the payload's force and moment (the defaults do)")
 
     def check_hover_thrust(self, m: Mission) -> None:
         v = m.vehicle

@@ -69,6 +69,31 @@ def _ports_ok(args, n, CliError):
     for label, port in (("--gcs-port", args.gcs_port), ("--api-remote-base", args.api_remote_base)):
         if not 1 <= port <= 65535 - n:
             raise CliError(f"{label}: {port} must be in 1..{65535 - n}")
+    clash = port_clash(n, args.gcs_port, args.gcs_local_base, args.api_remote_base, args.api_local_base)
+    if clash:
+        raise CliError(clash)
+
+
+def port_clash(n: int, gcs_port: int, gcs_local_base: int, api_remote_base: int,
+               api_local_base: int) -> str | None:
+    """Why ``n`` vehicles cannot have these UDP ports on one host, or None. Vehicle i (0-based)
+    binds gcs_local_base + i and api_local_base + i; its ground side listens on api_remote_base
+    + i, a GCS on gcs_port: all must differ (PX4 SITL's 14540 + i reaches the GCS port 14550 at
+    the eleventh vehicle)."""
+    owner = {}
+    plan = [("--gcs-port", gcs_port, None)] + [
+        (label, base + i, i) for label, base in (("--gcs-local-base", gcs_local_base),
+                                                 ("--api-local-base", api_local_base),
+                                                 ("--api-remote-base", api_remote_base))
+        for i in range(n)]
+    for label, port, i in plan:
+        who = label if i is None else f"vehicle {i + 1}'s {label} + {i}"
+        if port in owner:
+            return (f"vehicles.count: {n} vehicles do not fit these ports: {who} = {port} is also "
+                    f"{owner[port]}; move the bases apart (--api-remote-base, --api-local-base, "
+                    f"--gcs-local-base, --gcs-port) or fly fewer vehicles")
+        owner[port] = who
+    return None
 
 
 def origin_of(flag: str | None, mission, CliError) -> tuple[float, float, float]:

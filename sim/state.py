@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from quadlift.geometry import cable_directions, euler_to_matrix, matrix_to_quat, tilt_to
+from quadlift.geometry import BALANCE_TOL, cable_directions, euler_to_matrix, matrix_to_quat, tilt_to
+from quadlift.geometry import static_tensions as balance
 from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset, state_size
 from sim.model import PlantModel
 
@@ -10,18 +11,13 @@ from sim.model import PlantModel
 def static_tensions(model: PlantModel, directions: np.ndarray, payload_r: np.ndarray) -> np.ndarray:
     """Tensions holding the payload still: net force m_P g up and zero moment.
 
-    Raises ValueError when the formation cannot balance the payload's moment (the
-    6 x N balance has no exact non-negative solution).
+    Raises ValueError when the formation cannot balance the payload to within
+    ``geometry.BALANCE_TOL`` of its weight with non-negative tensions (the mission's
+    validation refuses such formations first, so a user sees a one-line error).
     """
-    n = model.n
-    a = np.zeros((6, n))
-    a[:3] = directions
-    for i in range(n):
-        a[3:, i] = np.cross(model.cables[i, :3], payload_r.T @ directions[:, i])
-    rhs = np.array([0.0, 0.0, model.payload[0] * model.gravity, 0.0, 0.0, 0.0])
-    t, *_ = np.linalg.lstsq(a, rhs, rcond=None)
-    resid = np.linalg.norm(a @ t - rhs)
-    if resid > 1e-6 * rhs[2] or np.any(t < 0.0):
+    weight = model.payload[0] * model.gravity
+    t, resid = balance(model.cables[:, :3], directions, payload_r, weight)
+    if resid > BALANCE_TOL * weight or np.any(t < 0.0):
         raise ValueError(
             f"no static equilibrium for this formation (force/moment residual {resid:.3g} N, "
             f"tensions {np.round(t, 3).tolist()} N)"

@@ -165,8 +165,9 @@ def test_to_dict_round_trip(repo_root, name):
 def test_round_trip_odd_values():
     m = parse_mission({
         "vehicles": {"count": 5},
-        "formation": {"initial_roll_deg": [1.234567, -7.1, 3.3, 0.1, 12.9]},
-        "initial": {"payload_attitude_deg": [3.3, -7.7, 123.456]},
+        "formation": {"desired_roll_deg": [1.234567, -7.1, 3.3, 0.1, 12.9]},  # (the initial ones
+        # must balance the payload at the start: tests of check_balance)
+        "initial": {"payload_attitude_deg": [0.0, 0.0, 123.456]},
         "controller": {"yaw_deg": 33.3, "max_tilt_deg": 37.5,
                        "attitude": {"k_max": float("inf")}},
         "cables": {"tension_min_n": 0},
@@ -176,7 +177,7 @@ def test_round_trip_odd_values():
     d = m.to_dict()
     m2 = parse_mission(d, "<dict>")
     assert m2.to_dict() == d
-    assert np.allclose(m2.formation.initial_roll_rad, m.formation.initial_roll_rad,
+    assert np.allclose(m2.formation.desired_roll_rad, m.formation.desired_roll_rad,
                        rtol=0, atol=1e-12)
     assert m2.controller.attitude.k_max == (math.inf,) * 3
     assert m2.reference == m.reference
@@ -284,7 +285,9 @@ BAD_CASES = [
      "nominal.mass_error: got 1.0; must be a number in (-1, 1) (nominal = true * (1 + "
      "mass_error))"),
     ("bad controller kind", '[controller]\nkind = "pid"\n',
-     'controller.kind: got "pid"; must be one of "asm", "fl", "sm"'),
+     'controller.kind: got "pid"; must be asm (adaptive sliding mode (the paper)), sm (sliding mode '
+     'with constant gains), fl (feedback linearisation), or a class of your own as '
+     'package.module:Class (docs/CONTROLLERS.md)'),
     ("gust range reversed", "[wind]\ngust_duration_s = [4, 1]\n",
      "wind.gust_duration_s: got [4.0, 1.0]; must be [min, max] with min <= max"),
     ("number for a bool", "[wind]\nenabled = 1\n",
@@ -741,3 +744,46 @@ def test_check_as_subprocess(repo_root):
                          cwd=repo_root, capture_output=True, text=True, env=env, timeout=60)
     assert bad.returncode == 2
     assert bad.stderr == "error: missions/nope.toml: file not found\n"
+
+
+# --------------------------------------------------------------------------------------
+# what check accepts flies
+
+
+@pytest.mark.parametrize("n", [3, 5, 6, 8])
+def test_the_default_formation_of_any_count_holds_the_payload_still(n):
+    """Radial cables on a regular N-gon: exact static balance with equal tensions, the same
+    vertical share as the paper's square."""
+    from quadlift.geometry import cable_directions, static_tensions
+
+    m = parse_mission({"vehicles": {"count": n}}, "<test>")
+    for roll, pitch in ((m.formation.desired_roll_rad, m.formation.desired_pitch_rad),
+                        (m.formation.initial_roll_rad, m.formation.initial_pitch_rad)):
+        d = cable_directions(roll, pitch)
+        t, resid = static_tensions(np.asarray(m.payload.attachments_m), d, np.eye(3), 117.72)
+        assert resid < 1e-9 and np.ptp(t) < 1e-9 and (t > 0).all()
+    cos = cable_directions(m.formation.desired_roll_rad, m.formation.desired_pitch_rad)[2]
+    assert np.allclose(cos, np.cos(np.radians(25.0)) ** 2)
+
+
+def test_a_start_that_cannot_be_balanced_is_refused_in_one_line():
+    with pytest.raises(MissionError) as e:
+        parse_mission({"formation": {"initial_roll_deg": [40.0] * 4, "initial_pitch_deg": [0.0] * 4}},
+                      "m.toml")  # every cable leaning the same way
+    assert str(e.value).startswith("m.toml: formation.initial_roll_deg: the initial cable angles cannot "
+                                   "hold the payload still (balance missed by ")
+    assert "\n" not in str(e.value)
+
+
+def test_more_vehicles_than_the_px4_ports_hold_are_refused_before_flying(tmp_path, repo_root):
+    path = tmp_path / "sixteen.toml"
+    path.write_text("[vehicles]\ncount = 16\n")
+    r = subprocess.run([sys.executable, "-m", "quadlift.cli", "fly", str(path), "--lockstep", "--quiet",
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=60,
+                       cwd=repo_root)
+    assert r.returncode == 2
+    assert r.stderr.strip() == (
+        "error: vehicles.count: 16 vehicles do not fit these ports: vehicle 11's --api-remote-base + 10 = "
+        "14550 is also --gcs-port; move the bases apart (--api-remote-base, --api-local-base, "
+        "--gcs-local-base, --gcs-port) or fly fewer vehicles (quadlift fly uses PX4 SITL's ports: at "
+        "most 10 vehicles)")

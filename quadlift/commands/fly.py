@@ -80,6 +80,11 @@ def cmd_fly(args) -> int:
     for stale in ("summary.json", "sitl_summary.json"):
         (out / stale).unlink(missing_ok=True)
     pt = ports(args.port_offset)
+    from quadlift.sitl_cmd import port_clash
+
+    clash = port_clash(m.vehicle_count, pt["gcs"], pt["gcs_local"], pt["api"], pt["vehicle"])
+    if clash:
+        raise CliError(clash + " (quadlift fly uses PX4 SITL's ports: at most 10 vehicles)")
     common = ([args.mission] if args.mission else []) + (
         ["--seed", str(m.wind.seed), "--mass-error", repr(m.nominal.mass_error)]) + [
         a for s in args.sets for a in ("--set", s)]
