@@ -126,6 +126,11 @@ class GroundStation:
         self._clock_us = -1  # newest clock record (impaired lockstep)
         self._hold = self._offboard = None
         self._stale_since = None  # station clock when the data went stale (it holds the fleet)
+        # The mission's reference pauses while the fleet holds: it resumes where the payload was
+        # left, not where the clock has run to (a 2 s outage on the paper's path would otherwise
+        # leave the payload 1.5-2.6 m behind a reference that moved on)
+        self._held_from_us = None  # the last tick controlled before the hold
+        self._ref_shift_us = 0  # how long the reference has been paused, sim us
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
         self._hb_checked = -1  # FleetLink.heartbeats when modes were last looked at
@@ -397,6 +402,7 @@ class GroundStation:
             if why:
                 if self._stale_since is None:
                     self._stale_since = self._clock()
+                    self._held_from_us = self.answered_us
                     self.counters["stale_events"] += 1
                     self._say(f"{why}: commanding Hold")
                     self._hold = self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER, None, self._clock(),
@@ -424,9 +430,15 @@ class GroundStation:
                 continue
             self._last_tick_wall = now
             wait_note = now + 2.0
+            if self._stale_since is not None and self._held_from_us is not None and self._held_from_us >= 0:
+                self._ref_shift_us += max(t_us - self._held_from_us - self.tick_us, 0)
+                self.flog.ref_shift = self._ref_shift_us * 1e-6
             self._control(t_us, now)
             if self._stale_since is not None:  # after the tick's setpoints: PX4 wants a stream
                 self._say("data fresh again: re-engaging OFFBOARD")
+                # a Hold still being retried (its sends were lost in the outage) would land after
+                # the OFFBOARD request and hold the fleet again: measured, 2 s of sim time lost
+                self._hold = None
                 self._stale_since = None
                 self.counters["reengaged"] += 1
                 self._request_offboard(range(self.n))
@@ -527,7 +539,8 @@ class GroundStation:
         if self._t_prev_us is not None:
             steps = min(max(int(round((t_act_us - self._t_prev_us) / self.tick_us)), 1), 8)
         self._t_prev_us = t_act_us
-        targets = self.ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
+        targets = self.ctrl.update(t - self._ref_shift_us * 1e-6, p_p, v_p, q_p, quad_p, quad_v,
+                                   dt=steps * self._dt)
         if self.cfg.predict and t_act_us != t_us:
             self._history.add(t, self.ctrl.accelerations(p_p, quad_p))
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
@@ -679,6 +692,7 @@ class GroundStation:
             "status": self.status,
             "reason": self.reason,
             "held_vehicles": self.held,
+            "reference_paused_s": self._ref_shift_us * 1e-6,
             "link_delay": self._delay_summary(),
             "keeping_up": self._rate_summary(),
             "control_start_s": None if self.control_start_us is None else self.control_start_us * 1e-6,

@@ -25,6 +25,9 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
     gains_attitude    (K, N, 2, 3)
     fast_t            (M,)      s, every ground tick
     fast_payload_pos  (M, 3)    m
+    ref_t, fast_ref_t (K,), (M,) s, the time along the mission's reference each row is judged
+                                against: the sim time, less what a ground station paused the
+                                reference while it held the fleet (``ref_shift``)
     desired_roll, desired_pitch (N,) rad: the formation's desired cable angles
 """
 
@@ -61,7 +64,7 @@ class FlightLog:
             "desired_pitch": np.asarray(f.desired_pitch_rad, float),
         }
         shapes = {
-            "t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_euler": (3,),
+            "t": (), "ref_t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_euler": (3,),
             "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "desired_dir": (n, 3),
             "tension": (n,),
             "tension_d": (n,), "rotor_mean": (n,), "force_cmd": (3,), "gains_payload": (2, 3),
@@ -69,7 +72,9 @@ class FlightLog:
         }
         self.a = {name: np.full((k, *shp), np.nan) for name, shp in shapes.items()}
         self.fast_t = np.full(n_ticks, np.nan)
+        self.fast_ref_t = np.full(n_ticks, np.nan)
         self.fast_pos = np.full((n_ticks, 3), np.nan)
+        self.ref_shift = 0.0  # s the reference was paused for so far (a station's Hold)
 
     def wants(self, tick: int) -> bool:
         """Whether ``record`` stores the full row at this tick (else only the fast columns)."""
@@ -77,6 +82,7 @@ class FlightLog:
 
     def record_fast(self, tick, t, payload_pos) -> None:
         self.fast_t[tick] = t
+        self.fast_ref_t[tick] = t - self.ref_shift
         self.fast_pos[tick] = payload_pos
         self.fast_rows = tick + 1
 
@@ -94,6 +100,7 @@ class FlightLog:
         a = self.a
         euler = quat_to_euler(payload_quat)
         a["t"][r] = t
+        a["ref_t"][r] = t - self.ref_shift
         a["payload_pos"][r] = payload_pos
         a["payload_ref"][r] = ctrl.tick.ref
         a["payload_euler"][r] = euler
@@ -116,17 +123,19 @@ class FlightLog:
         out = {name: v[: self.rows] for name, v in self.a.items()}
         out["cable_roll_d"], out["cable_pitch_d"] = _cable_angles(out["desired_dir"],
                                                                   out["payload_euler"][:, 2:3])
-        out["payload_err"] = reference_track(self.reference, out["t"])[0] - out["payload_pos"]
+        out["payload_err"] = reference_track(self.reference, out["ref_t"])[0] - out["payload_pos"]
         out["fast_t"] = self.fast_t[: self.fast_rows]
+        out["fast_ref_t"] = self.fast_ref_t[: self.fast_rows]
         out["fast_payload_pos"] = self.fast_pos[: self.fast_rows]
         out.update(self.static)
         out["schema_version"] = np.array(SCHEMA_VERSION)
         return out
 
     def fast_error(self) -> tuple[np.ndarray, np.ndarray]:
-        """(t, mission reference minus payload position) at every ground tick."""
-        t = self.fast_t[: self.fast_rows]
-        return t, reference_track(self.reference, t)[0] - self.fast_pos[: self.fast_rows]
+        """(t, mission reference minus payload position) at every ground tick (the reference
+        taken at ``fast_ref_t``: where a paused mission resumed)."""
+        t, k = self.fast_t[: self.fast_rows], self.fast_ref_t[: self.fast_rows]
+        return t, reference_track(self.reference, k)[0] - self.fast_pos[: self.fast_rows]
 
     def save(self, path) -> None:
         np.savez_compressed(path, **self.arrays())

@@ -160,3 +160,28 @@ def test_the_smith_predictor_flies_a_radio_link_that_diverges_without_it(tmp_pat
     assert s["windows"][0]["rms_m"]["norm"] < 0.15
     r = fly(mission, tmp_path / "raw", *link, "--no-predict", offset=640)
     assert r.returncode == 5 and r.stdout.startswith("status: diverged: "), r.stdout + r.stderr
+
+
+def test_an_outage_holds_the_fleet_pauses_the_mission_and_rejoins_it(tmp_path):
+    """2 s with every link cut at t = 9 s: the station holds the fleet, pauses the reference,
+    takes the fleet back (the Hold it was still retrying dropped, or it would land after the
+    OFFBOARD request) and flies on, the payload within 1 m of its paused reference."""
+    import numpy as np
+
+    from quadlift.mission import load_mission
+    from quadlift.reference import reference_track
+
+    mission = short_paper(tmp_path, duration=14.0)
+    r = fly(mission, tmp_path / "out", "--lockstep", "--link-outage", "9:2", offset=660)
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == "status: completed", r.stdout + r.stderr
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["stale_events"] == 1 and s["reengaged"] == 1 and 1.0 < s["reference_paused_s"] < 2.0
+    d = np.load(tmp_path / "out" / "flight.npz")
+    ok = ~np.isnan(d["fast_t"])
+    t, ref_t = d["fast_t"][ok], d["fast_ref_t"][ok]
+    assert np.all(ref_t[t < 9.0] == t[t < 9.0]) and np.allclose(t[-1] - ref_t[-1], s["reference_paused_s"])
+    ref = reference_track(load_mission(mission).reference, ref_t)[0]
+    err = np.linalg.norm(ref - d["fast_payload_pos"][ok], axis=1)
+    assert err[t >= 8.0].max() < 1.0
+    log = (tmp_path / "out" / "sitl.log").read_text()
+    assert log.count("-> OFFBOARD") == 8  # engaged once, taken back once: never held twice
