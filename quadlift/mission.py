@@ -1,10 +1,10 @@
 """Mission files: one TOML file = one scenario, validated into frozen dataclasses.
 
-Every key has a default equal to the paper's scenario (``paper/MODEL.md`` section 6),
+Every key has a default equal to the paper's scenario (``docs/MODEL.md`` section 6),
 so an empty file *is* the paper's scenario and a file only says what differs.
 The file format is documented key by key in ``docs/MISSION_FORMAT.md``.
 
-Conventions (``DESIGN.md``):
+Conventions:
 
 * SI units everywhere; inertial frame ENU (z up).
 * Angles are radians in the dataclasses. In the file, a key ending in ``_deg`` is
@@ -67,7 +67,6 @@ __all__ = [
     "CHANNELS",
     "OUTAGE_LINKS",
     "REFERENCE_KINDS",
-    "CONTROLLER_KINDS",
     "NOMINAL_APPLIES_TO",
     "PAYLOAD_SHAPES",
     "HOVER_THRUST_MARGIN",
@@ -80,7 +79,6 @@ __all__ = [
 ]
 
 REFERENCE_KINDS = ("circle", "hover", "paper", "waypoints")
-CONTROLLER_KINDS = ("asm", "fl", "sm")
 NOMINAL_APPLIES_TO = ("all", "payload")
 PAYLOAD_SHAPES = ("box",)
 
@@ -117,7 +115,7 @@ class MissionError(Exception):
 def cable_direction(roll, pitch) -> np.ndarray:
     """Unit cable direction ``R_C e3`` for cable roll ``phi`` and pitch ``theta`` (rad).
 
-    With zero cable yaw (MODEL.md section 1): ``[cos phi sin theta, -sin phi,
+    With zero cable yaw (docs/MODEL.md section 1): ``[cos phi sin theta, -sin phi,
     cos phi cos theta]``. Scalars give shape (3,); arrays of shape (N,) give (N, 3).
     """
     phi = np.asarray(roll, dtype=float)
@@ -150,19 +148,24 @@ def default_formation(n: int, tilt_deg: float) -> tuple[tuple[float, ...], tuple
     """Default cable (roll, pitch) angles in degrees for ``n`` cables leaning outward.
 
     ``n == 4``: the paper's square, roll = tilt*(+1, -1, -1, +1), pitch =
-    tilt*(+1, +1, -1, -1). Otherwise cable i (azimuth ``a = -45 deg + 360 deg i / n``)
-    gets pitch ``tilt*sqrt(2)*cos(a)`` and roll ``-tilt*sqrt(2)*sin(a)``, the formula
-    that reproduces the square for n = 4.
+    tilt*(+1, +1, -1, -1). Otherwise cable i leans straight outward at the azimuth of its
+    default attachment point (``a = -45 deg + 360 deg i / n``), as far from the vertical as
+    the square's cables (cos = cos(tilt)^2): a regular N-gon of radial cables, in exact
+    static balance with equal tensions (a first-order roll/pitch formula missed it by 0.1 %
+    of the weight for N = 3, and the start could not be built).
     """
     t = float(tilt_deg)
     if n == 4:
         return (t, -t, -t, t), (t, t, -t, -t)
+    c = math.cos(math.radians(t)) ** 2
+    s = math.sqrt(1.0 - c * c)
     roll, pitch = [], []
     for i in range(n):
         a = math.radians(-45.0 + 360.0 * i / n)
+        nx, ny = s * math.cos(a), s * math.sin(a)
         # rounded so that float noise (1e-15, -0.0) does not show up in printed missions
-        pitch.append(round(t * math.sqrt(2.0) * math.cos(a), 12) + 0.0)
-        roll.append(round(-t * math.sqrt(2.0) * math.sin(a), 12) + 0.0)
+        roll.append(round(math.degrees(-math.asin(ny)), 12) + 0.0)
+        pitch.append(round(math.degrees(math.atan2(nx, c)), 12) + 0.0)
     return tuple(roll), tuple(pitch)
 
 
@@ -243,7 +246,7 @@ class Cables:
     ``tension_min_n`` and ``tension_max_n`` bound the desired tensions of the
     distribution QP (eqs. 46-48); neither is given by the paper. The lower bound,
     5 N, keeps every cable taut; the upper, 400 N, is about 11x the hover tension of
-    35.8 N (FINDINGS.md item 1). ``0 <= tension_min_n < tension_max_n``.
+    35.8 N (docs/DEVIATIONS.md, finding 1). ``0 <= tension_min_n < tension_max_n``.
     """
 
     stiffness_n_m: float = 1e5
@@ -388,7 +391,7 @@ class LoopGains:
     ``epsilon`` = adaptation dead-band, ``mu`` = boundary-layer width, ``q0``/``k0`` =
     initial gains (also the floor of Remark 5). ``q_max``/``k_max`` cap the adaptive
     gains: not in the paper, added because unbounded adaptation runs away against the
-    rotor lag (FINDINGS.md item 3); ``inf`` disables a cap.
+    rotor lag (docs/DEVIATIONS.md, finding 3); ``inf`` disables a cap.
 
     ``tau_b`` (s) and ``b_max`` (m/s^2 for the position loops) are ours: the adaptive
     bias of ``quadlift.control.asm`` (b^' = (k^ s + q^ sat(s)) / tau_b inside the
@@ -444,7 +447,7 @@ class Controller:
     thrust vector is turned into roll/pitch (eqs. 56-57): a request tilting further
     has its horizontal part shortened.
 
-    The gain caps (q_max, k_max) are this project's addition (FINDINGS.md item 3):
+    The gain caps (q_max, k_max) are this project's addition (docs/DEVIATIONS.md, finding 3):
     payload q<=30, k<=3; formation q<=3, k<=2; attitude q<=20, k<=10 (k <= 30 is the
     attitude loop's stability limit with the 50 ms rotor lag at lambda = 60). The
     formation caps keep the formation loop slower than the attitude loop it drives
@@ -1055,6 +1058,14 @@ class _Parser:
             self.bad(key, s, "must be one of " + ", ".join(json.dumps(a) for a in allowed))
         return s
 
+    def controller_kind(self, v: Any) -> str:
+        """A built-in controller or an import path (imported only when it flies)."""
+        from quadlift.control.registry import HELP, is_spec
+
+        if not (isinstance(v, str) and is_spec(v)):
+            self.bad("controller.kind", v, f"must be {HELP}")
+        return v
+
     def boolean(self, v: Any, key: str) -> bool:
         if not isinstance(v, bool):
             self.bad(key, v, "must be true or false", typed=True)
@@ -1131,6 +1142,7 @@ class _Parser:
                     link=self.link(d.get("link", {}), seed, count, duration),
                     safety=self.safety(d.get("safety", {}), duration))
         self.check_formation(m)
+        self.check_balance(m)
         self.check_hover_thrust(m)
         return m
 
@@ -1446,7 +1458,7 @@ class _Parser:
             formation_tilt_disturbance_infeasible_only=self.boolean(
                 form.get("tilt_disturbance_infeasible_only", b.formation_tilt_disturbance_infeasible_only),
                 "controller.formation.tilt_disturbance_infeasible_only"),
-            kind=self.choice(t.get("kind", b.kind), "controller.kind", CONTROLLER_KINDS),
+            kind=self.controller_kind(t.get("kind", b.kind)),
             yaw_rad=math.radians(self.number(t.get("yaw_deg", 0.0), "controller.yaw_deg")),
             max_tilt_deg=top("max_tilt_deg", lo=0.0, hi=80.0, what="must be a tilt in (0, 80] degrees"),
             rotor_lag_target_s=top("rotor_lag_target_s", lo=0.0, lo_open=False, hi=1.0,
@@ -1645,6 +1657,22 @@ class _Parser:
                       f"with non-negative tensions (residual {residual:.3g} of a unit load); "
                       "cables must lean so that straight up lies inside the cone they span, "
                       "e.g. each leaning outward from the payload's centre")
+
+    def check_balance(self, m: Mission) -> None:
+        """The start is built as a static hover at the initial cable angles and attitude: refuse
+        one that cannot hold the payload still (within geometry.BALANCE_TOL of its weight)."""
+        from quadlift.geometry import BALANCE_TOL, cable_directions, euler_to_matrix, static_tensions
+
+        f, att = m.formation, m.initial.payload_attitude_rad
+        dirs = cable_directions(f.initial_roll_rad, f.initial_pitch_rad, att[2])
+        weight = m.payload.mass_kg * m.gravity_m_s2
+        t, resid = static_tensions(np.asarray(m.payload.attachments_m, float), dirs, euler_to_matrix(*att),
+                                   weight)
+        if resid > BALANCE_TOL * weight or (t < 0.0).any():
+            self.fail("formation.initial_roll_deg", f"the initial cable angles cannot hold the payload "
+                      f"still (balance missed by {resid:.3g} N of its {weight:.3g} N weight, tensions "
+                      f"{np.round(t, 2).tolist()} N); the start is a static hover: give angles whose "
+                      f"cables balance the payload's force and moment (the defaults do)")
 
     def check_hover_thrust(self, m: Mission) -> None:
         v = m.vehicle
