@@ -34,7 +34,7 @@ RESULTS = "results.parquet"
 META = "campaign.json"
 DONE = ("completed", "diverged", "lost", "non-finite", "stopped")  # a flight's outcome (not "error")
 PORT_SLOTS = 200  # fly mode: port offsets PORT_BASE + 100 k, one per concurrently flying slot
-PORT_BASE = 1000
+PORT_BASE = 20000  # above the offsets the tests and a user's single flights take
 
 
 # ---------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ SHORT = """
 [set]
 duration_s = {duration}
 windows = [{{name = "short", t0_s = 1.0, t1_s = {duration}}}]
+"safety.check_from_s" = 1.0  # (hover.toml's 10 s is beyond these short flights)
 """
 
 

@@ -59,7 +59,8 @@ def test_a_users_controller_flies_through_the_protocol_boundary(tmp_path):
     """`quadlift fly --lockstep --controller module:Class`: the station imports it, the
     vehicles fly their onboard ASM attitude loop under it."""
     r = subprocess.run([sys.executable, "-m", "quadlift.cli", "fly", "missions/hover.toml", "--lockstep",
-                        "--controller", EXAMPLE, "--mass-error", "0", "--set", "duration_s=6.0", "--set",
+                        "--controller", EXAMPLE, "--mass-error", "0", "--set", "duration_s=6.0",
+                        "--set", "safety.check_from_s=3.0", "--set",
                         'windows=[{name = "hover", t0_s = 3.0, t1_s = 6.0}]', "--quiet",
                         "--out", str(tmp_path / "out"), "--port-offset", "650"],
                        cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=240)

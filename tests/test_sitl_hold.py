@@ -79,7 +79,9 @@ def test_hold_over_zenoh_subprocess():
         s.stop()
     assert len(samples) > 1000
     t = np.array([x.t for x in samples])
-    assert t[-1] >= 19.9 and t[0] < 5.0
+    # samples flow to the end; the subscriber may join late on a loaded host (at 10x sim speed,
+    # 0.5 s of wall time to open a Zenoh session is 5 s of sim: seen at 5.005 s)
+    assert t[-1] >= 19.9 and t[0] < 10.0
     pos = np.array([x.position for x in samples])
     dev = np.linalg.norm(pos - np.array([0.0, 0.0, 5.0]), axis=1)  # hover.toml start
     assert dev.max() < 0.5, dev.max()
