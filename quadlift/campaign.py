@@ -57,6 +57,7 @@ class Campaign:
     random_keys: tuple
     cell_keys: tuple  # what the report groups by
     flights: tuple = field(repr=False)
+    pivot: tuple = ()  # (row key, column key): the report's grid tables
 
     def overrides(self, flight: Flight) -> dict:
         """The mission keys set for ``flight`` (the ``mission`` axis picks the base instead)."""
@@ -128,14 +129,18 @@ def load_campaign(path: str | Path) -> Campaign:
     rep = _table(data.get("report", {}), "report", src)
     default_cells = tuple(k for k in grid_keys if k != "seed")
     cell_keys = tuple(rep.pop("cells", default_cells))
+    pivot = tuple(rep.pop("pivot", ()))
     for k in rep:
-        raise CampaignError(f"{src}: report.{k}: unknown key; allowed keys: cells")
+        raise CampaignError(f"{src}: report.{k}: unknown key; allowed keys: cells, pivot")
+    if pivot and (len(pivot) != 2 or not set(pivot) <= set(cell_keys)):
+        raise CampaignError(f"{src}: report.pivot: got {list(pivot)}; must be two of the report's "
+                            f"cells ({', '.join(cell_keys)}): the rows' key and the columns' key")
     for k in cell_keys:
         if k not in grid_keys and k not in laws:
             raise CampaignError(f"{src}: report.cells: {k!r} is not a varied key "
                                 f"({', '.join([*grid_keys, *laws]) or 'none'})")
     camp = Campaign(name, _str(data.get("description", ""), "description", src), src, missions,
-                    mode, sets, tuple(grid_keys), tuple(laws), cell_keys, tuple(flights))
+                    mode, sets, tuple(grid_keys), tuple(laws), cell_keys, tuple(flights), pivot)
     _validate(camp)
     return camp
 

@@ -55,6 +55,8 @@ def render(out: Path, image_dir: Path | None = None) -> list[str]:
               f"commit `{meta['commit']}`, {mach['host']} ({mach['cpus']} CPUs, Python {mach['python']}), "
               f"started {meta['started']}. Rebuild: `quadlift report {out}`; re-fly: "
               f"`quadlift sweep {meta['campaign']}`.", ""]
+    if meta.get("pivot"):
+        lines += pivot_tables(rows, meta["cells"], meta["pivot"], windows)
     lines += cell_table(cells, meta["cells"], windows)
     lines += ["", "RMS of the payload's position error |e| (m) over each window: median, 90th "
               "percentile and worst over the cell's flights that flew the window. Slack: seconds "
@@ -105,6 +107,42 @@ def cell_table(cells, keys, windows) -> list[str]:
         row.append("n/a" if slack is None else f"{slack[0]:.1f}")
         out.append("| " + " | ".join(row) + " |")
     return out
+
+
+def pivot_tables(rows, keys, pivot, windows) -> list[str]:
+    """One table per value of the cells' other keys: rows and columns by the two pivot keys,
+    each cell the median RMS of every window (all flights completed) or its status counts and
+    when the first failure stopped."""
+    across, down = pivot[1], pivot[0]
+    others = [k for k in keys if k not in pivot]
+    out = []
+    for facet, rs in group(rows, others).items():
+        title = ", ".join(f"{k} = {_fmt(v)}" for k, v in zip(others, facet, strict=True))
+        cols = sorted({r.get(across) for r in rs}, key=_order)
+        out += [f"**{title or 'all flights'}**: median RMS {' / '.join(windows)} (m), or how the flights "
+                f"ended", "", f"| {down} \\ {across} | " + " | ".join(_fmt(c) for c in cols) + " |",
+                "|" + " --- |" * (len(cols) + 1)]
+        for row in sorted({r.get(down) for r in rs}, key=_order):
+            cells = []
+            for col in cols:
+                cell = [r for r in rs if r.get(down) == row and r.get(across) == col]
+                if not cell:
+                    cells.append("")
+                elif all(r.get("status") == "completed" for r in cell):
+                    cells.append(" / ".join(_m(s[0]) if (s := stats(r.get(f"rms.{w}.norm") for r in cell))
+                                            else "n/a" for w in windows))
+                else:
+                    bad = [r for r in cell if r.get("status") != "completed"]
+                    why = bad[0].get("reason") or bad[0].get("error") or ""
+                    cells.append(f"{len(bad)} of {len(cell)} {bad[0].get('status')}: "
+                                 + why.split(" (bound")[0])
+            out.append(f"| {_fmt(row)} | " + " | ".join(cells) + " |")
+        out.append("")
+    return out
+
+
+def _order(v):
+    return (0, v) if isinstance(v, int | float) else (1, str(v))
 
 
 def worst_table(rows, windows) -> list[str]:

@@ -282,7 +282,8 @@ def _meta(camp: Campaign, workers, scheduler) -> dict:
             "mission": ", ".join(_rel(p) if p else "the built-in paper scenario"
                                  for p, _ in camp.missions.values()), "mode": camp.mode,
             "flights": len(camp.flights), "grid": list(camp.grid_keys), "random": list(camp.random_keys),
-            "cells": list(camp.cell_keys), "sets": camp.sets, "commit": _commit(),
+            "cells": list(camp.cell_keys), "pivot": list(camp.pivot), "sets": camp.sets,
+            "commit": _commit(),
             "machine": {"host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),
                         "platform": platform.platform()},
             "engine": {"scheduler": scheduler, "workers": None if scheduler else workers},

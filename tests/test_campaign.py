@@ -228,3 +228,19 @@ def test_a_fly_mode_sweep_on_a_real_dask_scheduler(tmp_path):
             p.terminate()
         for p in procs:
             p.wait(timeout=30)
+
+
+def test_a_pivot_lays_the_cells_out_as_a_grid(tmp_path):
+    path = _campaign(tmp_path, '[grid]\ncontroller = ["asm", "sm"]\nmass_error = [0.0, -0.5]\n'
+                     '[report]\npivot = ["controller", "mass_error"]\n')
+    assert load_campaign(path).pivot == ("controller", "mass_error")
+    r = _cli("sweep", str(path), "--out", str(tmp_path / "out"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| controller \\ mass_error | -0.5 | 0 |" in report
+    sm = [line for line in report.splitlines() if line.startswith("| sm | 1 of 1 diverged: payload ")]
+    assert sm and " m from its reference at t = 1.0" in sm[0]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(path.read_text().replace('pivot = ["controller", "mass_error"]', 'pivot = ["seed"]'))
+    with pytest.raises(CampaignError, match=r"report\.pivot: got \['seed'\]; must be two of the report's"):
+        load_campaign(bad)
