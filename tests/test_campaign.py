@@ -170,7 +170,8 @@ def test_a_sweep_keeps_every_flight_as_a_row_and_its_report_rebuilds(tmp_path):
 
 
 def test_ctrl_c_leaves_a_valid_file_and_resume_flies_only_the_rest(tmp_path):
-    path = _campaign(tmp_path, "[grid]\nseed = { from = 1, to = 12 }\nmass_error = [0.0]\n", duration=15.0)
+    # 30 s flights: a second or more each, so the signal lands while flights are still to come
+    path = _campaign(tmp_path, "[grid]\nseed = { from = 1, to = 12 }\nmass_error = [0.0]\n", duration=30.0)
     out = tmp_path / "out"
     p = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "sweep", str(path), "--out", str(out),
                           "--workers", "1", "--quiet"], cwd=ROOT, env=ENV, stdout=subprocess.PIPE,

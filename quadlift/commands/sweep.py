@@ -56,8 +56,12 @@ def cmd_sweep(args) -> int:
     out = Path(args.out or f"runs/sweep-{camp.name}")
     if (out / RESULTS).exists() and not args.resume:
         raise CliError(f"{out / RESULTS} exists: --resume to continue it, or another --out")
-    code, lines = sweep(camp, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                        keep_logs=args.keep_logs, progress=not args.quiet)
+    try:
+        code, lines = sweep(camp, out, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, keep_logs=args.keep_logs, progress=not args.quiet)
+    except KeyboardInterrupt:  # after the flights (writing the report): the results file stands
+        print(f"sweep: interrupted; the results so far are in {out / RESULTS}")
+        return 130
     print("\n".join(lines))
     return code
 
