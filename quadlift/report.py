@@ -53,7 +53,9 @@ def render(out: Path, image_dir: Path | None = None) -> list[str]:
     lines += [f"{len(rows)} of {meta['flights']} flights, mode `{meta['mode']}`, mission "
               f"`{meta['mission']}`, campaign `{meta['campaign']}`; "
               f"commit `{meta['commit']}`, {mach['host']} ({mach['cpus']} CPUs, Python {mach['python']}), "
-              f"started {meta['started']}. Rebuild: `quadlift report {out}`; re-fly: "
+              f"started {meta['started']}"
+              + "".join(f"; resumed {r['started']} at `{r['commit']}` ({r['flights']} flights)"
+                        for r in meta.get("resumed", [])) + f". Rebuild: `quadlift report {out}`; re-fly: "
               f"`quadlift sweep {meta['campaign']}`.", ""]
     if meta.get("pivot"):
         lines += pivot_tables(rows, meta["cells"], meta["pivot"], windows)

@@ -171,6 +171,11 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
     if workers is None:
         workers = max(1, cpus // 2) if camp.mode == "fly" else cpus
     meta = _meta(camp, workers, scheduler)
+    if resume and (out / META).exists():  # the flights kept were flown by the first run
+        first = json.loads((out / META).read_text())
+        meta["resumed"] = first.get("resumed", []) + [{"started": meta["started"], "commit": meta["commit"],
+                                                       "flights": len(todo)}]
+        meta["started"], meta["commit"] = first["started"], first["commit"]
     (out / META).write_text(json.dumps(meta, indent=2) + "\n")
     specs = [_spec(camp, f, out if keep_logs else None, pin=camp.mode == "fly" and workers == 1
                    and not scheduler and cpus >= 2) for f in todo]
