@@ -221,7 +221,8 @@ def _fly_all(specs, rows, results, workers, scheduler, progress, total) -> bool:
     def on_term(_s, _f):
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, on_term)
+    # SIGINT too: a shell starts background jobs with it ignored, and Ctrl-C must still stop us
+    old = {s: signal.signal(s, on_term) for s in (signal.SIGINT, signal.SIGTERM)}
     cluster = None
     t0 = time.monotonic()
     start = len(rows)
@@ -263,7 +264,8 @@ def _fly_all(specs, rows, results, workers, scheduler, progress, total) -> bool:
     finally:
         if cluster is not None:
             cluster.close()
-        signal.signal(signal.SIGTERM, old)
+        for s, handler in old.items():
+            signal.signal(s, handler)
 
 
 def _progress(done, total, new, todo, elapsed) -> None:
