@@ -129,7 +129,7 @@ class GroundStation:
         # The mission's reference pauses while the fleet holds: it resumes where the payload was
         # left, not where the clock has run to (a 2 s outage on the paper's path would otherwise
         # leave the payload 1.5-2.6 m behind a reference that moved on)
-        self._held_from_us = None  # the last tick controlled before the hold
+        self._held_from_us = -1  # the last tick controlled before the hold (-1: none yet)
         self._ref_shift_us = 0  # how long the reference has been paused, sim us
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
@@ -430,7 +430,7 @@ class GroundStation:
                 continue
             self._last_tick_wall = now
             wait_note = now + 2.0
-            if self._stale_since is not None and self._held_from_us is not None and self._held_from_us >= 0:
+            if self._stale_since is not None and self._held_from_us >= 0:
                 self._ref_shift_us += max(t_us - self._held_from_us - self.tick_us, 0)
                 self.flog.ref_shift = self._ref_shift_us * 1e-6
             self._control(t_us, now)

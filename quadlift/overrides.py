@@ -9,6 +9,7 @@ link seeds together (``--seed``), ``mass_error`` is ``nominal.mass_error`` and `
 is ``controller.kind``.
 """
 
+import copy
 import json
 import re
 import tomllib
@@ -44,7 +45,7 @@ def apply_overrides(data: dict, sets: Mapping[str, Any], source: str) -> dict:
     """A copy of the mission's TOML ``data`` with every key in ``sets`` set (``seed`` excluded:
     see :func:`mission_with`). Tables are created as needed; a list element must exist (in the
     file, or in the defaults when the file does not give that list)."""
-    out = _copy(data)
+    out = copy.deepcopy(data)
     resolved = None
     for key, value in sets.items():
         if key == "seed":
@@ -57,7 +58,7 @@ def apply_overrides(data: dict, sets: Mapping[str, Any], source: str) -> dict:
                 if tok not in node and isinstance(nxt, int):  # a list the file leaves to the defaults
                     if resolved is None:
                         resolved = parse_mission(data, source).to_dict()
-                    node[tok] = _copy(_get(resolved, tokens[:i + 1]))
+                    node[tok] = copy.deepcopy(_get(resolved, tokens[:i + 1]))
                 node = node.setdefault(tok, {})
             else:
                 if not tok < len(node):
@@ -133,12 +134,5 @@ def _get(d, tokens: list):
         d = d[t]
     return d
 
-
-def _copy(v):
-    if isinstance(v, dict):
-        return {k: _copy(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_copy(x) for x in v]
-    return v
 
 

@@ -202,8 +202,9 @@ class GroundController(GroundControl):
         so m^ / m = g / (g + b_z) (bounded to [0.1, 10]; 1 without a bias, as for the "sm" and
         "fl" laws). The payload's is left unscaled: its vertical bias also carries the
         vehicles' weight error along the cables (the tension the vehicles fail to add), so the
-        same formula misjudges it threefold after the drop (25 ms, -50 %: 0.216 m RMS after the
-        drop against 0.165 m unscaled, 0.278 m without the vehicles' ratio)."""
+        same formula misjudges it threefold after the drop. Measured, -50 %, after the drop, 25 ms
+        +- 5 ms one way: both scaled 0.216 m RMS (no loss); vehicles scaled, payload not, 0.177 m
+        (10 % loss, campaigns/link-grid.toml); neither scaled 0.278 m (no loss)."""
         k = self.tick
         out = np.empty((self.n + 1, 3))
         out[0] = k.force / self.m_p_hat - self.bias_p
