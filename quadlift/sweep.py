@@ -35,6 +35,7 @@ META = "campaign.json"
 DONE = ("completed", "diverged", "lost", "non-finite", "stopped")  # a flight's outcome (not "error")
 PORT_SLOTS = 200  # fly mode: port offsets PORT_BASE + 100 k, one per concurrently flying slot
 PORT_BASE = 20000  # above the offsets the tests and a user's single flights take
+WORKER_WAIT_S = 60.0  # --scheduler: how long to wait for its first worker
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,6 +231,8 @@ def _fly_all(specs, rows, results, workers, scheduler, progress, total) -> bool:
     try:
         if scheduler:
             client = Client(scheduler, timeout="20s")
+            # a scheduler without workers would take the flights and never answer
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
         else:
             # every socket on loopback (the scheduler's and the workers' HTTP servers included)
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import time
+import types
 
 import pyarrow.parquet as pq
 import pytest
@@ -245,3 +246,27 @@ def test_a_pivot_lays_the_cells_out_as_a_grid(tmp_path):
     bad.write_text(path.read_text().replace('pivot = ["controller", "mass_error"]', 'pivot = ["seed"]'))
     with pytest.raises(CampaignError, match=r"report\.pivot: got \['seed'\]; must be two of the report's"):
         load_campaign(bad)
+
+
+def test_a_scheduler_without_workers_fails_in_bounded_time(tmp_path, monkeypatch, capsys):
+    """The flights would be taken and never answered: the sweep waits for a first worker for
+    WORKER_WAIT_S, then fails with exit 1 and a first line that says so."""
+    import quadlift.sweep as sw
+    from quadlift.commands.sweep import cmd_sweep
+
+    port = _free_port()
+    sched = subprocess.Popen([shutil.which("dask"), "scheduler", "--host", "127.0.0.1", "--port",
+                              str(port), "--no-dashboard"], env=ENV, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(2.0)
+        monkeypatch.setattr(sw, "WORKER_WAIT_S", 2.0)
+        path = _campaign(tmp_path, "[grid]\nmass_error = [0.0]\n")
+        args = types.SimpleNamespace(campaign=str(path), workers=None, scheduler=f"tcp://127.0.0.1:{port}",
+                                     out=str(tmp_path / "out"), resume=False, keep_logs=False, quiet=True)
+        assert cmd_sweep(args) == 1  # (before: waited forever)
+        assert capsys.readouterr().out.splitlines()[-1] == (
+            f"sweep: failed: cannot fly on tcp://127.0.0.1:{port}: Only 0/1 workers arrived after 2.0")
+    finally:
+        sched.terminate()
+        sched.wait(timeout=30)

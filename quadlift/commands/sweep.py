@@ -62,6 +62,9 @@ def cmd_sweep(args) -> int:
     except KeyboardInterrupt:  # after the flights (writing the report): the results file stands
         print(f"sweep: interrupted; the results so far are in {out / RESULTS}")
         return 130
+    except (OSError, TimeoutError) as e:  # the scheduler unreachable, or no worker joined it
+        print(f"sweep: failed: cannot fly on {args.scheduler or 'the local cluster'}: {e}")
+        return 1
     print("\n".join(lines))
     return code
 
