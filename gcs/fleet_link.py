@@ -21,10 +21,9 @@ from collections import Counter, deque
 
 import numpy as np
 from pymavlink.dialects.v20 import common as M
-
-from mavlink_bridge import frames
-from mavlink_bridge.link import UdpLink
-from mavlink_bridge.params import wire_to_int
+from quadlift.mavlink_bridge import frames
+from quadlift.mavlink_bridge.link import UdpLink
+from quadlift.mavlink_bridge.params import wire_to_int
 
 GCS_SYSID, GCS_COMPID = 255, M.MAV_COMP_ID_MISSIONPLANNER
 ASM_GAINS_NAME = "ASM_GAINS"  # DEBUG_FLOAT_ARRAY the vehicles send their attitude-loop gains in

@@ -15,7 +15,7 @@ import socket
 import threading
 from collections import Counter, deque
 
-from mavlink_bridge import payload_wire
+from quadlift.mavlink_bridge import payload_wire
 
 
 class PayloadSubscriber:

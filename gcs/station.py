@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import common as M
+from quadlift.gcs.fleet_link import FleetLink
+from quadlift.gcs.payload_sub import PayloadSubscriber
+from quadlift.mavlink_bridge import px4
+from quadlift.mavlink_bridge.tlog import TlogWriter
 
-from gcs.fleet_link import FleetLink
-from gcs.payload_sub import PayloadSubscriber
-from mavlink_bridge import px4
-from mavlink_bridge.tlog import TlogWriter
 from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest

@@ -17,8 +17,7 @@ import time
 from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
-
-from mavlink_bridge import hotcodec
+from quadlift.mavlink_bridge import hotcodec
 
 MAX_DATAGRAM = 1400  # bytes of frames per datagram: fits an Ethernet MTU with IP/UDP headers
 PEER_HOLD_S = 1.0  # wall seconds a peer must be silent before another address takes the link

@@ -102,10 +102,10 @@ def plant_step(args) -> dict:
     import numpy as np
 
     from quadlift.mission import load_mission
-    from sim.model import PlantModel
-    from sim.simulator import Plant
-    from sim.state import hover_state
-    from sim.wind import gusts_for
+    from quadlift.sim.model import PlantModel
+    from quadlift.sim.simulator import Plant
+    from quadlift.sim.state import hover_state
+    from quadlift.sim.wind import gusts_for
 
     repeat, steps = args.repeat, args.steps
     m = load_mission(None)
@@ -160,8 +160,8 @@ def closed_loop(args) -> dict:
 
 @benchmark("sitl")
 def sitl(args) -> dict:
-    """The SITL fleet free-running with all telemetry at default rates (see sim.sitl.bench)."""
-    from sim.sitl.bench import sitl_rtf
+    """The SITL fleet free-running with all telemetry at default rates (see quadlift.sim.sitl.bench)."""
+    from quadlift.sim.sitl.bench import sitl_rtf
 
     return sitl_rtf(args)
 

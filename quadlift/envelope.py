@@ -1,6 +1,6 @@
 """The mission's [safety] envelope, checked each control tick on measured states.
 
-The ground station (gcs.station) and the in-process runner (quadlift.inprocess) both end a
+The ground station (quadlift.gcs.station) and the in-process runner (quadlift.inprocess) both end a
 flight that leaves it, with the same one-line reason, so a diverged flight never reads as
 completed whichever way it was flown. The geometry (the lowest vehicle, the cable farthest
 from vertical) is compiled: it runs every tick.

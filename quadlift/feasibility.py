@@ -95,7 +95,7 @@ def cable_demand(forces: np.ndarray, directions: np.ndarray, layout: np.ndarray,
 def demand_series(mission, gusts, rate_hz: float | None = None) -> dict:
     """The per-sample cable demand of ``mission`` under the gust field ``gusts``.
 
-    ``gusts``: the simulator's field for the mission (``sim.wind.gusts_for``; the caller
+    ``gusts``: the simulator's field for the mission (``quadlift.sim.wind.gusts_for``; the caller
     builds it, so this module never imports the simulator). Sampled at the ground loop's
     rate unless ``rate_hz`` is given. The arrays of :func:`cable_demand` plus ``t``,
     ``dt``, ``forces`` and the limits; the two samples around a mission event (the drop,

@@ -15,12 +15,12 @@ from quadlift.flightlog import FlightLog
 from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
 from quadlift.progress import show as show_progress
-from sim.fleet import Onboard
-from sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
-from sim.model import PlantModel
-from sim.simulator import Plant
-from sim.state import initial_state
-from sim.wind import gusts_for
+from quadlift.sim.fleet import Onboard
+from quadlift.sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
+from quadlift.sim.model import PlantModel
+from quadlift.sim.simulator import Plant
+from quadlift.sim.state import initial_state
+from quadlift.sim.wind import gusts_for
 
 
 def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False):

@@ -145,7 +145,12 @@ def _run(args, CliError) -> int:
     origin = origin_of(args.origin, mission, CliError)
     _ports_ok(args, mission.n, CliError)
 
-    from sim.sitl.fleet_process import FleetProcess, SitlConfig, install_signal_handlers, setup_logging
+    from quadlift.sim.sitl.fleet_process import (
+        FleetProcess,
+        SitlConfig,
+        install_signal_handlers,
+        setup_logging,
+    )
 
     log_dir = None if args.no_tlog else args.log_dir
     cfg = SitlConfig(

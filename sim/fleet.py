@@ -20,12 +20,12 @@ mixer's output directly (the model still tracks the rotors).
 
 import numpy as np
 from numba import njit
+from quadlift.sim.layout import BODY, QUAD, QUAT, quad_offset
+from quadlift.sim.plant import physics_step
+from quadlift.sim.rotors import mix
 
 from quadlift.control.asm import MODES, initial_gains, law_params
 from quadlift.control.attitude import attitude_torque, quat_euler
-from sim.layout import BODY, QUAD, QUAT, quad_offset
-from sim.plant import physics_step
-from sim.rotors import mix
 
 
 @njit(cache=True)

@@ -3,8 +3,7 @@
 from dataclasses import dataclass
 
 import numpy as np
-
-from sim.layout import CABLE_PARAMS, PAYLOAD_PARAMS, QUAD_PARAMS
+from quadlift.sim.layout import CABLE_PARAMS, PAYLOAD_PARAMS, QUAD_PARAMS
 
 
 @dataclass

@@ -19,8 +19,7 @@ limiting decaying mode is the payload bouncing on its cables, lambda ~ -94 +- 29
 
 import numpy as np
 from numba import njit
-
-from sim.layout import BODY, QUAD
+from quadlift.sim.layout import BODY, QUAD
 
 _RK4_SCRATCH_ROWS = 6  # k1, k2, k3, k4, stage state, spare
 

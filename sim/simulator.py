@@ -1,11 +1,10 @@
 """``Plant``: the stateful Python face of the compiled kernels (one simulated world)."""
 
 import numpy as np
-
-from sim import plant as k
-from sim.layout import ROTORS, quad_offset
-from sim.model import PlantModel
-from sim.wind import GustField, build_gusts
+from quadlift.sim import plant as k
+from quadlift.sim.layout import ROTORS, quad_offset
+from quadlift.sim.model import PlantModel
+from quadlift.sim.wind import GustField, build_gusts
 
 
 def calm(n: int) -> GustField:

@@ -7,8 +7,7 @@ grow before the first mode leaves the region.
 """
 
 import numpy as np
-
-from sim.simulator import Plant
+from quadlift.sim.simulator import Plant
 
 
 def _rk4_gain(z: np.ndarray) -> np.ndarray:

@@ -1,11 +1,11 @@
 """Building plant states: static hover equilibria and the mission's initial state."""
 
 import numpy as np
+from quadlift.sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset, state_size
+from quadlift.sim.model import PlantModel
 
 from quadlift.geometry import BALANCE_TOL, cable_directions, euler_to_matrix, matrix_to_quat, tilt_to
 from quadlift.geometry import static_tensions as balance
-from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset, state_size
-from sim.model import PlantModel
 
 
 def static_tensions(model: PlantModel, directions: np.ndarray, payload_r: np.ndarray) -> np.ndarray:

@@ -164,11 +164,11 @@ def test_rotor_lag_compensation_speeds_up_the_rotor_response():
     # compensation a thrust step settles about five times faster (10 ms target).
     import dataclasses
 
-    from sim.fleet import Onboard
-    from sim.layout import ROTORS, quad_offset
-    from sim.model import PlantModel
-    from sim.simulator import Plant
-    from sim.state import initial_state
+    from quadlift.sim.fleet import Onboard
+    from quadlift.sim.layout import ROTORS, quad_offset
+    from quadlift.sim.model import PlantModel
+    from quadlift.sim.simulator import Plant
+    from quadlift.sim.state import initial_state
 
     def rise_time(lead):
         m = load_mission(None)

@@ -5,12 +5,12 @@ import json
 
 import numpy as np
 import pytest
+from quadlift.sim.wind import gusts_for
 
 from quadlift.cli import main
 from quadlift.feasibility import cable_demand, demand_series, outside_cone, summarize_demand
 from quadlift.geometry import cable_directions
 from quadlift.mission import load_mission
-from sim.wind import gusts_for
 
 DEG = np.pi / 180.0
 # the paper's square: phi_C = (+25, -25, -25, +25), theta_C = (+25, +25, -25, -25) deg

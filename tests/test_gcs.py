@@ -16,11 +16,11 @@ import time
 
 import numpy as np
 import pytest
+import quadlift.mavlink_bridge  # noqa: F401
 from pymavlink.dialects.v20 import common as M
+from quadlift.mavlink_bridge import payload_wire, px4
+from quadlift.mavlink_bridge.gcs_link import GcsLink
 
-import mavlink_bridge  # noqa: F401
-from mavlink_bridge import payload_wire, px4
-from mavlink_bridge.gcs_link import GcsLink
 from quadlift.commands.run import mission_for
 from quadlift.inprocess import run_mission
 from tests.sitl_proc import ROOT, SitlProc
@@ -356,9 +356,9 @@ def test_a_vehicle_that_is_not_px4_is_refused(tmp_path):
 
 
 def test_the_ground_station_never_imports_the_simulator():
-    code = ("import sys, gcs.station, gcs.fleet_link, gcs.payload_sub, quadlift.commands.gcs, "
-            "quadlift.commands.fly, quadlift.commands.telemetry; "
-            "bad = sorted(m for m in sys.modules if m == 'sim' or m.startswith('sim.')); "
+    code = ("import sys, quadlift.gcs.station, quadlift.gcs.fleet_link, quadlift.gcs.payload_sub, "
+            "quadlift.commands.gcs, quadlift.commands.fly, quadlift.commands.telemetry; "
+            "bad = sorted(m for m in sys.modules if m == 'quadlift.sim' or m.startswith('quadlift.sim.')); "
             "assert not bad, bad")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -436,8 +436,7 @@ def test_bad_payload_records_are_dropped_and_counted():
     """Over a real Zenoh peer link: non-finite values, a non-unit quaternion, a wrong version
     and a short record are counted and never reach the station; good ones arrive in order."""
     import zenoh
-
-    from gcs.payload_sub import PayloadSubscriber
+    from quadlift.gcs.payload_sub import PayloadSubscriber
 
     endpoint = "tcp/127.0.0.1:9147"
     pub_session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(listen=[endpoint])))

@@ -3,11 +3,10 @@
 import time
 
 import numpy as np
+import quadlift.mavlink_bridge  # noqa: F401
 from pymavlink.dialects.v20 import common as M
-
-import mavlink_bridge  # noqa: F401
-from mavlink_bridge import hotcodec
-from mavlink_bridge.link import UdpLink
+from quadlift.mavlink_bridge import hotcodec
+from quadlift.mavlink_bridge.link import UdpLink
 
 
 def _random_messages(rng, n):

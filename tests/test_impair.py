@@ -1,11 +1,11 @@
-"""The link impairment model (sim.sitl.impair) against its parameters: counts and timing."""
+"""The link impairment model (quadlift.sim.sitl.impair) against its parameters: counts and timing."""
 
 import math
 
 import pytest
+from quadlift.sim.sitl.impair import ChannelModel, LinkImpairments
 
 from quadlift.mission import Channel, Link, Outage
-from sim.sitl.impair import ChannelModel, LinkImpairments
 
 TICK = 5000  # us
 

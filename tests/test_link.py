@@ -14,10 +14,10 @@ import sys
 import threading
 import time
 
+import quadlift.mavlink_bridge  # noqa: F401
 from pymavlink.dialects.v20 import common as M
+from quadlift.gcs.fleet_link import FleetLink
 
-import mavlink_bridge  # noqa: F401
-from gcs.fleet_link import FleetLink
 from tests.sitl_proc import ROOT
 from tests.test_gcs import ENV, WALL_FIELDS, fly, short_paper
 

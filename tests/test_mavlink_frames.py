@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+import quadlift.mavlink_bridge  # noqa: F401  (MAVLink 2)
+from quadlift.mavlink_bridge import frames as f
 
-import mavlink_bridge  # noqa: F401  (MAVLink 2)
-from mavlink_bridge import frames as f
 from quadlift.geometry import euler_to_matrix, quat_to_matrix
 
 C45 = math.sqrt(0.5)

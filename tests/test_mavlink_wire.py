@@ -6,12 +6,11 @@ import struct
 
 import numpy as np
 import pytest
-
-import mavlink_bridge  # noqa: F401
-from mavlink_bridge import payload_wire, px4
-from mavlink_bridge.link import UdpLink
-from mavlink_bridge.params import INT32, REAL32, ParamTable, int_to_wire, wire_to_int
-from mavlink_bridge.tlog import TlogWriter
+import quadlift.mavlink_bridge  # noqa: F401
+from quadlift.mavlink_bridge import payload_wire, px4
+from quadlift.mavlink_bridge.link import UdpLink
+from quadlift.mavlink_bridge.params import INT32, REAL32, ParamTable, int_to_wire, wire_to_int
+from quadlift.mavlink_bridge.tlog import TlogWriter
 
 
 def test_bytewise_int_encoding():

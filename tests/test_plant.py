@@ -1,4 +1,4 @@
-"""The compiled plant (sim.plant via sim.simulator.Plant) against physical laws.
+"""The compiled plant (quadlift.sim.plant via quadlift.sim.simulator.Plant) against physical laws.
 
 Every expected value here comes from mechanics (docs/MODEL.md section 2), not from a
 stored run: static equilibrium, conservation of momentum and energy, the
@@ -8,15 +8,15 @@ stability limit of the linearised plant.
 
 import numpy as np
 import pytest
+from quadlift.sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset, state_size
+from quadlift.sim.model import PlantModel
+from quadlift.sim.simulator import Plant
+from quadlift.sim.stability import rk4_margin
+from quadlift.sim.state import hover_state
+from quadlift.sim.wind import gusts_for
 
 from quadlift.geometry import quat_to_matrix
 from quadlift.mission import load_mission
-from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset, state_size
-from sim.model import PlantModel
-from sim.simulator import Plant
-from sim.stability import rk4_margin
-from sim.state import hover_state
-from sim.wind import gusts_for
 
 G = 9.81
 HOVER_AT = np.array([0.0, 0.0, 15.0])

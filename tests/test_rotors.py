@@ -7,13 +7,13 @@ positions, the mixer's saturation from the priorities in its docstring.
 
 import numpy as np
 import pytest
+from quadlift.sim.layout import Q_WMIN
+from quadlift.sim.model import PlantModel
+from quadlift.sim.rotors import mix, rotor_wrench
+from quadlift.sim.simulator import Plant
+from quadlift.sim.state import hover_state
 
 from quadlift.mission import load_mission
-from sim.layout import Q_WMIN
-from sim.model import PlantModel
-from sim.rotors import mix, rotor_wrench
-from sim.simulator import Plant
-from sim.state import hover_state
 
 V = load_mission(None).vehicle
 ARM, CT, CD, TAU = V.arm_length_m, V.thrust_coeff, V.drag_coeff, V.rotor_time_constant_s

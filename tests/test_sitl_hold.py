@@ -4,11 +4,11 @@ import time
 
 import numpy as np
 import pytest
+import quadlift.mavlink_bridge  # noqa: F401
+from quadlift.mavlink_bridge import payload_wire
+from quadlift.sim.sitl.fleet_process import FleetProcess, SitlConfig
 
-import mavlink_bridge  # noqa: F401
-from mavlink_bridge import payload_wire
 from quadlift.mission import load_mission
-from sim.sitl.fleet_process import FleetProcess, SitlConfig
 from tests.sitl_proc import SitlProc
 
 HOLD = (4 << 16) | (3 << 24)  # PX4 AUTO.LOITER
@@ -54,8 +54,7 @@ def test_hold_from_the_papers_start(repo_root, seed):
 def test_hold_over_zenoh_subprocess():
     """The same claim seen by a Zenoh subscriber of the payload topic (sim at 10x real time)."""
     import zenoh
-
-    from mavlink_bridge.payload_wire import peer_config
+    from quadlift.mavlink_bridge.payload_wire import peer_config
 
     endpoint = "tcp/127.0.0.1:27447"
     s = SitlProc(28550, "--speedup", "10", "--duration", "20", "--zenoh", endpoint, "--fleet", "t1")

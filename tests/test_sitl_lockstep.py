@@ -2,10 +2,10 @@
 
 import time
 
+import quadlift.mavlink_bridge  # noqa: F401
 from pymavlink.dialects.v20 import common as M
+from quadlift.mavlink_bridge.gcs_link import GcsLink
 
-import mavlink_bridge  # noqa: F401
-from mavlink_bridge.gcs_link import GcsLink
 from tests.sitl_proc import SitlProc
 
 N = 4

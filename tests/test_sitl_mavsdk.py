@@ -4,7 +4,7 @@ mavsdk 4.x runs MAVSDK in-process (no ``mavsdk_server``). The client runs in its
 process (this file run as a script), so the library's threads and sockets die with it and
 the test can stop it by PID if it hangs; it prints its observations as one JSON line and
 the test checks them against the plant's initial state, converted here from ENU/FLU to
-NED/FRD by hand (independently of ``mavlink_bridge.frames``):
+NED/FRD by hand (independently of ``quadlift.mavlink_bridge.frames``):
 
 * telemetry (the mission has its own ``[origin]``): home, position, local position,
   attitude (Euler and quaternion), armed, in-air, flight mode Hold, health, the parameter
@@ -120,11 +120,11 @@ def _plain(v):
 def _expected_vehicle1():
     """Vehicle 1's start state in MAVLink frames, computed here from the plant's ENU/FLU state."""
     import numpy as np
+    from quadlift.sim.layout import POS, QUAT, quad_offset
+    from quadlift.sim.model import PlantModel
+    from quadlift.sim.state import initial_state
 
     from quadlift.mission import load_mission
-    from sim.layout import POS, QUAT, quad_offset
-    from sim.model import PlantModel
-    from sim.state import initial_state
 
     mission = load_mission(ROOT / "missions" / "hover.toml")
     model = PlantModel.from_mission(mission)

@@ -6,11 +6,11 @@ import random
 import time
 
 import pytest
+import quadlift.mavlink_bridge  # noqa: F401  (MAVLink 2)
 from pymavlink.dialects.v20 import common as M
+from quadlift.mavlink_bridge import px4
+from quadlift.mavlink_bridge.gcs_link import GcsLink
 
-import mavlink_bridge  # noqa: F401  (MAVLink 2)
-from mavlink_bridge import px4
-from mavlink_bridge.gcs_link import GcsLink
 from tests.sitl_proc import SitlProc
 
 N = 4

@@ -4,17 +4,17 @@ import math
 
 import numpy as np
 import pytest
+import quadlift.mavlink_bridge  # noqa: F401
 from pymavlink.dialects.v20 import common as M
+from quadlift.mavlink_bridge import frames, px4
+from quadlift.mavlink_bridge.params import int_to_wire
+from quadlift.sim.fleet import Onboard
+from quadlift.sim.layout import quad_offset
+from quadlift.sim.model import PlantModel
+from quadlift.sim.sitl.vehicle import Vehicle
+from quadlift.sim.state import initial_state
 
-import mavlink_bridge  # noqa: F401
-from mavlink_bridge import frames, px4
-from mavlink_bridge.params import int_to_wire
 from quadlift.mission import load_mission
-from sim.fleet import Onboard
-from sim.layout import quad_offset
-from sim.model import PlantModel
-from sim.sitl.vehicle import Vehicle
-from sim.state import initial_state
 
 
 class ListLink:

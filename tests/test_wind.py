@@ -1,18 +1,18 @@
-"""Wind gusts (sim.wind): bounds, shape, seeding, the kernel's sampling, how the plant applies them."""
+"""Wind gusts (quadlift.sim.wind): bounds, shape, seeding, kernel sampling, how the plant applies them."""
 
 import dataclasses
 
 import numpy as np
 import pytest
+from quadlift.sim.layout import QUAT, RATE, VEL, quad_offset
+from quadlift.sim.model import PlantModel
+from quadlift.sim.plant import gust_eval
+from quadlift.sim.simulator import Plant
+from quadlift.sim.state import hover_state
+from quadlift.sim.wind import build_gusts, gusts_for
 
 from quadlift.geometry import euler_to_quat, quat_to_matrix
 from quadlift.mission import load_mission
-from sim.layout import QUAT, RATE, VEL, quad_offset
-from sim.model import PlantModel
-from sim.plant import gust_eval
-from sim.simulator import Plant
-from sim.state import hover_state
-from sim.wind import build_gusts, gusts_for
 
 # GustField.sample evaluates cos() on the unused slots too (start = inf) before masking them
 # out with np.where: a harmless numpy warning, silenced here
@@ -101,7 +101,7 @@ def test_disabled_means_zero():
 
 
 def test_kernel_sampling_equals_sample(field, sampled):
-    """sim.plant.gust_eval (forward-only cursor, as the RK4 stages use it) = GustField.sample."""
+    """quadlift.sim.plant.gust_eval (forward-only cursor, as the RK4 stages use it) = GustField.sample."""
 
     def kernel(times):
         dist = np.zeros((MISSION.n + 1, 6))

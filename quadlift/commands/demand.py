@@ -52,7 +52,7 @@ def format_demand(rows: list[dict]) -> str:
 def cmd_demand(args) -> int:
     from quadlift.commands.run import mission_for
     from quadlift.feasibility import demand_series, summarize_demand
-    from sim.wind import gusts_for
+    from quadlift.sim.wind import gusts_for
 
     base = mission_for(args.mission)
     rows = []

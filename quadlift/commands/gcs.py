@@ -111,7 +111,7 @@ def cmd_gcs(args) -> int:
     kind = m.controller.kind
     out = Path(args.out or f"runs/{m.name}-gcs")
 
-    from gcs.station import GcsConfig, GcsError, GroundStation
+    from quadlift.gcs.station import GcsConfig, GcsError, GroundStation
 
     cfg = GcsConfig(bind=args.bind, local_base=args.api_base, vehicle_host=args.vehicle_host,
                     vehicle_base=args.vehicle_base, zenoh_endpoint=args.zenoh, fleet=args.fleet,

@@ -11,7 +11,7 @@ from quadlift.cli import CliError
 def register(sub) -> None:
     p = sub.add_parser(
         "telemetry", help="print the live payload stream (Zenoh) of a running `quadlift sitl`",
-        description="Subscribe to quadlift/<fleet>/payload/state (mavlink_bridge.payload_wire, "
+        description="Subscribe to quadlift/<fleet>/payload/state (quadlift.mavlink_bridge.payload_wire, "
         "version 1) and print one line per sample shown: sim time, position, velocity, "
         "attitude (roll, pitch, yaw) and cable tensions. Ctrl-C stops.")
     p.add_argument("--zenoh", default="tcp/127.0.0.1:7447",
@@ -33,7 +33,7 @@ def cmd_telemetry(args) -> int:
         raise CliError(f"--timeout: got {args.timeout}; must be a positive number")
     import select
 
-    from gcs.payload_sub import PayloadSubscriber
+    from quadlift.gcs.payload_sub import PayloadSubscriber
     from quadlift.geometry import quat_to_euler
 
     try:

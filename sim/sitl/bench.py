@@ -11,9 +11,10 @@ import time
 
 
 def sitl_rtf(args=None) -> dict:
-    import mavlink_bridge  # noqa: F401
+    import quadlift.mavlink_bridge  # noqa: F401
+    from quadlift.sim.sitl.fleet_process import FleetProcess, SitlConfig
+
     from quadlift.mission import load_mission
-    from sim.sitl.fleet_process import FleetProcess, SitlConfig
 
     seconds = float(getattr(args, "sitl_seconds", 20.0))
     repeat = min(int(getattr(args, "repeat", 3) or 3), 5)

@@ -41,19 +41,19 @@ from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import common as M
+from quadlift.mavlink_bridge.link import UdpLink
+from quadlift.mavlink_bridge.tlog import TlogWriter
+from quadlift.sim.fleet import Onboard
+from quadlift.sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
+from quadlift.sim.model import PlantModel
+from quadlift.sim.simulator import Plant
+from quadlift.sim.sitl import telemetry as tm
+from quadlift.sim.sitl.impair import LinkImpairments
+from quadlift.sim.sitl.vehicle import Vehicle
+from quadlift.sim.state import initial_state
+from quadlift.sim.wind import gusts_for
 
-from mavlink_bridge.link import UdpLink
-from mavlink_bridge.tlog import TlogWriter
 from quadlift.control.registry import onboard_kind
-from sim.fleet import Onboard
-from sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
-from sim.model import PlantModel
-from sim.simulator import Plant
-from sim.sitl import telemetry as tm
-from sim.sitl.impair import LinkImpairments
-from sim.sitl.vehicle import Vehicle
-from sim.state import initial_state
-from sim.wind import gusts_for
 
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)
 GCS, API = 0, 1  # each vehicle's links, in this order
@@ -163,7 +163,7 @@ class FleetProcess:
         self._floor = float(mission.safety.altitude_floor_m)
         self.zpub = None
         if cfg.zenoh_endpoint:
-            from sim.sitl.payload_pub import PayloadPublisher
+            from quadlift.sim.sitl.payload_pub import PayloadPublisher
 
             self.zpub = PayloadPublisher(cfg.fleet or mission.name, cfg.zenoh_endpoint)
         ph = cfg.payload_hz
@@ -435,7 +435,7 @@ class FleetProcess:
         return self.t / wall if wall > 0 else 0.0
 
     def status_line(self) -> str:
-        from mavlink_bridge import px4
+        from quadlift.mavlink_bridge import px4
 
         lc, vc = self.link_counters(), self.vehicle_counters()
         modes = " ".join(f"{v.sysid}:{px4.mode_name(v.mode)}{'' if v.armed else '(disarmed)'}"

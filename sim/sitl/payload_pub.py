@@ -5,7 +5,7 @@ scouting off; a subscriber opens a peer session that *connects* to it. To span h
 give a non-loopback endpoint or run a zenohd router and connect both sides to it.
 """
 
-from mavlink_bridge import payload_wire
+from quadlift.mavlink_bridge import payload_wire
 
 
 class PayloadPublisher:

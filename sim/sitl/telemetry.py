@@ -15,8 +15,7 @@ unix time is the process start time plus sim time.
 import math
 
 from pymavlink.dialects.v20 import common as mavlink
-
-from mavlink_bridge import frames
+from quadlift.mavlink_bridge import frames
 
 M = mavlink
 

@@ -30,11 +30,10 @@ from collections import Counter, deque
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
-
-from mavlink_bridge import frames, px4
-from mavlink_bridge.params import INT32, REAL32, ParamTable
-from sim.hold import PositionHold
-from sim.sitl import telemetry as tm
+from quadlift.mavlink_bridge import frames, px4
+from quadlift.mavlink_bridge.params import INT32, REAL32, ParamTable
+from quadlift.sim.hold import PositionHold
+from quadlift.sim.sitl import telemetry as tm
 
 M = mavlink
 FORCE_DISARM = 21196
