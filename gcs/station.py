@@ -38,7 +38,6 @@ from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
-from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
 from quadlift.progress import show as show_progress
 
@@ -622,16 +621,10 @@ class GroundStation:
             self.flog.record_fast(tick, t_us * 1e-6, s.position)
             return
         fl = self.fleet
-        attach = self._attachments()
         rotors = np.array([np.mean(v.rotor_speeds) for v in fl.vehicles])
         gains = np.array([v.gains for v in fl.vehicles])
-        self.flog.record(tick, t_us * 1e-6, s.position, s.quaternion, quad_p, attach, s.tensions, rotors,
+        self.flog.record(tick, t_us * 1e-6, s.position, s.quaternion, quad_p, s.tensions, rotors,
                          self.ctrl, gains)
-
-    def _attachments(self) -> np.ndarray:
-        """(N, 3) the cable attachment points of the newest payload sample (world, ENU)."""
-        s = self.latest
-        return s.position + self.ctrl.attach_body @ quat_to_matrix(s.quaternion).T
 
     def _transient_s(self) -> float:
         w = self.mission.windows

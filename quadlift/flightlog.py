@@ -23,6 +23,7 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
     gains_payload     (K, 2, 3) q^, k^ of the payload loop
     gains_formation   (K, N, 2, 3)
     gains_attitude    (K, N, 2, 3)
+    payload_quat      (K, 4)    payload attitude quaternion w, x, y, z (body -> ENU)
     fast_t            (M,)      s, every ground tick
     fast_payload_pos  (M, 3)    m
     ref_t, fast_ref_t (K,), (M,) s, the time along the mission's reference each row is judged
@@ -33,7 +34,7 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
 
 import numpy as np
 
-from quadlift.geometry import quat_to_euler
+from quadlift.geometry import quat_to_euler, quat_to_matrix
 from quadlift.reference import reference_track
 
 SCHEMA_VERSION = 1
@@ -64,8 +65,8 @@ class FlightLog:
             "desired_pitch": np.asarray(f.desired_pitch_rad, float),
         }
         shapes = {
-            "t": (), "ref_t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_euler": (3,),
-            "quad_pos": (n, 3), "cable_roll": (n,), "cable_pitch": (n,), "desired_dir": (n, 3),
+            "t": (), "ref_t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_quat": (4,),
+            "quad_pos": (n, 3), "desired_dir": (n, 3),
             "tension": (n,),
             "tension_d": (n,), "rotor_mean": (n,), "force_cmd": (3,), "gains_payload": (2, 3),
             "gains_formation": (n, 2, 3), "gains_attitude": (n, 2, 3),
@@ -75,6 +76,7 @@ class FlightLog:
         self.fast_ref_t = np.full(n_ticks, np.nan)
         self.fast_pos = np.full((n_ticks, 3), np.nan)
         self.ref_shift = 0.0  # s the reference was paused for so far (a station's Hold)
+        self._attach_body = np.zeros((n, 3))  # the controller's, from the first full row
 
     def wants(self, tick: int) -> bool:
         """Whether ``record`` stores the full row at this tick (else only the fast columns)."""
@@ -86,28 +88,25 @@ class FlightLog:
         self.fast_pos[tick] = payload_pos
         self.fast_rows = tick + 1
 
-    def record(self, tick, t, payload_pos, payload_quat, quad_pos, attach, tension, rotor_mean,
-               ctrl, attitude_gains):
+    def record(self, tick, t, payload_pos, payload_quat, quad_pos, tension, rotor_mean, ctrl,
+               attitude_gains):
         """One ground tick: always the fast columns, every ``every`` ticks the rest.
 
-        ``attach`` (N, 3) are the measured attachment points R_P b_i + r_P; ``ctrl`` is the
-        GroundController (its last tick and gains).
+        Only what was measured and commanded is stored here (this runs inside the control
+        loop); the Euler angles and the measured cable angles are derived in ``arrays``.
+        ``ctrl`` is the ground controller (its last tick, gains and attachment points).
         """
         self.record_fast(tick, t, payload_pos)
         if not self.wants(tick):
             return
         r = self.rows
         a = self.a
-        euler = quat_to_euler(payload_quat)
         a["t"][r] = t
         a["ref_t"][r] = t - self.ref_shift
         a["payload_pos"][r] = payload_pos
         a["payload_ref"][r] = ctrl.tick.ref
-        a["payload_euler"][r] = euler
+        a["payload_quat"][r] = payload_quat
         a["quad_pos"][r] = quad_pos
-        d = quad_pos - attach
-        d /= np.linalg.norm(d, axis=1)[:, None]
-        a["cable_roll"][r], a["cable_pitch"][r] = _cable_angles(d, euler[2])
         a["desired_dir"][r] = ctrl.desired_directions
         a["tension"][r] = tension
         a["tension_d"][r] = ctrl.tick.tension_d
@@ -116,13 +115,20 @@ class FlightLog:
         a["gains_payload"][r] = ctrl.gains_p
         a["gains_formation"][r] = ctrl.gains_f
         a["gains_attitude"][r] = attitude_gains
+        self._attach_body = ctrl.attach_body
         self.rows = r + 1
 
     def arrays(self) -> dict:
-        """Every column, trimmed to what was recorded."""
+        """Every column, trimmed to what was recorded, with the derived ones."""
         out = {name: v[: self.rows] for name, v in self.a.items()}
-        out["cable_roll_d"], out["cable_pitch_d"] = _cable_angles(out["desired_dir"],
-                                                                  out["payload_euler"][:, 2:3])
+        rot = quat_to_matrix(out["payload_quat"])  # (K, 3, 3)
+        out["payload_euler"] = quat_to_euler(out["payload_quat"])
+        yaw = out["payload_euler"][:, 2:3]
+        attach = out["payload_pos"][:, None, :] + np.einsum("kij,nj->kni", rot, self._attach_body)
+        d = out["quad_pos"] - attach
+        d /= np.linalg.norm(d, axis=2, keepdims=True)
+        out["cable_roll"], out["cable_pitch"] = _cable_angles(d, yaw)
+        out["cable_roll_d"], out["cable_pitch_d"] = _cable_angles(out["desired_dir"], yaw)
         out["payload_err"] = reference_track(self.reference, out["ref_t"])[0] - out["payload_pos"]
         out["fast_t"] = self.fast_t[: self.fast_rows]
         out["fast_ref_t"] = self.fast_ref_t[: self.fast_rows]

@@ -12,7 +12,6 @@ import numpy as np
 from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
-from quadlift.geometry import quat_to_matrix
 from quadlift.metrics import summarize
 from quadlift.progress import show as show_progress
 from quadlift.sim.fleet import Onboard
@@ -43,7 +42,9 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     log = FlightLog(mission, n_ticks, mission.rates.ground_hz, log_hz)
     qo = np.array([quad_offset(i) for i in range(n)])
     pos_idx, vel_idx = qo[:, None] + POS + np.arange(3), qo[:, None] + VEL + np.arange(3)
+    rotor_idx = qo[:, None] + ROTORS + np.arange(4)
     x = plant.x
+    p_p, v_p, q_p = x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4]  # views: the plant steps x in place
     finite = True
     transient_s = min(w.t0_s for w in mission.windows) if mission.windows else 0.0
     slack_mark = None
@@ -55,21 +56,21 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         t = plant.t
         quad_p = x[pos_idx]
         quad_v = x[vel_idx]
-        targets = ctrl.update(t, x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4], quad_p, quad_v)
+        targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
         if reason is None:  # the first breach is the flight's status; it flies on (see run_mission)
             e = ctrl.tick.error
-            reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]),
-                                     x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p)
+            reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), p_p, q_p,
+                                     quad_p)
         onboard.targets[:] = targets
         if log.wants(tick):
-            _record(log, tick, t, x, plant, ctrl, onboard, qo)
+            _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx)
         else:
-            log.record_fast(tick, t, x[POS:POS + 3])
+            log.record_fast(tick, t, p_p)
         if slack_mark is None and t >= transient_s:
             slack_mark = int(plant.slack_events.sum())
         onboard.fly(plant, steps)
         limited_ticks += int(ctrl.tick.limited.any())
-        if not np.isfinite(x[POS:POS + 3]).all():
+        if not math.isfinite(p_p[0] + p_p[1] + p_p[2]):
             finite = False
             break
         if progress and tick % 2000 == 0:
@@ -103,14 +104,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     return summary, log
 
 
-def _record(log, tick, t, x, plant, ctrl, onboard, qo):
+def _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx):
     """Hand the log what a ground station would measure, plus the simulated tensions."""
-    quad_p = x[qo[:, None] + POS + np.arange(3)]
-    r_p = quat_to_matrix(x[QUAT:QUAT + 4])
-    attach = x[POS:POS + 3] + ctrl.attach_body @ r_p.T
-    rotors = x[qo[:, None] + ROTORS + np.arange(4)].mean(axis=1)
-    log.record(tick, t, x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p, attach, plant.tension, rotors,
-               ctrl, onboard.gains)
-
-
-
+    log.record(tick, t, x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p, plant.tension,
+               x[rotor_idx].mean(axis=1), ctrl, onboard.gains)

@@ -295,8 +295,9 @@ def test_shape_errors_raise():
 
 
 def test_mildly_infeasible_without_certificate_is_detected():
-    # proxsuite finds no infeasibility certificate here and would spin to
-    # max_iter; the explicit least-squares check after the probe catches it.
+    # A request just outside the cone (proxsuite finds no infeasibility certificate here and
+    # spins to max_iter): the exact least squares says infeasible; the next feasible request
+    # is solved to its optimum again.
     alloc = TensionAllocator(4, t_max=T_MAX, t_min=20.0)
     u = np.array([-30.0, 0.0, M_P * G])
     assert brute_force_qp(D0, u, 20.0, T_MAX) is None
@@ -311,28 +312,53 @@ def test_mildly_infeasible_without_certificate_is_detected():
     assert alloc.last_status == "optimal"
 
 
-def test_probe_continuation_reaches_optimum(monkeypatch):
-    # With a 1-iteration probe every bounded solve goes through the explicit
-    # feasibility check and the continuation; the answer is still the optimum.
-    from quadlift.control import allocation
+def test_compiled_qp_equals_proxsuite_on_random_problems():
+    # The hot path's exact active-set QP against an independent solver (proxsuite through
+    # qpsolvers), on random feasible problems of 3-8 cables with weights and both bounds.
+    from qpsolvers import solve_qp
 
-    monkeypatch.setattr(allocation, "_PROBE_ITER", 1)
-    alloc = TensionAllocator(4, t_max=45.0)
-    u = np.array([10.0, 8.0, M_P * G])
-    f = alloc.solve(D0, u)
-    assert alloc.last_status == "optimal"
-    np.testing.assert_allclose(f, brute_force_qp(D0, u, 0.0, 45.0), atol=1e-6)
+    rng = np.random.default_rng(11)
+    solved = 0
+    while solved < 1500:
+        trial = solved
+        n = int(rng.integers(3, 9))
+        d = rng.normal(size=(3, n))
+        d[2] = np.abs(d[2]) + 0.3  # cables that pull up, as in a formation
+        d /= np.linalg.norm(d, axis=0)
+        if np.linalg.svd(d, compute_uv=False)[-1] < 0.05:
+            continue  # nearly coplanar cables: the regularized least squares misjudges them
+        a = rng.uniform(0.5, 2.0, n) if trial % 3 == 0 else np.ones(n)
+        lo = rng.choice([0.0, 5.0])
+        hi = lo + rng.uniform(20.0, 80.0)
+        u = d @ rng.uniform(lo, hi, n)  # feasible by construction, often with bounds active
+        alloc = TensionAllocator(n, t_max=hi, t_min=lo, weights=a)
+        f = alloc.solve(d, u)
+        ref = solve_qp(np.diag(a), np.zeros(n), A=d, b=u, lb=np.full(n, lo), ub=np.full(n, hi),
+                       solver="proxqp", eps_abs=1e-10, eps_rel=0.0)
+        assert ref is not None, trial
+        assert alloc.last_status == "optimal", (trial, alloc.last_status)
+        solved += 1
+        assert f.min() >= lo and f.max() <= hi
+        np.testing.assert_allclose(d @ f, u, atol=1e-8 * (1 + np.abs(u).max()))
+        # the same optimum: no lower cost than the reference, and the same tensions
+        assert 0.5 * f @ (a * f) <= 0.5 * ref @ (a * ref) * (1 + 1e-7) + 1e-7, trial
+        np.testing.assert_allclose(f, ref, atol=1e-5 * (1 + np.abs(ref).max()))
 
 
-def test_tiny_max_iter_still_feasible_answer():
-    alloc = TensionAllocator(4, t_max=45.0, max_iter=1)
-    u = np.array([10.0, 8.0, M_P * G])
-    f = alloc.solve(D0, u)
-    assert f.min() >= 0.0 and f.max() <= 45.0
-    # Either solved or the least-squares fallback, which for a feasible u is the
-    # QP optimum up to its 1e-8 regularization.
-    np.testing.assert_allclose(f, brute_force_qp(D0, u, 0.0, 45.0), atol=1e-4)
-    np.testing.assert_allclose(D0 @ f, u, atol=1e-4)
+def test_compiled_qp_meets_kkt_with_active_bounds():
+    # Requests that push tensions against both bounds: the answer satisfies the optimality
+    # conditions (nnls-certified multipliers), not only feasibility.
+    alloc = TensionAllocator(4, t_max=32.0, t_min=8.0)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(400):
+        u = D0 @ rng.uniform(8.0, 32.0, 4) + rng.normal(scale=3.0, size=3)
+        f = alloc.solve(D0, u)
+        if alloc.last_status != "optimal":
+            continue
+        checked += 1
+        assert kkt_residual(D0, u, f, 8.0, 32.0) < 1e-6
+    assert checked > 200
 
 
 def test_accepts_strided_and_list_inputs():
@@ -392,18 +418,3 @@ def test_vertical_row_weight_keeps_the_horizontal_force_when_infeasible():
     assert weighted.last_status == "optimal"
     with pytest.raises(ValueError, match="^row_weights must be finite and positive$"):
         TensionAllocator(4, t_max=T_MAX, row_weights=(1.0, 1.0, 0.0))
-
-
-def test_infeasible_requests_do_not_touch_proxsuite(monkeypatch):
-    # Feasibility is decided by the exact least squares first; proxsuite only sees feasible
-    # problems (and so never spins on one without an infeasibility certificate).
-    alloc = TensionAllocator(4, t_max=T_MAX, t_min=5.0)
-    calls = []
-    real = alloc._qp_solve
-    monkeypatch.setattr(alloc, "_qp_solve", lambda *a: calls.append(1) or real(*a))
-    for u in (np.array([0.0, 0.0, -50.0]), np.array([-30.0, 0.0, 40.0]), np.array([0.0, 0.0, 1e4])):
-        alloc.solve(D0, u)
-        assert alloc.last_status == "fallback:infeasible"
-    assert not calls
-    alloc.solve(D0, np.array([0.0, 0.0, M_P * G]))
-    assert calls and alloc.last_status == "optimal"

@@ -6,10 +6,11 @@ columns) with the least weighted effort::
 
     minimize 1/2 f^T A f   s.t.  D f = u,  t_min <= f_i <= t_max
 
-``A`` is positive diagonal (``weights``, default all ones). With N = 4 cables
-and rank-3 ``D`` the feasible set is a segment of a line, so the QP is tiny; it
-runs every control tick, so the solver object is built once and only the data
-that changed is pushed into it (a tick has microseconds, not milliseconds, to spare).
+``A`` is positive diagonal (``weights``, default all ones). The QP runs every control tick
+and is tiny (N variables, 3 equalities, a box), so it is solved exactly by compiled
+active-set methods, a few microseconds per tick with no call into a solver library:
+proxsuite, built once and warm-started, took 15-25 us per solve plus its Python binding,
+the largest single cost of the in-process loop; it remains the tests' reference solver.
 
 The paper gives no ``T_max``; the caller chooses it (``t_max`` is required).
 """
@@ -20,25 +21,17 @@ import math
 
 import numpy as np
 from numba import njit
-from proxsuite import proxqp
 
 __all__ = ["TensionAllocator", "closed_form_tensions"]
-
-_SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
-_INFEASIBLE = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
-_MAX_ITER = proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
-_WARM = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-# Cold start: x from the equality-constrained problem, fresh penalty parameters.
-_COLD = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 
 # Weight of the effort term in the least-squares fallback, relative to the
 # force-error term: small, so force error dominates, but nonzero so the answer
 # is unique (D has a null space) and is the least-effort one among ties.
 _FALLBACK_REG = 1e-8
-# Outer proxsuite iterations before feasibility is checked explicitly. Feasible
-# problems of this shape took 2-13 (N = 4, 8000 random cases); a mildly
-# infeasible one spins to max_iter (~13 us per outer iteration) instead.
-_PROBE_ITER = 15
+# Outcomes of ``allocate`` and the status each gives (TensionAllocator.last_status).
+OPTIMAL, _INFEASIBLE, _QP_FAILED, _LSQ_FAILED, _NONFINITE = 0, 1, 2, 3, 4
+_STATUS = ("optimal", "fallback:infeasible", "fallback:max_iter", "fallback:solver_error",
+           "fallback:nonfinite_input")
 
 
 @njit(cache=True)
@@ -149,10 +142,163 @@ def box_qp(h, c, lo, hi, x):
 
 @njit(cache=True)
 def bounded_lsq(m, rhs, lo, hi, x):
-    """argmin ||M x - rhs||^2 over lo <= x <= hi (M with full column rank), by ``box_qp``."""
-    h = m.T @ m
-    c = m.T @ rhs
+    """argmin ||M x - rhs||^2 over lo <= x <= hi (M with full column rank), by ``box_qp``.
+
+    The normal equations are formed by loops: for these few columns a BLAS call costs more."""
+    rows, n = m.shape
+    h = np.empty((n, n))
+    c = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for k in range(rows):
+            acc += m[k, i] * rhs[k]
+        c[i] = acc
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(rows):
+                acc += m[k, i] * m[k, j]
+            h[i, j] = acc
+            h[j, i] = acc
     return box_qp(h, c, lo, hi, x)
+
+
+@njit(cache=True)
+def eq_box_qp(d, u, a, lo, hi, x):
+    """argmin 1/2 sum a_i x_i^2 subject to D x = u and lo <= x <= hi, from a feasible ``x``.
+
+    Primal active-set method on the bounds with the three equalities always active (Nocedal
+    & Wright 16.3). ``x`` (in: inside the box with D x = u up to round-off, e.g. the bounded
+    least squares' answer; out: the optimum) stays feasible. The working set starts empty; an
+    iteration solves the free tensions' equality problem in closed form, f_F = A_F^-1 D_F^T
+    lam with (D_F A_F^-1 D_F^T) lam = u - D_W f_W (a 3 x 3 Cholesky), steps to it or to the
+    first bound in the way (which joins the set), and once there releases the bound whose
+    multiplier a_i f_i - d_i . lam has the wrong sign. Returns the number of iterations, or
+    -1 if the free directions stop spanning 3-D or the bound (8 n + 8) is reached.
+    """
+    n = x.shape[0]
+    state = np.zeros(n, dtype=np.int64)  # 0 free, -1 at lo, +1 at hi
+    sol = np.empty(n)
+    mat = np.empty((3, 3))
+    r = np.empty(3)
+    lam = np.empty(3)
+    for it in range(8 * n + 8):
+        mat[:, :] = 0.0
+        r[0], r[1], r[2] = u[0], u[1], u[2]
+        for i in range(n):
+            if state[i] != 0:
+                for j in range(3):
+                    r[j] -= d[j, i] * x[i]
+            else:
+                inv = 1.0 / a[i]
+                for j in range(3):
+                    for k in range(j + 1):
+                        mat[j, k] += d[j, i] * d[k, i] * inv
+        # Cholesky of the 3 x 3 (lower triangle), relative pivot test for a spanning set
+        scale = max(mat[0, 0], mat[1, 1], mat[2, 2])
+        l00 = mat[0, 0]
+        if not l00 > 1e-12 * scale:
+            return -1
+        l00 = np.sqrt(l00)
+        l10, l20 = mat[1, 0] / l00, mat[2, 0] / l00
+        l11 = mat[1, 1] - l10 * l10
+        if not l11 > 1e-12 * scale:
+            return -1
+        l11 = np.sqrt(l11)
+        l21 = (mat[2, 1] - l20 * l10) / l11
+        l22 = mat[2, 2] - l20 * l20 - l21 * l21
+        if not l22 > 1e-12 * scale:
+            return -1
+        l22 = np.sqrt(l22)
+        y0 = r[0] / l00
+        y1 = (r[1] - l10 * y0) / l11
+        y2 = (r[2] - l20 * y0 - l21 * y1) / l22
+        lam[2] = y2 / l22
+        lam[1] = (y1 - l21 * lam[2]) / l11
+        lam[0] = (y0 - l10 * lam[1] - l20 * lam[2]) / l00
+        alpha, block, side = 1.0, -1, 0
+        for i in range(n):
+            if state[i] != 0:
+                continue
+            sol[i] = (d[0, i] * lam[0] + d[1, i] * lam[1] + d[2, i] * lam[2]) / a[i]
+            step = sol[i] - x[i]
+            if step < 0.0 and sol[i] < lo[i]:
+                ratio = (lo[i] - x[i]) / step
+                if ratio < alpha:
+                    alpha, block, side = ratio, i, -1
+            elif step > 0.0 and sol[i] > hi[i]:
+                ratio = (hi[i] - x[i]) / step
+                if ratio < alpha:
+                    alpha, block, side = ratio, i, 1
+        if block >= 0:
+            for i in range(n):
+                if state[i] == 0:
+                    x[i] += alpha * (sol[i] - x[i])
+            x[block] = lo[block] if side < 0 else hi[block]
+            state[block] = side
+            continue
+        for i in range(n):
+            if state[i] == 0:
+                x[i] = sol[i]
+        worst, worst_i = 0.0, -1
+        for i in range(n):
+            if state[i] == 0:
+                continue
+            g = a[i] * x[i] - (d[0, i] * lam[0] + d[1, i] * lam[1] + d[2, i] * lam[2])
+            viol = -g if state[i] < 0 else g  # at lo optimal iff g >= 0, at hi iff g <= 0
+            if viol > worst:
+                worst, worst_i = viol, i
+        if worst_i < 0 or worst <= 1e-12 * (1.0 + a[worst_i] * abs(x[worst_i])):
+            return it + 1
+        state[worst_i] = 0
+    return -1
+
+
+@njit(cache=True)
+def allocate(d, u, row_w, ls_m, ls_rhs, a, lo, hi, x_ls, resid, f):
+    """One tick's distribution into ``f``; returns the outcome code (``_STATUS``).
+
+    The bounded least squares (warm-started from ``x_ls``, its previous answer) decides
+    feasibility exactly: ``u`` is inside the force cone of the bounded tensions iff its
+    residual is ~0. Feasible, ``eq_box_qp`` goes on from it to the least-effort optimum.
+    Non-finite input or a failed least squares leaves ``f`` as it was (the caller's hold);
+    ``resid`` is D f - u of the answer."""
+    n = f.shape[0]
+    for j in range(3):
+        if not np.isfinite(u[j]):
+            return _NONFINITE
+        for i in range(n):
+            if not np.isfinite(d[j, i]):
+                return _NONFINITE
+            ls_m[j, i] = d[j, i] * row_w[j]
+        ls_rhs[j] = u[j] * row_w[j]
+    ok = bounded_lsq(ls_m, ls_rhs, lo, hi, x_ls) >= 0
+    for i in range(n):
+        ok = ok and np.isfinite(x_ls[i])
+    if not ok:
+        for i in range(n):
+            x_ls[i] = lo[i]  # never warm-start from a failed iterate
+        return _LSQ_FAILED
+    tol = 1e-6 * (1.0 + max(abs(u[0]), abs(u[1]), abs(u[2])))
+    code = OPTIMAL
+    for j in range(3):
+        r = -u[j]
+        for i in range(n):
+            r += d[j, i] * x_ls[i]
+        if abs(r) > tol:
+            code = _INFEASIBLE
+    for i in range(n):
+        f[i] = x_ls[i]
+    if code == OPTIMAL and eq_box_qp(d, u, a, lo, hi, f) < 0:
+        for i in range(n):
+            f[i] = x_ls[i]
+        code = _QP_FAILED
+    for i in range(n):  # exactly within the box (a full step lands on the free optimum)
+        f[i] = min(max(f[i], lo[i]), hi[i])
+    for j in range(3):
+        resid[j] = -u[j]
+        for i in range(n):
+            resid[j] += d[j, i] * f[i]
+    return code
 
 
 def _as_weights(n: int, weights) -> np.ndarray:
@@ -176,52 +322,40 @@ def closed_form_tensions(directions, u, weights=None) -> np.ndarray:
 
 
 class TensionAllocator:
-    """Bounded tension distribution with a fast proxsuite path and a safe fallback.
+    """Bounded tension distribution: exact, compiled, never raising on bad data.
 
-    ``solve`` never raises on bad data and never returns a value outside
-    ``[t_min, t_max]``. Every call first solves the bounded least squares
+    ``solve`` never returns a value outside ``[t_min, t_max]``. Every call first solves the
+    bounded least squares
 
         argmin ||W (D f - u)||^2 + 1e-8 min(W)^2 f^T A f / max(A),   t_min <= f <= t_max
 
-    exactly (``bounded_lsq``: a compiled primal active-set method, a few us, tested
-    against scipy's bvls); ``W = diag(row_weights)``. Its residual decides
-    feasibility: ``u`` is inside the force cone of the bounded tensions iff the
-    residual is ~0 (<= 1e-6 (1 + |u|_inf)). Outcomes:
+    exactly (``bounded_lsq``: a compiled primal active-set method, tested against scipy's
+    bvls); ``W = diag(row_weights)``. Its residual decides feasibility: ``u`` is inside the
+    force cone of the bounded tensions iff the residual is ~0 (<= 1e-6 (1 + |u|_inf)).
+    Outcomes (``last_status``):
 
-    * ``last_status == "optimal"``: feasible, and proxsuite solved the QP (built once,
-      warm-started, at most ``max_iter`` outer iterations). The result is clipped to
-      the bounds (moves it by <= solver eps) and D f = u is verified on the returned
-      f to 1e-6 (1 + |u|_inf) (typically ~1e-11).
-    * ``"fallback:infeasible"``: ``u`` is outside the cone; the least-squares answer
-      is returned (the tensions closest to producing ``u``; with ``row_weights`` =
-      (1, 1, w < 1) the vertical error is traded first, so the horizontal force, which
-      only tensions can carry, is kept). proxsuite is not asked (for some ``u`` it
-      finds no infeasibility certificate and spins to ``max_iter``), so its warm
-      start stays that of the last feasible problem. ``last_residual`` says how much
-      force is missing.
-    * ``"fallback:max_iter" | "fallback:inaccurate" | "fallback:solver_error"``: feasible
-      but proxsuite did not deliver; the least-squares answer is returned (the QP
-      optimum up to the 1e-8 regularization) and proxsuite is reset, so the next solve
-      starts cold (a failed iterate is never used as a warm start).
-    * ``"fallback:nonfinite_input"``: NaN/inf in ``directions`` or ``u``. The
-      solver is not touched; the previous returned answer is held (zero-order
-      hold, always within bounds), or ``clip(0, t_min, t_max)`` before any solve.
+    * ``"optimal"``: feasible, and ``eq_box_qp`` went on from the least-squares answer to the
+      QP's optimum (tested against proxsuite and against enumeration of the active sets);
+      D f = u to round-off.
+    * ``"fallback:infeasible"``: ``u`` is outside the cone; the least-squares answer is
+      returned (the tensions closest to producing ``u``; with ``row_weights`` = (1, 1, w < 1)
+      the vertical error is traded first, so the horizontal force, which only tensions can
+      carry, is kept). ``last_residual`` says how much force is missing.
+    * ``"fallback:max_iter"``: feasible, but the QP's active set did not settle within its
+      iteration bound or the free directions stopped spanning 3-D (rank-deficient ``D``);
+      the least-squares answer is returned (the QP optimum up to the 1e-8 regularization).
+    * ``"fallback:solver_error"``: the least squares failed; the previous answer is held.
+    * ``"fallback:nonfinite_input"``: NaN/inf in ``directions`` or ``u``. The previous
+      returned answer is held (zero-order hold, always within bounds), or
+      ``clip(0, t_min, t_max)`` before any solve.
 
-    Every fallback increments ``fallbacks``. Shape errors (a programming bug,
-    not bad data) raise ``ValueError``. Directions are used as given (callers
-    pass unit vectors); they are not renormalized.
+    Every fallback increments ``fallbacks``. Shape errors (a programming bug, not bad data)
+    raise ``ValueError``. Directions are used as given (callers pass unit vectors); they are
+    not renormalized.
     """
 
-    def __init__(
-        self,
-        n: int,
-        t_max: float,
-        t_min: float = 0.0,
-        weights=None,
-        max_iter: int = 200,
-        eps_abs: float = 1e-9,
-        row_weights=(1.0, 1.0, 1.0),
-    ):
+    def __init__(self, n: int, t_max: float, t_min: float = 0.0, weights=None,
+                 row_weights=(1.0, 1.0, 1.0)):
         if n < 1:
             raise ValueError("n must be >= 1")
         if not (math.isfinite(t_min) and math.isfinite(t_max) and t_min < t_max):
@@ -240,166 +374,43 @@ class TensionAllocator:
         self._lo = np.full(self.n, self.t_min)
         self._hi = np.full(self.n, self.t_max)
         self._last = np.clip(np.zeros(self.n), self.t_min, self.t_max)
-
-        # Built once: H and the box never change; A (= D) and b (= u) are
-        # updated per call. The placeholder D is replaced on the first solve,
-        # which also recomputes the preconditioner for the real directions.
-        qp = proxqp.dense.QP(self.n, 3, 0, box_constraints=True)
-        qp.settings.eps_abs = float(eps_abs)
-        qp.settings.eps_rel = 0.0
-        # Outer iterations: first a probe of at most _PROBE_ITER, then (only if
-        # the fallback finds u feasible) the rest of max_iter; see _qp_solve.
-        self._max_iter = max(1, int(max_iter))
-        self._probe_iter = min(_PROBE_ITER, self._max_iter)
-        qp.settings.max_iter = self._probe_iter
-        # Inner (semi-smooth Newton) loop bound instead of the library's 1500.
-        qp.settings.max_iter_in = 50
-        qp.settings.verbose = False
-        qp.settings.initial_guess = _COLD
-        d_placeholder = np.zeros((3, self.n))
-        d_placeholder[2, :] = 1.0
-        qp.init(
-            np.diag(self.weights),
-            np.zeros(self.n),
-            d_placeholder,
-            np.zeros(3),
-            None,
-            None,
-            None,
-            self._lo,
-            self._hi,
-        )
-        self._qp = qp
-        # proxsuite 0.8 segfaults on update() + solve() with a warm start before
-        # any solve has run, so warm start is enabled only after a success.
-        self._warm = False
-        self._fresh = True  # first real directions not pushed yet
-        self._D_bytes = None  # bytes of the D proxsuite currently holds
-
-        # Fallback least-squares system [D; sqrt(reg A)] f ~ [u; 0].
+        # Least-squares system [W D; sqrt(reg A)] f ~ [W u; 0] (rows 0-2 filled per call;
+        # reg relative to the smallest row weight, so the effort term stays negligible).
         self._ls_M = np.zeros((3 + self.n, self.n))
-        # (relative to the smallest row weight, so the effort term stays negligible)
         reg = _FALLBACK_REG * float(self._row_w.min()) ** 2
         self._ls_M[3:, :] = np.diag(np.sqrt(reg * self.weights / self.weights.max()))
         self._ls_rhs = np.zeros(3 + self.n)
-        self._ls_x = np.full(self.n, self.t_min)
+        self._ls_x = np.full(self.n, self.t_min)  # warm start: the previous answer
+        self._resid = np.zeros(3)
 
-    # ------------------------------------------------------------------ API
+    @property
+    def kernel_args(self) -> tuple:
+        """``allocate``'s arguments after ``d`` and ``u`` and before ``f``, for a compiled
+        caller that runs the distribution inside its own tick (then ``account`` its code)."""
+        return (self._row_w, self._ls_M, self._ls_rhs, self.weights, self._lo, self._hi, self._ls_x,
+                self._resid)
+
+    def account(self, code: int) -> None:
+        """Record ``allocate``'s outcome: status, fallback count, residual."""
+        self.last_status = _STATUS[code]
+        if code != OPTIMAL:
+            self.fallbacks += 1
+        if code >= _LSQ_FAILED:  # the answer was held
+            self.last_residual = math.nan
+        else:
+            r0, r1, r2 = self._resid
+            self.last_residual = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+
     def solve(self, directions: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Tensions (N,) for directions (3, N) and total cable force u (3,)."""
         d = np.asarray(directions, dtype=float)
         u = np.asarray(u, dtype=float)
         if d.shape != (3, self.n) or u.shape != (3,):
             raise ValueError(f"expected directions (3, {self.n}) and u (3,)")
-        # Cheap change/finite tests: this runs every tick (a few us matter).
-        d_bytes = d.tobytes()
-        changed = self._fresh or d_bytes != self._D_bytes
-        u0, u1, u2 = u.tolist()
-        if not math.isfinite(u0 + u1 + u2) or (changed and not np.isfinite(d).all()):
-            return self._fallback_hold("nonfinite_input")
-        u_scale = 1.0 + max(abs(u0), abs(u1), abs(u2))
-
-        # Feasibility first, exactly: the bounded least squares reaches D f = u iff u is
-        # inside the force cone of the bounded tensions. Outside it, its answer is the
-        # fallback and proxsuite is not asked (it may find no certificate and spin).
-        f_ls = self._least_squares(d, u)
-        if f_ls is None:
-            return self._fallback_hold("solver_error")
-        r0, r1, r2 = (d @ f_ls - u).tolist()
-        if max(abs(r0), abs(r1), abs(r2)) > 1e-6 * u_scale:
-            return self._fallback(f_ls, "infeasible", d, u)
-        try:
-            f, reason = self._qp_solve(d, u, changed, d_bytes)
-        except Exception:  # a solver bug must not take the control loop down
-            f, reason = None, "solver_error"
-        if reason is not None:
-            self._reset()
-            return self._fallback(f_ls, reason, d, u)
-        self.last_status = "optimal"
-        if not self._warm:
-            self._warm = True
-            self._qp.settings.initial_guess = _WARM
+        f = self._last.copy()  # held unless the distribution succeeds
+        self.account(allocate(d, u, *self.kernel_args, f))
         self._last = f
         return f.copy()
-
-    # ------------------------------------------------------------ internals
-    def _qp_solve(self, d, u, changed, d_bytes):
-        """One proxsuite solve of a feasible problem; (clipped f, None) if accepted, else (None, reason)."""
-        qp = self._qp
-        if changed:
-            self._D_bytes = None  # unknown until proxsuite holds the new matrix
-            qp.update(A=d, b=u, update_preconditioner=self._fresh)
-            self._D_bytes = d_bytes
-            self._fresh = False
-        else:
-            qp.update(b=u)
-        qp.solve()
-        res = qp.results
-        status = res.info.status
-        if status == _MAX_ITER and self._probe_iter < self._max_iter:
-            # Probe budget spent on a problem known to be feasible (a feasible problem
-            # needs ~2-13 outer iterations): continue from this iterate.
-            qp.settings.initial_guess = _WARM
-            qp.settings.max_iter = self._max_iter - self._probe_iter
-            try:
-                qp.solve()
-            finally:
-                qp.settings.max_iter = self._probe_iter
-                qp.settings.initial_guess = _WARM if self._warm else _COLD
-            res = qp.results
-            status = res.info.status
-        if status != _SOLVED:
-            return None, (
-                "infeasible" if status == _INFEASIBLE else "max_iter" if status == _MAX_ITER else "inaccurate"
-            )
-        f = np.maximum(res.x, self._lo)  # new array: res.x is a view into proxsuite
-        np.minimum(f, self._hi, out=f)
-        # Verify the answer we return (after the clip): D f = u. A NaN fails too.
-        r0, r1, r2 = (d @ f - u).tolist()
-        scale = 1.0 + float(np.abs(u).max())
-        if not max(abs(r0), abs(r1), abs(r2)) <= 1e-6 * scale:
-            return None, "inaccurate"
-        self.last_residual = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        return f, None
-
-    def _fallback(self, f, reason, d, u) -> np.ndarray:
-        """Return the least-squares answer ``f`` as a counted fallback."""
-        self.fallbacks += 1
-        self.last_status = "fallback:" + reason
-        r0, r1, r2 = (d @ f - u).tolist()
-        self.last_residual = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        self._last = f
-        return f.copy()
-
-    def _reset(self) -> None:
-        """Forget iterates and penalty parameters; next solve starts cold."""
-        self._warm = False
-        self._qp.settings.initial_guess = _COLD
-        try:
-            self._qp.cleanup()
-        except Exception:
-            pass
-
-    def _least_squares(self, d: np.ndarray, u: np.ndarray):
-        """Bounded least-squares fallback (see class docstring); None on failure."""
-        m = self._ls_M
-        m[:3, :] = d * self._row_w[:, None]
-        self._ls_rhs[:3] = u * self._row_w
-        x = self._ls_x  # warm start from the previous answer (any start gives the optimum)
-        try:
-            it = bounded_lsq(m, self._ls_rhs, self._lo, self._hi, x)
-        except Exception:
-            return None
-        if it < 0 or not np.isfinite(x).all():
-            return None
-        return x.copy()
-
-    def _fallback_hold(self, reason: str) -> np.ndarray:
-        """Hold the previous answer (always finite and within bounds)."""
-        self.fallbacks += 1
-        self.last_status = "fallback:" + reason
-        self.last_residual = math.nan
-        return self._last.copy()
 
 
 def _bench() -> None:  # pragma: no cover - timing print only

@@ -7,8 +7,9 @@ tick's (possibly tilted) desired cable directions.
 """
 
 import numpy as np
+from numba import njit
 
-from quadlift.control.allocation import TensionAllocator
+from quadlift.control.allocation import OPTIMAL, TensionAllocator, allocate
 from quadlift.control.asm import MODES, adapt_feedforward_mass, initial_gains, law_params
 from quadlift.control.base import GroundControl
 from quadlift.control.loops import (
@@ -55,7 +56,6 @@ class GroundController(GroundControl):
         self._blend_s = float(ref.takeoff_blend_s)
         self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
             ref, 0.0)[0]
-        self._payload_ok = True
         # The formation's feedforward acceleration: r_Pd'' plus ``formation_command_feedforward``
         # times the payload loop's feedback acceleration (x, y; see ``update``).
         self._cmd_ff = float(ctl.formation_command_feedforward)
@@ -101,14 +101,27 @@ class GroundController(GroundControl):
         # the previous tick: the ground station's own state), unless
         # ``formation_tilt_disturbance_infeasible_only`` is false
         self._tilt_dist_gated = bool(ctl.formation_tilt_disturbance_infeasible_only)
-        self._fallbacks_prev = 0
-        self._qp_infeasible = False
+        # [payload loop may raise its gains (no vehicle was limited), last distribution fell back]
+        self._flags = np.array([True, False])
         self._tilt_rot = np.eye(3)
         self._nd_dot = np.zeros((n, 3))
         self._lvl_dot = np.zeros((n, 3))
         self._lvl_ddot = np.zeros((n, 3))
         self._nd_ddot = np.zeros((n, 3))
         self._u_bal = np.zeros(3)
+        self.tick.tension_d[:] = np.clip(0.0, cab.tension_min_n, cab.tension_max_n)  # held until a solve
+        # The tick runs as one compiled call (``_tick``); its state and parameters, in its order.
+        k = self.tick
+        self._pre = (self.m_p_hat, self.g, self.par_p, self.gains_p, self.bias_p, self._bias_prev,
+                     self.mode, k.error, k.s, k.force, self._a_form, self._cmd_ff, self.ff_mass,
+                     self._ff_tau, self.attach_body, self._nd_body, self._heading, self._heading_tau,
+                     self._r_p, self._att_w, self._lvl_w, self._nd, self._u_local, self._tilt,
+                     self._tilt_state, self._tilt_omega, self._tilt_max, self._lvl_dot, self._lvl_ddot,
+                     self._nd_dot, self._nd_ddot, self._tilt_rot, self._u_bal, self._v_meas,
+                     self._tilt_dist_gain, self._tilt_dist_tau, self._tilt_dist_gated, self._d_body,
+                     *self.allocator.kernel_args, k.tension_d, k.residual, self.m_q_hat, self.yaw,
+                     self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, k.targets,
+                     k.formation_error, k.thrust_vector, k.limited, self._rest_length, self._hold_w)
 
     def reference(self, t: float):
         """(p, v, a) the payload loop tracks: the mission's reference, blended in from the start.
@@ -132,61 +145,11 @@ class GroundController(GroundControl):
         station that missed ticks integrates its adaptive laws over the real interval)."""
         if dt is not None:
             self.dt = dt
-        k = self.tick
         ref_p, ref_v, ref_a = self.reference(t)
-        k.ref[:] = ref_p
-        self._bias_prev[:] = self.bias_p
-        payload_force(p_p, v_p, ref_p, ref_v, ref_a, self.m_p_hat, self.g, self.par_p, self.gains_p,
-                      self.bias_p, self.mode, self.dt, self._payload_ok, k.error, k.s, k.force)
-        # The quadrotors accelerate with the payload the payload loop commands, not only with its
-        # reference: horizontally the formation's feedforward is r_Pd'' + c (lam e' + k^ s +
-        # q^ sat(s)), the payload loop's bracket (u_P / m^_P - b^; without the bias and the
-        # learned feedforward mass, which correct forces, not the motion). Along a cable the
-        # formation loop has no position error, so with r_Pd'' alone the vehicles were dragged
-        # along by the cable tensions whenever the payload moved off its reference (gusts,
-        # corrections): the payload loop then had to ask for tension spreads far beyond what the
-        # 2.5 kg payload's weight can hold taut, and the cables on the other side went slack.
-        a_f = self._a_form
-        a_f[2] = ref_a[2]
-        for j in range(2):
-            a_f[j] = ref_a[j] + self._cmd_ff * (k.force[j] / self.m_p_hat - self._bias_prev[j] - ref_a[j])
-        if self._ff_tau > 0.0:
-            adapt_feedforward_mass(ref_a, k.s, self.par_p, self.gains_p, self.ff_mass, self.m_p_hat,
-                                   self._ff_tau, self.dt, self.mode, self._payload_ok, k.force)
-        r_p, att_w, lvl_w, nd, u_local = self._r_p, self._att_w, self._lvl_w, self._nd, self._u_local
-        c, s = formation_frame(np.asarray(q_p, dtype=float), self.attach_body, self._nd_body,
-                               self._heading, self._heading_tau, self.dt, k.force, r_p, att_w, lvl_w,
-                               nd, u_local)
-        # solved in the formation-heading frame, where the desired directions never change:
-        # the QP keeps its factorisation and only b is updated (tensions are frame-free). A
-        # tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
-        if self._tilt:
-            self._v_meas[:] = v_p
-            formation_tilt(ref_a, self.g, k.force, self._tilt_state, self._tilt_omega, self._tilt_max,
-                           self.dt, lvl_w, self._lvl_dot, self._lvl_ddot, nd, self._nd_dot, self._nd_ddot,
-                           self._tilt_rot, c, s, self._u_bal, self._v_meas, self._tilt_dist_gain,
-                           self._tilt_dist_tau, self._qp_infeasible or not self._tilt_dist_gated)
-            u_local = self._u_bal
-        k.tension_d[:] = self.allocator.solve(self._d_body, u_local)
-        fallbacks = self.allocator.fallbacks
-        self._qp_infeasible = fallbacks != self._fallbacks_prev
-        self._fallbacks_prev = fallbacks
-        if self._tilt:
-            tilt_residual(u_local, self._d_body, k.tension_d, c, s, self._tilt_rot, k.residual)
-        else:
-            rx, ry, rzz = (u_local - self._d_body @ k.tension_d).tolist()
-            k.residual[0], k.residual[1], k.residual[2] = c * rx - s * ry, s * rx + c * ry, rzz
-        formation_targets(p_p, v_p, a_f, r_p, att_w, lvl_w, self._lvl_dot, self._lvl_ddot,
-                          nd, self._nd_dot, self._nd_ddot, quad_p, quad_v, k.tension_d, k.residual,
-                          self.m_q_hat, self.g, self.yaw,
-                          self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, self.mode,
-                          self.dt, ~k.limited, k.targets, k.formation_error, k.thrust_vector,
-                          k.limited, self._rest_length, self._hold_w)
-        # Anti-windup of the payload loop: its force reaches the payload through the tensions
-        # and, for what bounded tensions cannot carry, through the residual thrust; it is
-        # saturated only when the vehicles are (tilt or thrust limit).
-        self._payload_ok = not k.limited.any()
-        return k.targets
+        self.tick.ref[:] = ref_p
+        self.allocator.account(_tick(p_p, v_p, np.asarray(q_p, dtype=float), quad_p, quad_v, ref_p, ref_v,
+                                     ref_a, self.dt, self._flags, *self._pre))
+        return self.tick.targets
 
     def accelerations(self, p_p: np.ndarray, quad_p: np.ndarray) -> np.ndarray:
         """(1 + N, 3) the acceleration the last targets give the payload (row 0) and each
@@ -224,3 +187,62 @@ class GroundController(GroundControl):
     @property
     def qp_fallbacks(self) -> int:
         return self.allocator.fallbacks
+
+
+@njit(cache=True)
+def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
+          m_p_hat, g, par_p, gains_p, bias_p, bias_prev, mode, error, s_p, force, a_f, cmd_ff, ff_mass,
+          ff_tau, attach_body, nd_body, heading, heading_tau, r_p, att_w, lvl_w, nd, u_local, tilt,
+          tilt_state, tilt_omega, tilt_max, lvl_dot, lvl_ddot, nd_dot, nd_ddot, tilt_rot, u_bal, v_meas,
+          dist_gain, dist_tau, dist_gated, d_body, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid,
+          tension_d, residual, m_q_hat, yaw, max_tilt, max_thrust, par_f, gains_f, bias_f, targets,
+          formation_error, thrust_vector, limited, rest_length, hold_w):
+    """One ground tick of ``GroundController`` in one compiled call (the per-tick cost of
+    several kernel calls and their Python glue was a third of the in-process loop). Returns
+    the tension distribution's outcome code."""
+    payload_ok = flags[0]
+    bias_prev[:] = bias_p
+    payload_force(p_p, v_p, ref_p, ref_v, ref_a, m_p_hat, g, par_p, gains_p, bias_p, mode, dt, payload_ok,
+                  error, s_p, force)
+    # The quadrotors accelerate with the payload the payload loop commands, not only with its
+    # reference: horizontally the formation's feedforward is r_Pd'' + c (lam e' + k^ s +
+    # q^ sat(s)), the payload loop's bracket (u_P / m^_P - b^; without the bias and the
+    # learned feedforward mass, which correct forces, not the motion). Along a cable the
+    # formation loop has no position error, so with r_Pd'' alone the vehicles were dragged
+    # along by the cable tensions whenever the payload moved off its reference (gusts,
+    # corrections): the payload loop then had to ask for tension spreads far beyond what the
+    # 2.5 kg payload's weight can hold taut, and the cables on the other side went slack.
+    a_f[2] = ref_a[2]
+    for j in range(2):
+        a_f[j] = ref_a[j] + cmd_ff * (force[j] / m_p_hat - bias_prev[j] - ref_a[j])
+    if ff_tau > 0.0:
+        adapt_feedforward_mass(ref_a, s_p, par_p, gains_p, ff_mass, m_p_hat, ff_tau, dt, mode, payload_ok,
+                               force)
+    c, s = formation_frame(q_p, attach_body, nd_body, heading, heading_tau, dt, force, r_p, att_w, lvl_w,
+                           nd, u_local)
+    # solved in the formation-heading frame, where the desired directions never change (tensions
+    # are frame-free); a tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
+    u = u_local
+    if tilt:
+        v_meas[:] = v_p
+        formation_tilt(ref_a, g, force, tilt_state, tilt_omega, tilt_max, dt, lvl_w, lvl_dot, lvl_ddot,
+                       nd, nd_dot, nd_ddot, tilt_rot, c, s, u_bal, v_meas, dist_gain, dist_tau,
+                       flags[1] or not dist_gated)
+        u = u_bal
+    code = allocate(d_body, u, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid, tension_d)
+    flags[1] = code != OPTIMAL
+    if tilt:
+        tilt_residual(u, d_body, tension_d, c, s, tilt_rot, residual)
+    else:
+        r = u - d_body @ tension_d
+        residual[0], residual[1], residual[2] = c * r[0] - s * r[1], s * r[0] + c * r[1], r[2]
+    may_rise = ~limited
+    formation_targets(p_p, v_p, a_f, r_p, att_w, lvl_w, lvl_dot, lvl_ddot, nd, nd_dot, nd_ddot, quad_p,
+                      quad_v, tension_d, residual, m_q_hat, g, yaw, max_tilt, max_thrust, par_f, gains_f,
+                      bias_f, mode, dt, may_rise, targets, formation_error, thrust_vector, limited,
+                      rest_length, hold_w)
+    # Anti-windup of the payload loop: its force reaches the payload through the tensions and,
+    # for what bounded tensions cannot carry, through the residual thrust; it is saturated only
+    # when the vehicles are (tilt or thrust limit).
+    flags[0] = not limited.any()
+    return code
