@@ -1,6 +1,7 @@
 """The ground station's MAVLink side: one API/offboard UDP link per vehicle.
 
-Vehicle i (system id i+1) sends its API link to ``local_base + i`` (PX4 SITL: 14540 + i);
+Vehicle i (system id i+1) sends its API link to ``api_port(local_base, i)`` (PX4 SITL's 14540 + i,
+past ten vehicles one higher: quadlift.mavlink_bridge.ports);
 the ground station binds that port and answers where the vehicle's frames come from.
 :class:`FleetLink` keeps the newest state each vehicle reported (LOCAL_POSITION_NED in
 ENU, heartbeat mode, rotor speeds, onboard gains), collects COMMAND_ACK / PARAM_VALUE
@@ -24,6 +25,7 @@ from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge import frames
 from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.mavlink_bridge.params import wire_to_int
+from quadlift.mavlink_bridge.ports import api_port
 
 GCS_SYSID, GCS_COMPID = 255, M.MAV_COMP_ID_MISSIONPLANNER
 ASM_GAINS_NAME = "ASM_GAINS"  # DEBUG_FLOAT_ARRAY the vehicles send their attitude-loop gains in
@@ -61,7 +63,7 @@ class FleetLink:
         self.links: list[UdpLink] = []
         try:
             for i in range(n):
-                self.links.append(UdpLink(bind, local_base + i, vehicle_host, vehicle_base + i,
+                self.links.append(UdpLink(bind, api_port(local_base, i), vehicle_host, vehicle_base + i,
                                           GCS_SYSID, GCS_COMPID, name=f"gcs.v{i + 1}",
                                           on_frame=on_frame))
         except OSError:

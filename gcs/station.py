@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import common as M
 from quadlift.gcs.fleet_link import FleetLink
 from quadlift.gcs.payload_sub import PayloadSubscriber
 from quadlift.mavlink_bridge import px4
+from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
@@ -55,7 +56,7 @@ class GcsError(Exception):
 @dataclass
 class GcsConfig:
     bind: str = "127.0.0.1"
-    local_base: int = 14540  # vehicle i's API link arrives on local_base + i
+    local_base: int = 14540  # vehicle i's API link arrives on api_port(local_base, i)
     vehicle_host: str = "127.0.0.1"
     vehicle_base: int = 14580  # ... from vehicle_base + i (until it talks first)
     zenoh_endpoint: str = "tcp/127.0.0.1:7447"
@@ -99,7 +100,7 @@ class GroundStation:
         except OSError as e:
             self._close_files()
             raise GcsError(f"cannot bind the vehicle links on {cfg.bind}:{cfg.local_base}.."
-                           f"{cfg.local_base + self.n - 1}: {e.strerror}") from None
+                           f"{api_port(cfg.local_base, self.n - 1)}: {e.strerror}") from None
         self.payload = None
         self.max_thrust = np.full(self.n, np.nan)
         self.latest = None  # newest payload sample
@@ -180,8 +181,9 @@ class GroundStation:
         while not all(v.heartbeat for v in fl.vehicles):
             if time.perf_counter() > self._deadline or self.stop:
                 missing = [v.sysid for v in fl.vehicles if v.heartbeat is None]
-                raise GcsError(f"no HEARTBEAT from vehicle(s) {missing} on UDP {cfg.bind}:"
-                               f"{cfg.local_base}+i within {cfg.connect_timeout_s:g} s")
+                ports = ", ".join(str(api_port(cfg.local_base, s - 1)) for s in missing)
+                raise GcsError(f"no HEARTBEAT from vehicle(s) {missing} on UDP {cfg.bind} ports "
+                               f"{ports} within {cfg.connect_timeout_s:g} s")
             self._keep_alive()
             fl.poll(0.05)
         for v in fl.vehicles:

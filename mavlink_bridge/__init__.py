@@ -5,15 +5,16 @@ environment already chose; import it before anything that loads pymavlink.
 
 Modules (one job each):
 
-* :mod:`mavlink_bridge.frames`  ENU/FLU <-> NED/FRD for positions, velocities, quaternions,
+* :mod:`quadlift.mavlink_bridge.frames`  ENU/FLU <-> NED/FRD for positions, velocities, quaternions,
   Euler angles and body rates; geodetic positions from a local origin.
-* :mod:`mavlink_bridge.px4`     PX4 identity: custom_mode layout, modes, capabilities, UIDs.
-* :mod:`mavlink_bridge.params`  a typed parameter table with PX4-style bytewise encoding.
-* :mod:`mavlink_bridge.link`    a non-blocking UDP endpoint with a robust per-datagram parser.
-* :mod:`mavlink_bridge.hotcodec`  MAVLink 2 pack/parse of the per-tick messages without pymavlink's
+* :mod:`quadlift.mavlink_bridge.px4`     PX4 identity: custom_mode layout, modes, capabilities, UIDs.
+* :mod:`quadlift.mavlink_bridge.params`  a typed parameter table with PX4-style bytewise encoding.
+* :mod:`quadlift.mavlink_bridge.link`    a non-blocking UDP endpoint with a robust per-datagram parser.
+* :mod:`quadlift.mavlink_bridge.hotcodec`  MAVLink 2 pack/parse of the per-tick messages without pymavlink's
   per-frame machinery (byte-identical; everything else goes through pymavlink).
-* :mod:`mavlink_bridge.tlog`    .tlog writer (8-byte big-endian unix microseconds + raw frame).
-* :mod:`mavlink_bridge.payload_wire`  the versioned binary payload-state record sent over Zenoh.
+* :mod:`quadlift.mavlink_bridge.tlog`    .tlog writer (8-byte big-endian unix microseconds + raw frame).
+* :mod:`quadlift.mavlink_bridge.payload_wire`  the versioned binary payload-state record sent over Zenoh.
+* :mod:`quadlift.mavlink_bridge.ports`   the UDP ports of a fleet on one host (PX4's, past ten too).
 """
 
 import os

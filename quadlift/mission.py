@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from quadlift.mavlink_bridge.ports import MAX_VEHICLES
+
 Vec3 = tuple[float, float, float]
 
 __all__ = [
@@ -1152,6 +1154,9 @@ class _Parser:
         b = Vehicle()
         count = self.integer(t.get("count", 4), "vehicles.count", lo=3,
                              what="must be an integer >= 3 (fewer cables cannot span 3-D)")
+        if count > MAX_VEHICLES:
+            self.bad("vehicles.count", count, f"must be at most {MAX_VEHICLES} (the fleet's UDP port "
+                     "plan and system ids, docs/SITL.md)")
         k = "vehicles."
         vehicle = Vehicle(
             mass_kg=self.positive(t.get("mass_kg", b.mass_kg), k + "mass_kg"),

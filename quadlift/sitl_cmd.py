@@ -77,17 +77,22 @@ def _ports_ok(args, n, CliError):
 def port_clash(n: int, gcs_port: int, gcs_local_base: int, api_remote_base: int,
                api_local_base: int) -> str | None:
     """Why ``n`` vehicles cannot have these UDP ports on one host, or None. Vehicle i (0-based)
-    binds gcs_local_base + i and api_local_base + i; its ground side listens on api_remote_base
-    + i, a GCS on gcs_port: all must differ (PX4 SITL's 14540 + i reaches the GCS port 14550 at
-    the eleventh vehicle)."""
+    binds gcs_local_base + i and api_local_base + i; its ground side listens on
+    api_port(api_remote_base, i) (quadlift.mavlink_bridge.ports), a GCS on gcs_port: all must
+    differ and lie in 1..65535."""
+    from quadlift.mavlink_bridge.ports import api_port
+
     owner = {}
     plan = [("--gcs-port", gcs_port, None)] + [
-        (label, base + i, i) for label, base in (("--gcs-local-base", gcs_local_base),
-                                                 ("--api-local-base", api_local_base),
-                                                 ("--api-remote-base", api_remote_base))
+        (label, port(i), i) for label, port in (
+            ("--gcs-local-base", lambda i: gcs_local_base + i),
+            ("--api-local-base", lambda i: api_local_base + i),
+            ("--api-remote-base", lambda i: api_port(api_remote_base, i)))
         for i in range(n)]
     for label, port, i in plan:
-        who = label if i is None else f"vehicle {i + 1}'s {label} + {i}"
+        who = label if i is None else f"vehicle {i + 1}'s {label} port"
+        if not 1 <= port <= 65535:
+            return f"vehicles.count: {who} would be {port}, outside 1..65535"
         if port in owner:
             return (f"vehicles.count: {n} vehicles do not fit these ports: {who} = {port} is also "
                     f"{owner[port]}; move the bases apart (--api-remote-base, --api-local-base, "

@@ -72,6 +72,28 @@ def rms(summary: dict) -> list[float]:
 # ---------------------------------------------------------------------------------------------
 
 
+def test_sixteen_vehicles_fly_through_the_protocol_boundary(tmp_path):
+    """Past PX4's ten-instance port plan (vehicle 11's API link would be the GCS port): 16
+    vehicles arm, take OFFBOARD and fly the circle in lockstep, and the path matches the
+    in-process run's within 5 mm (MAVLink's float32 fields)."""
+    text = (ROOT / "missions" / "hexa.toml").read_text().replace("count = 6", "count = 16")
+    text = text.replace("duration_s = 60.0", "duration_s = 4.0").replace("t1_s = 60.0", "t1_s = 4.0")
+    mission = tmp_path / "sixteen.toml"
+    # (the start-up climb of the +50 % mass error takes the payload metres above the circle: a
+    # wide envelope, as this test is about the ports)
+    mission.write_text(text.replace("t0_s = 20.0", "t0_s = 2.0") + "\n[safety]\npayload_error_m = 20.0\n")
+    r = fly(mission, tmp_path / "fly", "--lockstep", offset=1500)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.splitlines()[0] == "status: completed"
+    s = json.loads((tmp_path / "fly" / "summary.json").read_text())
+    assert s["ticks"] == 800 and s["missed_ticks"] == 0
+    assert "gcs: armed, OFFBOARD at sim time 0.000 s" in r.stderr
+    assert (tmp_path / "fly" / "vehicle16.tlog").stat().st_size > 0
+    _, ref_log = run_mission(mission_for(mission))
+    path = np.load(tmp_path / "fly" / "flight.npz")["fast_payload_pos"]
+    assert np.linalg.norm(path - ref_log.arrays()["fast_payload_pos"], axis=1).max() < 5e-3
+
+
 def test_lockstep_fly_matches_the_in_process_run(tmp_path):
     """missions/paper.toml, seed 1: the payload's path within 2.5 mm of `quadlift run`'s over the
     100 s (measured 2.2 mm: MAVLink's float32 fields), so both windows' RMS within 1 mm."""
@@ -321,7 +343,8 @@ def test_bad_flags_exit_2_with_the_message(args, message):
 def test_no_vehicles_is_reported_and_files_are_still_written(tmp_path):
     r = run_cli("gcs", "--api-base", "33540", "--connect-timeout", "1", "--out", str(tmp_path), "--quiet")
     assert r.returncode == 3
-    assert ("gcs: no HEARTBEAT from vehicle(s) [1, 2, 3, 4] on UDP 127.0.0.1:33540+i within 1 s"
+    assert ("gcs: no HEARTBEAT from vehicle(s) [1, 2, 3, 4] on UDP 127.0.0.1 ports 33540, 33541, 33542, "
+            "33543 within 1 s"
             in r.stderr), r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["status"] == "lost" and s["ticks"] == 0

@@ -775,15 +775,29 @@ def test_a_start_that_cannot_be_balanced_is_refused_in_one_line():
     assert "\n" not in str(e.value)
 
 
-def test_more_vehicles_than_the_px4_ports_hold_are_refused_before_flying(tmp_path, repo_root):
-    path = tmp_path / "sixteen.toml"
-    path.write_text("[vehicles]\ncount = 16\n")
-    r = subprocess.run([sys.executable, "-m", "quadlift.cli", "fly", str(path), "--lockstep", "--quiet",
-                        "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=60,
-                       cwd=repo_root)
+def test_more_vehicles_than_the_port_plan_holds_are_refused_by_check(tmp_path, repo_root):
+    path = tmp_path / "many.toml"
+    path.write_text("[vehicles]\ncount = 33\n")
+    r = subprocess.run([sys.executable, "-m", "quadlift.cli", "check", str(path)], capture_output=True,
+                       text=True, timeout=60, cwd=repo_root)
     assert r.returncode == 2
     assert r.stderr.strip() == (
-        "error: vehicles.count: 16 vehicles do not fit these ports: vehicle 11's --api-remote-base + 10 = "
-        "14550 is also --gcs-port; move the bases apart (--api-remote-base, --api-local-base, "
-        "--gcs-local-base, --gcs-port) or fly fewer vehicles (quadlift fly uses PX4 SITL's ports: at "
-        "most 10 vehicles)")
+        f"error: {path}: vehicles.count: got 33; must be at most 32 (the fleet's UDP port plan and "
+        "system ids, docs/SITL.md)")
+
+
+def test_the_port_plan_skips_the_gcs_port_past_ten_vehicles():
+    from quadlift.mavlink_bridge.ports import MAX_VEHICLES, api_port
+
+    from quadlift.sitl_cmd import port_clash
+
+    api = [api_port(14540, i) for i in range(MAX_VEHICLES)]
+    assert api[:10] == list(range(14540, 14550)) and api[10] == 14551 and 14550 not in api
+    assert port_clash(MAX_VEHICLES, 14550, 18570, 14540, 14580) is None  # the defaults hold 32
+    # bases that overlap are named with the first port two vehicles would share
+    assert port_clash(16, 14550, 18570, 14540, 14555) == (
+        "vehicles.count: 16 vehicles do not fit these ports: vehicle 15's --api-remote-base port = 14555 "
+        "is also vehicle 1's --api-local-base port; move the bases apart (--api-remote-base, "
+        "--api-local-base, --gcs-local-base, --gcs-port) or fly fewer vehicles")
+    assert port_clash(4, 14550, 65534, 14540, 14580) == (
+        "vehicles.count: vehicle 3's --gcs-local-base port would be 65536, outside 1..65535")

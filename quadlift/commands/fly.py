@@ -84,7 +84,7 @@ def cmd_fly(args) -> int:
 
     clash = port_clash(m.vehicle_count, pt["gcs"], pt["gcs_local"], pt["api"], pt["vehicle"])
     if clash:
-        raise CliError(clash + " (quadlift fly uses PX4 SITL's ports: at most 10 vehicles)")
+        raise CliError(clash)
     common = ([args.mission] if args.mission else []) + (
         ["--seed", str(m.wind.seed), "--mass-error", repr(m.nominal.mass_error)]) + [
         a for s in args.sets for a in ("--set", s)]

@@ -38,7 +38,8 @@ def add_link_options(p) -> None:
     p.add_argument("--bind", default="127.0.0.1",
                    help="local address of the vehicle links (default loopback)")
     p.add_argument("--api-base", type=int, default=14540,
-                   help="vehicle i's API/offboard link arrives on API_BASE+i (default 14540)")
+                   help="vehicle i's API/offboard link arrives on API_BASE+i (default 14540; "
+                        "from the eleventh vehicle API_BASE+i+1, leaving 14550 to the GCS)")
     p.add_argument("--vehicle-host", default="127.0.0.1", help="where the vehicles are")
     p.add_argument("--vehicle-base", type=int, default=14580,
                    help="vehicle i's API link port on VEHICLE_HOST (default 14580+i); the "

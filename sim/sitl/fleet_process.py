@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge.link import UdpLink
+from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
 from quadlift.sim.fleet import Onboard
 from quadlift.sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
@@ -65,7 +66,7 @@ class SitlConfig:
     remote_host: str = "127.0.0.1"
     gcs_port: int = 14550  # every vehicle's GCS link sends here
     gcs_local_base: int = 18570  # ... from 18570 + i
-    api_remote_base: int = 14540  # API/offboard link sends to 14540 + i
+    api_remote_base: int = 14540  # API/offboard link sends to api_port(14540, i) (14540 + i, 14550 skipped)
     api_local_base: int = 14580  # ... from 14580 + i
     speedup: float = 1.0  # 0 = free-running
     lockstep: bool = False
@@ -136,7 +137,8 @@ class FleetProcess:
                 gcs = UdpLink(cfg.bind, cfg.gcs_local_base + i, cfg.remote_host, cfg.gcs_port, i + 1,
                               name=f"v{i + 1}.gcs", on_frame=on_frame)
                 api = UdpLink(cfg.bind, cfg.api_local_base + i, cfg.remote_host,
-                              cfg.api_remote_base + i, i + 1, name=f"v{i + 1}.api", on_frame=on_frame)
+                              api_port(cfg.api_remote_base, i), i + 1, name=f"v{i + 1}.api",
+                              on_frame=on_frame)
                 pair = [gcs, api]
                 self.links.append(pair)
                 v = Vehicle(i, mission, self.arr, pair, cfg.origin, self.log, self.unix_start_us)
