@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_file
 
 #: name -> fn(args) -> dict of results, in registration order (``--only`` picks from it).
 BENCHMARKS: dict[str, Callable[[argparse.Namespace], dict]] = {}
@@ -377,8 +377,8 @@ def cmd_bench(args) -> int:
     unknown = [n for n in names if n not in BENCHMARKS]
     if unknown:
         raise CliError(f"--only: unknown benchmark {unknown[0]!r}; known: {', '.join(BENCHMARKS)}")
-    if args.json is not None and not Path(args.json).resolve().parent.is_dir():
-        raise CliError(f"--json: directory of {args.json} does not exist")
+    if args.json is not None:
+        output_file("--json", args.json)
     results = run_benchmarks(names, args)
     print(format_results(results))
     if args.json is not None:

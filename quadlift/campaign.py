@@ -75,14 +75,7 @@ class Campaign:
 def load_campaign(path: str | Path) -> Campaign:
     """Read, validate and expand a campaign file."""
     src = str(path)
-    try:
-        data = tomllib.loads(Path(path).read_text("utf-8"))
-    except FileNotFoundError:
-        raise CampaignError(f"{src}: file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CampaignError(f"{src}: cannot read ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise CampaignError(f"{src}: invalid TOML: {e}") from None
+    data = tomllib.loads(_read(Path(path), src, "campaign"))
     for k in data:
         if k not in _TOP:
             raise CampaignError(f"{src}: {k}: unknown key; allowed keys: {', '.join(sorted(_TOP))}")
@@ -128,8 +121,8 @@ def load_campaign(path: str | Path) -> Campaign:
             flights.append(Flight(len(flights), {**values, **drawn}, d))
     rep = _table(data.get("report", {}), "report", src)
     default_cells = tuple(k for k in grid_keys if k != "seed")
-    cell_keys = tuple(rep.pop("cells", default_cells))
-    pivot = tuple(rep.pop("pivot", ()))
+    cell_keys = tuple(_keys(rep.pop("cells", list(default_cells)), "report.cells", src))
+    pivot = tuple(_keys(rep.pop("pivot", []), "report.pivot", src))
     for k in rep:
         raise CampaignError(f"{src}: report.{k}: unknown key; allowed keys: cells, pivot")
     if pivot and (len(pivot) != 2 or not set(pivot) <= set(cell_keys)):
@@ -145,19 +138,33 @@ def load_campaign(path: str | Path) -> Campaign:
     return camp
 
 
+def _read(p: Path, what: str, kind: str) -> str:
+    """The text of a TOML file (syntax checked), or a CampaignError that starts with ``what``:
+    the same wording as a mission file's errors."""
+    try:
+        text = p.read_bytes().decode("utf-8")
+        tomllib.loads(text)
+    except FileNotFoundError:
+        raise CampaignError(f"{what}: file not found") from None
+    except IsADirectoryError:
+        raise CampaignError(f"{what}: is a directory; must be a {kind} file (.toml)") from None
+    except OSError as e:
+        raise CampaignError(f"{what}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise CampaignError(f"{what}: invalid TOML: not UTF-8 ({e.reason} at byte {e.start})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise CampaignError(f"{what}: invalid TOML: {e}") from None
+    return text
+
+
 def _mission_file(campaign_path, rel: str, src: str) -> tuple[str | None, str | None]:
     if not rel:
         return None, None
     p = (Path(campaign_path).parent / rel).resolve()
-    try:
-        text = p.read_text("utf-8")
-        tomllib.loads(text)
-    except OSError:
+    if not p.exists():
         raise CampaignError(f"{src}: mission: {rel}: no such mission file (relative to the campaign "
-                            f"file: {p})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise CampaignError(f"{src}: mission: {rel}: invalid TOML: {e}") from None
-    return str(p), text
+                            f"file: {p})")
+    return str(p), _read(p, f"{src}: mission: {rel}", "mission")
 
 
 def _validate(camp: Campaign) -> None:
@@ -185,6 +192,12 @@ def _show(v: Any) -> str:
 def _str(v, key, src) -> str:
     if not isinstance(v, str):
         raise CampaignError(f"{src}: {key}: got {v!r}; must be a string")
+    return v
+
+
+def _keys(v, key, src) -> list:
+    if not (isinstance(v, list) and all(isinstance(k, str) for k in v)):
+        raise CampaignError(f"{src}: {key}: got {v!r}; must be a list of mission keys, e.g. [\"seed\"]")
     return v
 
 

@@ -14,7 +14,8 @@ status. Rules for command modules:
   so that ``quadlift check`` works and starts fast on any install;
 * a handler raises :class:`~quadlift.mission.MissionError` (or :class:`CliError`) for
   bad input; :func:`main` prints ``error: <message>`` to stderr and returns 2;
-* a handler validates all its input before it starts anything.
+* a handler validates all its input before it starts anything, the paths it will write
+  included (:func:`output_file`, :func:`output_dir`).
 """
 
 import argparse
@@ -24,6 +25,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from quadlift import __version__
 from quadlift.mission import Mission, MissionError, load_mission
@@ -31,6 +33,28 @@ from quadlift.mission import Mission, MissionError, load_mission
 
 class CliError(Exception):
     """Bad command-line input found by a handler; main() prints it and returns 2."""
+
+
+def output_file(flag: str, path: str) -> None:
+    """Refuse a file the command would write at the end (``--json FILE``) before it starts:
+    a missing folder found after a long computation would lose the computation."""
+    p = Path(path)
+    if p.is_dir():
+        raise CliError(f"{flag}: {path} is a folder; give a file name")
+    if not p.resolve().parent.is_dir():
+        raise CliError(f"{flag}: directory of {path} does not exist")
+
+
+def output_dir(flag: str, path: Path) -> Path:
+    """Create the output folder ``path`` now, or refuse it as one line (it is a file, or its
+    parent cannot be made): before anything is flown into it."""
+    if path.exists() and not path.is_dir():
+        raise CliError(f"{flag}: {path} exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"{flag}: cannot create the folder {path} ({e.strerror})") from None
+    return path
 
 
 #: Registration table: ``"module:function"``, in the order shown by ``quadlift --help``.

@@ -34,8 +34,8 @@ def parse_assignment(text: str, source: str = "--set") -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.-]*", raw.strip()):
-            raise MissionError(f"{source}: {key}: got {raw.strip()!r}; must be a TOML value "
-                               f"(a number, true/false, [a, b], \"text\")", source=source, key=key) from None
+            raise _error(source, key, f"got {raw.strip()!r}; must be a TOML value "
+                         f"(a number, true/false, [a, b], \"text\")") from None
         value = raw.strip()
     _tokens(ALIASES.get(key, key), source)
     return key, value
@@ -62,18 +62,15 @@ def apply_overrides(data: dict, sets: Mapping[str, Any], source: str) -> dict:
                 node = node.setdefault(tok, {})
             else:
                 if not tok < len(node):
-                    raise MissionError(f"{source}: {key}: no element [{tok}] (the mission has "
-                                       f"{len(node)})", source=source, key=key)
+                    raise _error(source, key, f"no element [{tok}] (the mission has {len(node)})")
                 node = node[tok]
             if not isinstance(node, dict | list) or (isinstance(nxt, int) != isinstance(node, list)):
                 where = _name(tokens[:i + 1])
                 what = "a list" if isinstance(nxt, int) else "a table"
-                raise MissionError(f"{source}: {key}: {where} is not {what} with that element",
-                                   source=source, key=key)
+                raise _error(source, key, f"{where} is not {what} with that element")
         last = tokens[-1]
         if isinstance(last, int) and not last < len(node):
-            raise MissionError(f"{source}: {key}: no element [{last}] (the mission has {len(node)})",
-                               source=source, key=key)
+            raise _error(source, key, f"no element [{last}] (the mission has {len(node)})")
         node[last] = value
     return out
 
@@ -92,7 +89,7 @@ def mission_from(data: dict, source: str,
     if "seed" in sets:
         seed = sets["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise MissionError(f"{src}: seed: got {seed!r}; must be an integer >= 0", source=src, key="seed")
+            raise _error(src, "seed", f"got {seed!r}; must be an integer >= 0")
         m = m.with_seed(seed)
     return m
 
@@ -118,11 +115,17 @@ def _tokens(key: str, source: str) -> list:
     for piece in key.split("."):
         m = _PART.match(piece)
         if not m:
-            raise MissionError(f"{source}: {key}: not a mission key (dotted names, [i] for list "
-                               f"elements, e.g. events[0].t_s)", source=source, key=key)
+            raise _error(source, key, "not a mission key (dotted names, [i] for list elements, "
+                         "e.g. events[0].t_s)")
         out.append(m.group(1))
         out += [int(x) for x in re.findall(r"\d+", m.group(2))]
     return out
+
+
+def _error(source: str, key: str, problem: str) -> MissionError:
+    """A MissionError about ``key`` whose ``problem`` is the text after it (a campaign's message
+    names the flight and the key, then this problem, once)."""
+    return MissionError(f"{source}: {key}: {problem}", source=source, key=key, problem=problem)
 
 
 def _name(tokens: list) -> str:

@@ -13,6 +13,7 @@ without that key no mark is drawn.
 """
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,12 @@ DPI = 110
 REQUIRED = ("t", "payload_pos", "payload_err", "payload_euler", "quad_pos", "cable_roll",
             "cable_pitch", "tension", "tension_d", "rotor_mean", "gains_payload",
             "gains_formation", "gains_attitude", "desired_roll", "desired_pitch")
+#: Each REQUIRED array's shape after its K rows ("n": one per vehicle); desired_roll and
+#: desired_pitch are (N,), without rows.
+SHAPES = {"t": (), "payload_pos": (3,), "payload_err": (3,), "payload_euler": (3,), "quad_pos": ("n", 3),
+          "cable_roll": ("n",), "cable_pitch": ("n",), "tension": ("n",), "tension_d": ("n",),
+          "rotor_mean": ("n",), "gains_payload": (2, 3), "gains_formation": ("n", 2, 3),
+          "gains_attitude": ("n", 2, 3)}
 AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")  # x y z (and roll pitch yaw)
 WINDOW_COLORS = ("tab:olive", "tab:cyan", "tab:purple", "tab:brown")
 EVENT_COLOR = "black"
@@ -84,34 +91,16 @@ class Run:
 def load_run(folder) -> Run:
     """Read ``folder/flight.npz`` (required) and ``folder/summary.json`` (optional)."""
     folder = Path(folder)
-    if not folder.exists():
-        raise PlotError(f"run folder not found: {folder}")
-    if not folder.is_dir():
-        raise PlotError(f"not a run folder (not a directory): {folder}")
-    npz = folder / "flight.npz"
-    if not npz.is_file():
-        raise PlotError(f"no flight log in the run folder: {npz} not found "
-                        "(write one with `quadlift run --out DIR`)")
-    try:
-        with np.load(npz, allow_pickle=False) as z:
-            data = {k: np.asarray(z[k]) for k in z.files}
-    except Exception as e:  # zipfile.BadZipFile, ValueError, OSError ...
-        raise PlotError(f"cannot read {npz}: {e}") from e
-    missing = [k for k in REQUIRED if k not in data]
-    if missing:
-        raise PlotError(f"{npz}: missing arrays {', '.join(missing)} (not a quadlift flight log?)")
+    npz = log_path(folder)
+    data = read_log(npz)
     k = data["t"].shape[0]
-    if k < 2:
-        raise PlotError(f"{npz}: only {k} log row(s), nothing to plot")
     for name in REQUIRED:
-        a = data[name]
-        if name not in ("desired_roll", "desired_pitch") and a.shape[:1] != (k,):
-            raise PlotError(f"{npz}: {name} has {a.shape[0] if a.ndim else 0} rows, t has {k}")
-        if a.dtype.kind == "f":
-            data[name] = np.where(np.isfinite(a), a, np.nan)  # a diverged tail: gaps, not inf
+        if data[name].dtype.kind == "f":
+            data[name] = np.where(np.isfinite(data[name]), data[name], np.nan)  # a diverged tail: gaps
+    n = data["quad_pos"].shape[1]
     for name in OPTIONAL:  # per-row arrays of newer logs: used if they fit, else ignored
         if name in data:
-            if data[name].shape[:1] == (k,) and data[name].dtype.kind == "f":
+            if data[name].shape == (k, n) and data[name].dtype.kind == "f":
                 data[name] = np.where(np.isfinite(data[name]), data[name], np.nan)
             else:
                 del data[name]
@@ -122,16 +111,66 @@ def load_run(folder) -> Run:
         for name in REQUIRED + tuple(o for o in OPTIONAL if o in data):
             if name not in ("desired_roll", "desired_pitch"):
                 data[name] = data[name][keep]
-    summary = {}
     sj = folder / "summary.json"
-    if sj.is_file():
-        try:
-            summary = json.loads(sj.read_text())
-        except (OSError, ValueError) as e:
-            raise PlotError(f"cannot read {sj}: {e}") from e
-        if not isinstance(summary, dict):
-            raise PlotError(f"{sj}: expected a JSON object")
-    return Run(folder, data, summary)
+    return Run(folder, data, read_summary(sj) if sj.is_file() else {})
+
+
+def log_path(folder: Path) -> Path:
+    """``folder/flight.npz``, or a PlotError saying which of the two is missing."""
+    if not folder.exists():
+        raise PlotError(f"run folder not found: {folder}")
+    if not folder.is_dir():
+        raise PlotError(f"not a run folder (not a directory): {folder}")
+    npz = folder / "flight.npz"
+    if not npz.is_file():
+        raise PlotError(f"no flight log in the run folder: {npz} not found "
+                        "(write one with `quadlift run --out DIR`)")
+    return npz
+
+
+def read_log(npz: Path) -> dict:
+    """The arrays of a flight.npz, as written: every REQUIRED one there, numeric, of its schema's
+    shape (quadlift.flightlog), at least 2 rows. A file that is not such a log is a PlotError
+    naming the file and the array, not a failure deep in a figure."""
+    if not zipfile.is_zipfile(npz):
+        raise PlotError(f"{npz}: not a .npz flight log (not a zip archive; write one with "
+                        "`quadlift run --out DIR`)")
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            data = {k: np.asarray(z[k]) for k in z.files}
+    except Exception as e:  # zipfile.BadZipFile, ValueError, OSError ...
+        raise PlotError(f"cannot read {npz}: {e}") from e
+    missing = [k for k in REQUIRED if k not in data]
+    if missing:
+        raise PlotError(f"{npz}: missing arrays {', '.join(missing)} (not a quadlift flight log?)")
+    t, quad = data["t"], data["quad_pos"]
+    k = t.shape[0] if t.ndim == 1 else "K"
+    n = quad.shape[1] if quad.ndim == 3 else "N"
+    for name in REQUIRED:
+        a = data[name]
+        want = (n,) if name in ("desired_roll", "desired_pitch") else (
+            k, *(n if d == "n" else d for d in SHAPES[name]))
+        if a.dtype.kind not in "fiu" or a.shape != want:
+            shape = str(want).replace("'", "")  # (300, N, 3): K and N when t or quad_pos is wrong
+            raise PlotError(f"{npz}: {name}: got a {a.dtype} array of shape {a.shape}; must be numbers "
+                            f"of shape {shape} (not a quadlift flight log?)")
+    if k < 2:
+        raise PlotError(f"{npz}: only {k} log row(s), nothing to plot")
+    return data
+
+
+def read_summary(sj: Path) -> dict:
+    """A run's summary.json: a JSON object whose ``windows`` and ``events``, if given, are lists."""
+    try:
+        summary = json.loads(sj.read_text())
+    except (OSError, ValueError) as e:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+        raise PlotError(f"cannot read {sj}: {e}") from e
+    if not isinstance(summary, dict):
+        raise PlotError(f"{sj}: expected a JSON object")
+    for key in ("windows", "events"):
+        if not isinstance(summary.get(key, []), list):
+            raise PlotError(f"{sj}: {key}: got {json.dumps(summary[key])}; must be a list")
+    return summary
 
 
 # --------------------------------------------------------------------------------------
@@ -477,7 +516,7 @@ def write_compare(runs: list[Run], out) -> Path:
             lo = min(lo, float(pos.min()))
         rms = [w["rms_m"]["norm"] for w in r.summary.get("windows") or []
                if isinstance(w, dict) and isinstance(w.get("rms_m"), dict)
-               and w["rms_m"].get("norm") is not None]
+               and isinstance(w["rms_m"].get("norm"), int | float)]
         if rms:
             label += " (window RMS " + ", ".join(f"{v:.3g}" for v in rms) + " m)"
         ax.plot(r.t, np.where(mag > 0, mag, np.nan), color=f"C{i % 10}", lw=1.0, label=label)

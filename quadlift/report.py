@@ -5,14 +5,13 @@ worst flights with the command that re-flies each; a picture of the distribution
 DIR/results.parquet and DIR/campaign.json alone.
 """
 
-import json
 import math
 import os
 from pathlib import Path
 
 import numpy as np
 
-from quadlift.sweep import META, RESULTS, read_rows
+from quadlift.sweep import META, RESULTS, read_meta, read_rows
 
 WORST = 8  # flights listed
 
@@ -42,7 +41,7 @@ def write_collection(dirs: list[Path], into: Path, command: str) -> Path:
 
 def render(out: Path, image_dir: Path | None = None) -> list[str]:
     """The report's markdown lines (rms.png drawn into DIR; linked from ``image_dir``)."""
-    meta = json.loads((out / META).read_text())
+    meta = read_meta(out / META)
     rows = read_rows(out / RESULTS) if (out / RESULTS).exists() else []
     windows = window_names(rows)
     cells = group(rows, meta["cells"])

@@ -147,6 +147,8 @@ def _run(args, CliError) -> int:
         raise CliError(f"--duration: got {args.duration}; must be a positive number of seconds")
     if args.payload_hz is not None and not (math.isfinite(args.payload_hz) and args.payload_hz > 0):
         raise CliError(f"--payload-hz: got {args.payload_hz}; must be positive")
+    if not (math.isfinite(args.status) and args.status >= 0):
+        raise CliError(f"--status: got {args.status}; must be >= 0 wall seconds (0 = off)")
     origin = origin_of(args.origin, mission, CliError)
     _ports_ok(args, mission.n, CliError)
 
@@ -158,6 +160,12 @@ def _run(args, CliError) -> int:
     )
 
     log_dir = None if args.no_tlog else args.log_dir
+    if log_dir:
+        from pathlib import Path
+
+        from quadlift.cli import output_dir
+
+        output_dir("--log-dir", Path(log_dir))
     cfg = SitlConfig(
         bind=args.bind, remote_host=args.remote_host, gcs_port=args.gcs_port,
         gcs_local_base=args.gcs_local_base, api_remote_base=args.api_remote_base,
@@ -166,8 +174,6 @@ def _run(args, CliError) -> int:
         zenoh_endpoint=None if args.zenoh == "off" else args.zenoh, fleet=args.fleet,
         payload_hz=args.payload_hz, duration_s=args.duration, status_s=args.status,
     )
-    if log_dir:
-        os.makedirs(log_dir, exist_ok=True)
     log = setup_logging(log_dir)
     try:
         proc = FleetProcess(mission, cfg, log)

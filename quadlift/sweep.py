@@ -165,6 +165,8 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
     out.mkdir(parents=True, exist_ok=True)
     results = out / RESULTS
     rows = read_rows(results) if resume and results.exists() else []
+    if any("key" not in r for r in rows):
+        raise ResultsError(f"{results}: no key column: not a results file of `quadlift sweep`")
     done = {r["key"] for r in rows if r.get("status") in DONE}
     rows = [r for r in rows if r["key"] in done]
     todo = [f for f in camp.flights if f.key not in done]
@@ -173,7 +175,7 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
         workers = max(1, cpus // 2) if camp.mode == "fly" else cpus
     meta = _meta(camp, workers, scheduler)
     if resume and (out / META).exists():  # the flights kept were flown by the first run
-        first = json.loads((out / META).read_text())
+        first = read_meta(out / META)
         meta["resumed"] = first.get("resumed", []) + [{"started": meta["started"], "commit": meta["commit"],
                                                        "flights": len(todo)}]
         meta["started"], meta["commit"] = first["started"], first["commit"]
@@ -343,7 +345,49 @@ def _column(values: list):
                          for v in values])
 
 
+class ResultsError(ValueError):
+    """A results folder's file that cannot be read as `quadlift sweep` writes it (one line)."""
+
+
 def read_rows(path: Path) -> list[dict]:
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    return pq.read_table(path).to_pylist()
+    try:
+        return pq.read_table(path).to_pylist()
+    except (OSError, pa.ArrowException) as e:
+        raise ResultsError(f"{path}: not a results file of `quadlift sweep` ({e})") from None
+
+
+#: campaign.json's keys the report and --resume read, with their types (commit: None without git)
+META_KEYS = {"name": str, "campaign": str, "mission": str, "mode": str, "flights": int, "cells": list,
+             "machine": dict, "started": str, "commit": str | None}
+META_OPTIONAL = {"description": str, "pivot": list, "resumed": list}
+
+
+def read_meta(path: Path) -> dict:
+    """DIR/campaign.json, checked for what the report and --resume read."""
+    try:
+        meta = json.loads(path.read_text())
+    except OSError as e:
+        raise ResultsError(f"{path}: cannot read ({e.strerror})") from None
+    except ValueError as e:  # not UTF-8, not JSON
+        raise ResultsError(f"{path}: not JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise ResultsError(f"{path}: must be a JSON object (as `quadlift sweep` writes it)")
+    missing = [k for k in META_KEYS if k not in meta]
+    if missing:
+        raise ResultsError(f"{path}: missing {', '.join(missing)} (not written by `quadlift sweep`?)")
+    for k, kind in {**META_KEYS, **META_OPTIONAL}.items():
+        if k in meta and not isinstance(meta[k], kind):
+            name = getattr(kind, "__name__", kind)  # str, or str | None
+            raise ResultsError(f"{path}: {k}: got {json.dumps(meta[k])}; must be {name}")
+    pivot = meta.get("pivot", [])
+    if not all(isinstance(c, str) for c in meta["cells"] + pivot) or len(pivot) not in (0, 2):
+        raise ResultsError(f"{path}: cells, pivot: must be lists of mission keys (pivot: two or none)")
+    if not {"host", "cpus", "python"} <= set(meta["machine"]):
+        raise ResultsError(f"{path}: machine: must have host, cpus and python")
+    for r in meta.get("resumed", []):
+        if not (isinstance(r, dict) and {"started", "commit", "flights"} <= set(r)):
+            raise ResultsError(f"{path}: resumed: must be a list of objects with started, commit, flights")
+    return meta

@@ -11,6 +11,8 @@ import json
 import sys
 from pathlib import Path
 
+from quadlift.cli import output_file
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -55,9 +57,14 @@ def cmd_demand(args) -> int:
     from quadlift.sim.wind import gusts_for
 
     base = mission_for(args.mission)
+    # every seed and output file checked before the first seed is computed
+    missions = [mission_for(args.mission, seed=s) for s in args.seed] if args.seed else [base]
+    for flag, path in (("--json", args.json), ("--plot", args.plot)):
+        if path:
+            output_file(flag, path)
     rows = []
-    for k, seed in enumerate(args.seed or [base.wind.seed]):
-        m = base.with_seed(seed)
+    for k, m in enumerate(missions):
+        seed = m.wind.seed
         print(f"seed {seed} ...", file=sys.stderr, flush=True)
         series = demand_series(m, gusts_for(m))
         rows.append(summarize_demand(m, series))

@@ -18,7 +18,7 @@ import threading
 import time
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_dir
 from quadlift.commands.gcs import EXIT_DIVERGED, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
@@ -75,8 +75,7 @@ def cmd_fly(args) -> int:
     if not 0 <= args.port_offset <= 40000:
         raise CliError(f"--port-offset: got {args.port_offset}; must be in 0..40000")
     kind = m.controller.kind
-    out = Path(args.out or f"runs/{m.name}-fly")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir("--out", Path(args.out or f"runs/{m.name}-fly"))
     for stale in ("summary.json", "sitl_summary.json"):
         (out / stale).unlink(missing_ok=True)
     pt = ports(args.port_offset)

@@ -6,7 +6,7 @@ import signal
 import sys
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_dir
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
 #: exit statuses besides 0 (completed) and 2 (bad input)
@@ -110,7 +110,7 @@ def cmd_gcs(args) -> int:
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
     kind = m.controller.kind
-    out = Path(args.out or f"runs/{m.name}-gcs")
+    out = output_dir("--out", Path(args.out or f"runs/{m.name}-gcs"))
 
     from quadlift.gcs.station import GcsConfig, GcsError, GroundStation
 

@@ -7,7 +7,7 @@ One markdown row per run folder (its summary.json and flight.npz), computed by
 import json
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_file
 
 
 def register(sub) -> None:
@@ -29,21 +29,47 @@ def _rms(summary: dict, name: str):
     return None
 
 
-def cmd_health(args) -> int:
-    import numpy as np
+def _number(v) -> bool:
+    return v is None or isinstance(v, int | float) and not isinstance(v, bool)
 
+
+def _check_summary(s: dict, sj: Path) -> None:
+    """The fields the row reads, checked: a foreign or hand-edited summary is one line naming
+    the field, not a traceback in the middle of the table."""
+    for key in ("mass_error", "saturation_s"):
+        if not _number(s.get(key)):
+            raise CliError(f"{sj}: {key}: got {json.dumps(s[key])}; must be a number")
+    events = s.get("events") or []
+    if events and not (isinstance(events[0], dict) and _number(events[0].get("t_s"))):
+        raise CliError(f"{sj}: events[0]: got {json.dumps(events[0])}; must be an object with t_s, "
+                       "a number")
+    for i, w in enumerate(s.get("windows", [])):
+        if not (isinstance(w, dict) and isinstance(w.get("rms_m"), dict) and _number(w["rms_m"].get("norm"))
+                and "name" in w):
+            raise CliError(f"{sj}: windows[{i}]: must be an object with name and rms_m.norm, a number")
+
+
+def _run(path: Path) -> dict:
+    """One run folder's health numbers and summary; a missing or unreadable file is a CliError."""
     from quadlift.metrics import health
+    from quadlift.plots import PlotError, log_path, read_log, read_summary
 
-    runs = []
-    for d in args.dirs:
-        path = Path(d)
-        if not (path / "flight.npz").is_file():
-            raise CliError(f"{path}: no flight.npz")
-        summary = json.loads((path / "summary.json").read_text()) if (path / "summary.json").is_file() else {}
-        events = summary.get("events") or []
-        with np.load(path / "flight.npz") as z:
-            h = health({k: z[k] for k in z.files}, drop_s=events[0]["t_s"] if events else None)
-        runs.append({"dir": str(path), "summary": summary, "health": h})
+    sj = path / "summary.json"
+    try:
+        arrays = read_log(log_path(path))
+        summary = read_summary(sj) if sj.is_file() else {}
+    except PlotError as e:
+        raise CliError(str(e)) from None
+    _check_summary(summary, sj)
+    events = summary.get("events") or []
+    h = health(arrays, drop_s=events[0]["t_s"] if events else None)
+    return {"dir": str(path), "summary": summary, "health": h}
+
+
+def cmd_health(args) -> int:
+    if args.json:
+        output_file("--json", args.json)
+    runs = [_run(Path(d)) for d in args.dirs]
     print("| run | E | seed | before (m) | after (m) | slack s 20-60 / 70-100 | median tension spread "
           "20-60 / 70-100 s | cable-angle RMS after 20 s (deg) | max (deg) | mixer saturation (s) | "
           "payload q^ x, y 0.5 s before the drop -> max after |")

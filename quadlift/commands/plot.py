@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_dir
 
 
 def register(sub) -> None:
@@ -31,12 +31,10 @@ def cmd_plot(args) -> int:
         others = [load_run(d) for d in args.compare or []]
     except PlotError as e:
         raise CliError(str(e)) from e
+    out = output_dir("--out", Path(args.out) if args.out else run.path / "figures")
     if not run.summary:
         print(f"quadlift plot: no summary.json in {run.path}: no windows shaded, no event marks",
               file=sys.stderr)
-    out = Path(args.out) if args.out else run.path / "figures"
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out: {out} exists and is not a folder")
     written = write_figures(run, out)
     if others:
         written.append(write_compare([run, *others], out))

@@ -1,10 +1,11 @@
 """``quadlift run`` (one in-process flight) and ``quadlift table1`` (the paper's comparison)."""
 
 import json
+import math
 import sys
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_dir, output_file
 
 
 def add_overrides(p) -> None:
@@ -74,12 +75,11 @@ def register(sub) -> None:
 
 
 def cmd_run(args) -> int:
-    if args.log_hz <= 0:
+    if not (math.isfinite(args.log_hz) and args.log_hz > 0):
         raise CliError(f"--log-hz: got {args.log_hz}; must be a positive number")
     m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
     kind = m.controller.kind
-    out = Path(args.out or f"runs/{m.name}-{kind}")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir("--out", Path(args.out or f"runs/{m.name}-{kind}"))
     from quadlift.inprocess import run_mission
 
     print(f"quadlift run: {m.name} ({m.source}), controller {kind}, mass error "
@@ -151,6 +151,10 @@ def format_table1(rows: list[dict]) -> str:
 
 def cmd_table1(args) -> int:
     m = mission_for(args.mission, args.mass_error, args.seed, args.sets)  # validate before starting
+    if args.jobs < 1:
+        raise CliError(f"--jobs: got {args.jobs}; must be an integer >= 1")
+    if args.json:
+        output_file("--json", args.json)
     print(f"quadlift table1: {m.name}, mass error {m.nominal.mass_error:+.0%}, gust seed "
           f"{m.wind.seed}; running ASM, SM, FL ...", file=sys.stderr)
     rows = table1_rows(args.mission, args.mass_error, args.seed, args.jobs, args.sets)

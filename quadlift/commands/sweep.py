@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from quadlift.cli import CliError
+from quadlift.cli import CliError, output_dir, output_file
 
 
 def register(sub) -> None:
@@ -41,7 +41,7 @@ def register(sub) -> None:
 
 def cmd_sweep(args) -> int:
     from quadlift.campaign import CampaignError, load_campaign
-    from quadlift.sweep import RESULTS, sweep
+    from quadlift.sweep import RESULTS, ResultsError, sweep
 
     try:
         camp = load_campaign(args.campaign)
@@ -53,12 +53,14 @@ def cmd_sweep(args) -> int:
         raise CliError("--keep-logs: only with local workers (remote ones do not share OUT)")
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "ws://", "wss://")):
         raise CliError(f"--scheduler: got {args.scheduler!r}; must be an address like tcp://host:8786")
-    out = Path(args.out or f"runs/sweep-{camp.name}")
+    out = output_dir("--out", Path(args.out or f"runs/sweep-{camp.name}"))
     if (out / RESULTS).exists() and not args.resume:
         raise CliError(f"{out / RESULTS} exists: --resume to continue it, or another --out")
     try:
         code, lines = sweep(camp, out, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, keep_logs=args.keep_logs, progress=not args.quiet)
+    except ResultsError as e:  # --resume on a folder whose files are not a sweep's: before flying
+        raise CliError(str(e)) from None
     except KeyboardInterrupt:  # after the flights (writing the report): the results file stands
         print(f"sweep: interrupted; the results so far are in {out / RESULTS}")
         return 130
@@ -71,17 +73,27 @@ def cmd_sweep(args) -> int:
 
 def cmd_report(args) -> int:
     from quadlift.report import write_collection, write_report
-    from quadlift.sweep import META, RESULTS
+    from quadlift.sweep import META, RESULTS, ResultsError, read_meta, read_rows
 
     dirs = []
-    for given in args.results:
+    for given in args.results:  # every folder read and checked before any report is written
         out = Path(given)
         if out.name == RESULTS:
             out = out.parent
+        if not out.is_dir():
+            raise CliError(f"{given}: {'not a folder' if out.exists() else 'not found'} (give the "
+                           "folder `quadlift sweep` wrote, or its results.parquet)")
         for need in (RESULTS, META):
-            if not (out / need).exists():
+            if not (out / need).is_file():
                 raise CliError(f"{out / need}: not found (give the folder `quadlift sweep` wrote)")
+        try:
+            read_meta(out / META)
+            read_rows(out / RESULTS)
+        except ResultsError as e:
+            raise CliError(str(e)) from None
         dirs.append(out)
+    if args.into:
+        output_file("--into", args.into)
     for out in dirs:
         print(f"wrote {write_report(out)}")
     if args.into:
