@@ -391,6 +391,10 @@ class GroundStation:
             if self._beat_mode and t_us is not None:
                 if self.beat_us < 0:  # the station's clock turns from wall to sim seconds
                     self._next_hb = self._next_offboard = -math.inf
+                    # and the delay is measured in ticks from now on: wall round trips answered
+                    # while connecting would make the predictor's horizon depend on the load
+                    self._delays.clear()
+                    self._delay_est_us = 0
                 self.beat_us = t_us
             if t_us is not None and t_us >= self.end_us:
                 return "completed"

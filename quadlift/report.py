@@ -61,7 +61,9 @@ def render(out: Path, image_dir: Path | None = None) -> list[str]:
     lines += cell_table(cells, meta["cells"], windows)
     lines += ["", "RMS of the payload's position error |e| (m) over each window: median, 90th "
               "percentile and worst over the cell's flights that flew the window. Slack: seconds "
-              "of slack cable (median). Status counts every flight of the cell.", ""]
+              "of slack cable (median). Real time x: simulated seconds per wall second of the control "
+              "loop (in process) or of the ground station (fly), median. Status counts every flight "
+              "of the cell.", ""]
     lines += worst_table(rows, windows)
     png = out / "rms.png"
     if rows and windows and plot(cells, windows, png):
@@ -94,7 +96,8 @@ def stats(values) -> tuple[float, float, float] | None:
 
 
 def cell_table(cells, keys, windows) -> list[str]:
-    head = [*keys, "flights", "status", *(f"{w} median / p90 / worst" for w in windows), "slack s"]
+    head = [*keys, "flights", "status", *(f"{w} median / p90 / worst" for w in windows), "slack s",
+            "real time x"]
     out = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for cell, rs in cells.items():
         status = {}
@@ -106,6 +109,8 @@ def cell_table(cells, keys, windows) -> list[str]:
             row.append("n/a" if s is None else " / ".join(_m(x) for x in s))
         slack = stats(_slack(r) for r in rs)
         row.append("n/a" if slack is None else f"{slack[0]:.1f}")
+        rtf = stats(r.get("realtime_factor") for r in rs)
+        row.append("n/a" if rtf is None else f"{rtf[0]:.1f}")
         out.append("| " + " | ".join(row) + " |")
     return out
 

@@ -167,7 +167,7 @@ class FleetProcess:
         if cfg.zenoh_endpoint:
             from quadlift.sim.sitl.payload_pub import PayloadPublisher
 
-            self.zpub = PayloadPublisher(cfg.fleet or mission.name, cfg.zenoh_endpoint)
+            self.zpub = PayloadPublisher(cfg.fleet or mission.name, cfg.zenoh_endpoint, cfg.lockstep)
         ph = cfg.payload_hz
         self.payload_every_us = self.tick_us if not ph else max(self.tick_us, int(round(1e6 / ph)))
         self._next_payload_us = 0

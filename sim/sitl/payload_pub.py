@@ -9,13 +9,18 @@ from quadlift.mavlink_bridge import payload_wire
 
 
 class PayloadPublisher:
-    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447"):
+    def __init__(self, fleet: str, endpoint: str = "tcp/127.0.0.1:7447", lockstep: bool = False):
         import zenoh  # heavy: only when publishing
 
         self.key = payload_wire.payload_key(fleet)
         self.session = zenoh.open(zenoh.Config.from_json5(payload_wire.peer_config(listen=[endpoint])))
-        # express: no batching, each sample leaves at once (lockstep waits for it every tick)
-        self.pub = self.session.declare_publisher(self.key, express=True)
+        # express: no batching, each sample leaves at once (lockstep waits for it every tick).
+        # Zenoh drops samples when its queue is full (congestion control DROP, the default):
+        # right in real time (the newest sample is what counts), wrong in lockstep, where a
+        # sample dropped on a loaded machine made an impaired flight differ from its repeat
+        cc = zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+        self.pub = self.session.declare_publisher(self.key, express=True, congestion_control=cc,
+                                                  reliability=zenoh.Reliability.RELIABLE)
         self.seq = 0
         self.errors = 0
 
