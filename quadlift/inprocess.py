@@ -51,6 +51,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     limited_ticks = 0
     envelope = Envelope(mission, ctrl.attach_body)
     reason = None
+    ground = mission.ground.enabled  # (without one, the envelope's altitude floor says a fall)
+    crashes = []
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
@@ -69,6 +71,11 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         if slack_mark is None and t >= transient_s:
             slack_mark = int(plant.slack_events.sum())
         onboard.fly(plant, steps)
+        if ground:
+            for c in plant.new_crashes(mission.safety.altitude_floor_m):
+                crashes.append(c)
+                reason = reason or (f"{c['body']} hit the ground at {c['speed_m_s']:.2f} m/s at t = "
+                                    f"{c['t_s']:.2f} s (crash speed {mission.ground.crash_speed_m_s:g} m/s)")
         limited_ticks += int(ctrl.tick.limited.any())
         if not math.isfinite(p_p[0] + p_p[1] + p_p[2]):
             finite = False
@@ -89,6 +96,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         "saturation_s": float(onboard.sat_steps.max() * dt),
         "saturation_s_per_vehicle": (onboard.sat_steps * dt).tolist(),
         "tilt_or_thrust_limited_s": limited_ticks / mission.rates.ground_hz,
+        "crashes": crashes,
         "final_gains": {
             "payload": ctrl.gains_p.tolist(),
             "formation": ctrl.gains_f.tolist(),

@@ -208,6 +208,7 @@ class Vehicle:
     rotor_time_constant_s: float = 0.05  # first-order lag 1/(tau s + 1) = 20/(s + 20)
     rotor_speed_min_rad_s: float = 0.0
     rotor_speed_max_rad_s: float = 900.0
+    gear_height_m: float = 0.2  # landing-gear feet below the centre of mass (the [ground])
 
     @property
     def max_thrust_n(self) -> float:
@@ -678,6 +679,30 @@ class Safety:
         return min((w.t0_s for w in mission.windows), default=None)
 
 
+@dataclass(frozen=True)
+class Ground:
+    """A horizontal ground plane at ``altitude_m`` (ENU z) with penalty contact (sim/contact.py).
+
+    The paper's scenario starts its payload at z = 0 in free air, so a mission has no ground
+    unless it has a ``[ground]`` table (then ``enabled`` defaults to true). The payload touches
+    it with the eight corners of its box, each vehicle with four landing-gear feet at
+    (+-arm/2, +-arm/2, -``vehicles.gear_height_m``). Each contact point is a spring-damper
+    sized per body so that the body resting on four points bounces at
+    ``contact_frequency_hz`` with ``contact_damping_ratio`` (stiffness m (2 pi f)^2 / 4; the
+    default 25 Hz sinks the paper's payload 0.4 mm and keeps RK4 at 1 kHz far from its
+    stability limit), plus Coulomb friction ``friction`` (stick: a tangential spring to an
+    anchor; slip: the anchor follows at mu times the normal force). A body whose contact point
+    meets the ground faster than ``crash_speed_m_s`` (downward) has crashed.
+    """
+
+    enabled: bool = False
+    altitude_m: float = 0.0
+    contact_frequency_hz: float = 25.0
+    contact_damping_ratio: float = 0.5
+    friction: float = 0.6
+    crash_speed_m_s: float = 3.0
+
+
 PAPER_WINDOWS = (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
 PAPER_DESCRIPTION = (
     "The paper's scenario: Doakhan, Kabganian, Azimi, Eur. J. Control 69 (2023), section 4"
@@ -710,6 +735,7 @@ class Mission:
     origin: Origin = field(default_factory=Origin)
     link: Link = field(default_factory=Link)
     safety: Safety = field(default_factory=Safety)
+    ground: Ground = field(default_factory=Ground)
 
     # ---- conveniences
     @property
@@ -792,6 +818,7 @@ class Mission:
                 "rotor_time_constant_s": float(v.rotor_time_constant_s),
                 "rotor_speed_min_rad_s": float(v.rotor_speed_min_rad_s),
                 "rotor_speed_max_rad_s": float(v.rotor_speed_max_rad_s),
+                "gear_height_m": float(v.gear_height_m),
             },
             "payload": {
                 "shape": p.shape,
@@ -890,6 +917,9 @@ class Mission:
                 ],
             },
             "safety": self._safety_dict(),
+            **({"ground": {k: (v if isinstance(v, bool) else float(v))
+                           for k, v in dataclasses.asdict(self.ground).items()}}
+               if self.ground.enabled else {}),
         }
 
     def _safety_dict(self) -> dict[str, float]:
@@ -1109,7 +1139,7 @@ class _Parser:
     # ---- the mission
     TOP_KEYS = ("name", "description", "duration_s", "seed", "gravity_m_s2", "vehicles",
                 "payload", "cables", "formation", "initial", "reference", "events", "wind",
-                "windows", "nominal", "controller", "rates", "origin", "link", "safety")
+                "windows", "nominal", "controller", "rates", "origin", "link", "safety", "ground")
 
     def mission(self, data: dict) -> Mission:
         d = self.table(data, "", self.TOP_KEYS)
@@ -1142,8 +1172,10 @@ class _Parser:
                     wind=wind, windows=windows, nominal=nominal, controller=controller,
                     rates=rates, origin=self.origin(d.get("origin", {})),
                     link=self.link(d.get("link", {}), seed, count, duration),
-                    safety=self.safety(d.get("safety", {}), duration))
+                    safety=self.safety(d.get("safety", {}), duration),
+                    ground=self.ground(d.get("ground", _MISSING)))
         self.check_formation(m)
+        self.check_above_ground(m)
         self.check_balance(m)
         self.check_hover_thrust(m)
         return m
@@ -1174,6 +1206,7 @@ class _Parser:
             rotor_speed_max_rad_s=self.positive(
                 t.get("rotor_speed_max_rad_s", b.rotor_speed_max_rad_s),
                 k + "rotor_speed_max_rad_s"),
+            gear_height_m=self.positive(t.get("gear_height_m", b.gear_height_m), k + "gear_height_m"),
         )
         if vehicle.rotor_speed_min_rad_s >= vehicle.rotor_speed_max_rad_s:
             self.bad(k + "rotor_speed_min_rad_s", vehicle.rotor_speed_min_rad_s,
@@ -1591,6 +1624,39 @@ class _Parser:
                 self.bad(f"{key}[{j}]", name, f"must not repeat {key}[{out.index(name)}]")
             out.append(name)
         return tuple(out)
+
+    def ground(self, data) -> Ground:
+        if data is _MISSING:
+            return Ground()
+        t = self.table(data, "ground", tuple(f.name for f in dataclasses.fields(Ground)))
+        b, k = Ground(), "ground."
+        damping = self.positive(t.get("contact_damping_ratio", b.contact_damping_ratio),
+                                k + "contact_damping_ratio")
+        if damping > 2.0:
+            self.bad(k + "contact_damping_ratio", damping, "must be in (0, 2] (2: twice critical)")
+        freq = self.positive(t.get("contact_frequency_hz", b.contact_frequency_hz),
+                             k + "contact_frequency_hz")
+        if freq > 60.0:
+            self.bad(k + "contact_frequency_hz", freq, "must be at most 60 Hz (stiffer contact makes "
+                     "the 1 kHz RK4 step unstable on the payload's corners)")
+        return Ground(
+            enabled=self.boolean(t.get("enabled", True), k + "enabled"),
+            altitude_m=self.number(t.get("altitude_m", b.altitude_m), k + "altitude_m"),
+            contact_frequency_hz=freq, contact_damping_ratio=damping,
+            friction=self.nonneg(t.get("friction", b.friction), k + "friction"),
+            crash_speed_m_s=self.positive(t.get("crash_speed_m_s", b.crash_speed_m_s),
+                                          k + "crash_speed_m_s"))
+
+    def check_above_ground(self, m: Mission) -> None:
+        """A body that starts below the ground would be thrown out of it by its contact springs."""
+        gr = m.ground
+        if not gr.enabled:
+            return
+        bottom = m.initial.payload_position_m[2] - 0.5 * m.payload.size_m[2]
+        if bottom < gr.altitude_m - 1e-9:
+            self.fail("initial.payload_position_m", f"the payload's box starts at z = {bottom:g} m, "
+                      f"below the ground (ground.altitude_m = {gr.altitude_m:g}); raise it by "
+                      f"{gr.altitude_m - bottom:g} m or lower the ground")
 
     def safety(self, data, duration: float) -> Safety:
         t = self.table(data, "safety", tuple(f.name for f in dataclasses.fields(Safety)))

@@ -68,12 +68,16 @@ class PositionHold:
         self.integral[:] = 0.0
         self.engaged = True
 
-    def update(self, dt: float, position, velocity) -> tuple[float, float, float, float]:
-        """(roll, pitch, yaw, thrust) for the current position and velocity (ENU)."""
+    def update(self, dt: float, position, velocity, climb: float = 0.0) -> tuple[float, float, float, float]:
+        """(roll, pitch, yaw, thrust) for the current position and velocity (ENU); ``climb``
+        (m/s, up) moves the hold point vertically at that speed (take-off, landing) and is the
+        velocity the law damps toward, so the ramp is followed without lag."""
+        self.p_hold[2] += climb * dt
         e = self.p_hold - np.asarray(position, dtype=float)
         self.integral = np.clip(self.integral + e * dt, -self.i_max, self.i_max)
+        v = np.asarray(velocity, dtype=float)
         f = self.f0 + self.mass_hat * (self.kp * e + self.ki * self.integral
-                                       - self.kd * np.asarray(velocity, dtype=float))
+                                       - self.kd * (v - (0.0, 0.0, climb)))
         return force_to_attitude(f, self.yaw, self.tilt_max, self.thrust_max)
 
 

@@ -19,14 +19,16 @@ limiting decaying mode is the payload bouncing on its cables, lambda ~ -94 +- 29
 
 import numpy as np
 from numba import njit
+from quadlift.sim.contact import contact_wrenches, update_contacts
 from quadlift.sim.layout import BODY, QUAD
 
 _RK4_SCRATCH_ROWS = 6  # k1, k2, k3, k4, stage state, spare
 
 
 @njit(cache=True)
-def derivative(x, wcmd, dist, pay, quad, cab, g, dx, tension):
-    """dx = f(x); also writes each cable's tension (N), zero when slack."""
+def derivative(x, wcmd, dist, pay, quad, cab, g, dx, tension, wrench):
+    """dx = f(x); also writes each cable's tension (N), zero when slack. ``wrench`` row b: the
+    ground's force and moment on body b (0 the payload; ``sim.contact``), zero in the air."""
     n = quad.shape[0]
     # payload attitude (normalised on the fly: RK4 stages are not unit quaternions)
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -42,12 +44,12 @@ def derivative(x, wcmd, dist, pay, quad, cab, g, dx, tension):
     r22 = 1.0 - s * (qx * qx + qy * qy)
     wx, wy, wz = x[10], x[11], x[12]
     mp = pay[0]
-    fx = dist[0, 0]
-    fy = dist[0, 1]
-    fz = dist[0, 2] - mp * g
-    mx = dist[0, 3]
-    my = dist[0, 4]
-    mz = dist[0, 5]
+    fx = dist[0, 0] + wrench[0, 0]
+    fy = dist[0, 1] + wrench[0, 1]
+    fz = dist[0, 2] + wrench[0, 2] - mp * g
+    mx = dist[0, 3] + wrench[0, 3]
+    my = dist[0, 4] + wrench[0, 4]
+    mz = dist[0, 5] + wrench[0, 5]
     for i in range(n):
         bx, by, bz = cab[i, 0], cab[i, 1], cab[i, 2]
         # attachment point and its velocity, inertial
@@ -105,17 +107,17 @@ def derivative(x, wcmd, dist, pay, quad, cab, g, dx, tension):
         dx[o] = x[o + 3]
         dx[o + 1] = x[o + 4]
         dx[o + 2] = x[o + 5]
-        dx[o + 3] = (thrust * zx - tx + dist[i + 1, 0]) / m
-        dx[o + 4] = (thrust * zy - ty + dist[i + 1, 1]) / m
-        dx[o + 5] = (thrust * zz - tz + dist[i + 1, 2]) / m - g
+        dx[o + 3] = (thrust * zx - tx + dist[i + 1, 0] + wrench[i + 1, 0]) / m
+        dx[o + 4] = (thrust * zy - ty + dist[i + 1, 1] + wrench[i + 1, 1]) / m
+        dx[o + 5] = (thrust * zz - tz + dist[i + 1, 2] + wrench[i + 1, 2]) / m - g
         qwx, qwy, qwz = x[o + 10], x[o + 11], x[o + 12]
         dx[o + 6] = 0.5 * (-px * qwx - py * qwy - pz * qwz)
         dx[o + 7] = 0.5 * (pw * qwx + py * qwz - pz * qwy)
         dx[o + 8] = 0.5 * (pw * qwy + pz * qwx - px * qwz)
         dx[o + 9] = 0.5 * (pw * qwz + px * qwy - py * qwx)
-        dx[o + 10] = (ux + dist[i + 1, 3] - (qwy * jz * qwz - qwz * jy * qwy)) / jx
-        dx[o + 11] = (uy + dist[i + 1, 4] - (qwz * jx * qwx - qwx * jz * qwz)) / jy
-        dx[o + 12] = (uz + dist[i + 1, 5] - (qwx * jy * qwy - qwy * jx * qwx)) / jz
+        dx[o + 10] = (ux + dist[i + 1, 3] + wrench[i + 1, 3] - (qwy * jz * qwz - qwz * jy * qwy)) / jx
+        dx[o + 11] = (uy + dist[i + 1, 4] + wrench[i + 1, 4] - (qwz * jx * qwx - qwx * jz * qwz)) / jy
+        dx[o + 12] = (uz + dist[i + 1, 5] + wrench[i + 1, 5] - (qwx * jy * qwy - qwy * jx * qwx)) / jz
         wmin, wmax = quad[i, 8], quad[i, 9]
         for j in range(4):
             c = wcmd[i, j]
@@ -172,29 +174,41 @@ def normalize_quaternions(x, n):
 
 
 @njit(cache=True)
-def rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension):
+def rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension, contact):
     """Advance x in place by one classical RK4 step; gusts are sampled at each stage time.
 
     ``gust`` is the tuple (start, duration, amplitude, count) of ``sim.wind.GustField``;
-    ``tension`` ends holding the tensions at the start of the step.
+    ``tension`` ends holding the tensions at the start of the step. ``contact``: the ground's
+    arrays (``sim.contact``), its wrench evaluated at every stage when the ground is on (off,
+    nothing of it is touched: passing arrays between kernels costs reference counting).
     """
+    ground, pts, npts, radius, ck, cc, anchor, touching, _, wrench, _ = contact
+    on = ground[0] != 0.0
     g_start, g_dur, g_amp, g_count = gust
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
     nx = x.shape[0]
     h2 = 0.5 * dt
     gust_eval(t, g_start, g_dur, g_amp, g_count, g_ptr, dist)
-    derivative(x, wcmd, dist, pay, quad, cab, g, k1, tension)
+    if on:
+        contact_wrenches(x, ground, pts, npts, radius, ck, cc, anchor, touching, wrench)
+    derivative(x, wcmd, dist, pay, quad, cab, g, k1, tension, wrench)
     for j in range(nx):
         xs[j] = x[j] + h2 * k1[j]
     gust_eval(t + h2, g_start, g_dur, g_amp, g_count, g_ptr, dist)
-    derivative(xs, wcmd, dist, pay, quad, cab, g, k2, work[5][: quad.shape[0]])
+    if on:
+        contact_wrenches(xs, ground, pts, npts, radius, ck, cc, anchor, touching, wrench)
+    derivative(xs, wcmd, dist, pay, quad, cab, g, k2, work[5][: quad.shape[0]], wrench)
     for j in range(nx):
         xs[j] = x[j] + h2 * k2[j]
-    derivative(xs, wcmd, dist, pay, quad, cab, g, k3, work[5][: quad.shape[0]])
+    if on:
+        contact_wrenches(xs, ground, pts, npts, radius, ck, cc, anchor, touching, wrench)
+    derivative(xs, wcmd, dist, pay, quad, cab, g, k3, work[5][: quad.shape[0]], wrench)
     for j in range(nx):
         xs[j] = x[j] + dt * k3[j]
     gust_eval(t + dt, g_start, g_dur, g_amp, g_count, g_ptr, dist)
-    derivative(xs, wcmd, dist, pay, quad, cab, g, k4, work[5][: quad.shape[0]])
+    if on:
+        contact_wrenches(xs, ground, pts, npts, radius, ck, cc, anchor, touching, wrench)
+    derivative(xs, wcmd, dist, pay, quad, cab, g, k4, work[5][: quad.shape[0]], wrench)
     s = dt / 6.0
     for j in range(nx):
         x[j] += s * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
@@ -222,15 +236,18 @@ def physics_step(x, step, dt, wcmd, world):
     updates the slack counters after. Time is derived from the step index (t = k dt).
     """
     (pay, quad, cab, g, gust, g_ptr, events, ev_ptr, work, dist, tension, taut, slack_events,
-     slack_steps) = world
+     slack_steps, contact) = world
     t = step * dt
     while ev_ptr[0] < events.shape[0] and events[ev_ptr[0], 0] <= t + 0.5 * dt:
         e = ev_ptr[0]
         for j in range(4):
             pay[j] = events[e, 1 + j]
         ev_ptr[0] = e + 1
-    rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension)
+    rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension, contact)
     count_slack(tension, taut, slack_events, slack_steps)
+    ground, pts, npts, radius, ck, cc, anchor, touching, approach, _, impact = contact
+    if ground[0] != 0.0:
+        update_contacts(x, ground, pts, npts, radius, ck, cc, anchor, touching, approach, impact)
 
 
 @njit(cache=True)

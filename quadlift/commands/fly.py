@@ -271,8 +271,9 @@ def _merge(out: Path, wall: float) -> dict | None:
         if sim.get("crashes") and s.get("status") == "completed":
             c = sim["crashes"][0]
             s["status"] = "diverged"
-            s["reason"] = (f"the simulator saw {c['body']} crash (z = {c['z_m']:.2f} m) at "
-                           f"t = {c['t_s']:.2f} s")
+            how = (f"hit the ground at {c['speed_m_s']:.2f} m/s" if c.get("speed_m_s") is not None
+                   else f"crash (z = {c['z_m']:.2f} m)")
+            s["reason"] = f"the simulator saw {c['body']} {how} at t = {c['t_s']:.2f} s"
     s["fly_wall_s"] = wall
     path.write_text(json.dumps(s, indent=2) + "\n")
     return s

@@ -160,8 +160,6 @@ class FleetProcess:
         self._answered_ms = [-1] * n  # impaired lockstep: the tick each vehicle's link last saw answered
         if self.impair is not None:
             self._wire_impairments()
-        self._z_index = np.array([POS + 2] + [o + POS + 2 for o in self.offsets])  # payload, vehicles
-        self._crashed = [False] * (n + 1)
         self._floor = float(mission.safety.altitude_floor_m)
         self.zpub = None
         if cfg.zenoh_endpoint:
@@ -329,23 +327,21 @@ class FleetProcess:
             self.log.error("plant state is no longer finite at t = %.3f s; stopping", self.t)
             self.counters["nonfinite"] += 1
             self.stop = True
-        elif self.plant.x[self._z_index].min() < self._floor:
-            self._note_crash()
+        else:
+            for c in self.plant.new_crashes(self._floor):
+                self._note_crash(c)
         self._refresh()
 
-    def _note_crash(self) -> None:
-        """A body below the mission's altitude floor (there is no ground yet; the paper's payload
-        starts at z = 0 in free air, so the floor is [safety] altitude_floor_m): said once per
-        body, and kept flying."""
-        z = self.plant.x[self._z_index]
-        for j, zj in enumerate(z.tolist()):
-            if zj < self._floor and not self._crashed[j]:
-                self._crashed[j] = True
-                body = "payload" if j == 0 else f"vehicle {j}"
-                self.crashes.append({"body": body, "t_s": self.t, "z_m": zj})
-                self.log.error("%s crashed: z = %.2f m below the floor at t = %.3f s", body, zj, self.t)
-                if j:
-                    self.vehicles[j - 1].statustext(M.MAV_SEVERITY_CRITICAL, f"crashed at t = {self.t:.2f} s")
+    def _note_crash(self, c: dict) -> None:
+        """A body that hit the ground too fast, or without a ground fell below the floor
+        (``Plant.new_crashes``): logged, said by the vehicle, and kept flying."""
+        self.crashes.append(c)
+        how = (f"hit the ground at {c['speed_m_s']:.2f} m/s" if c["speed_m_s"] is not None
+               else f"z = {c['z_m']:.2f} m below the floor")
+        self.log.error("%s crashed: %s at t = %.3f s", c["body"], how, c["t_s"])
+        if c["index"]:
+            self.vehicles[c["index"] - 1].statustext(
+                M.MAV_SEVERITY_CRITICAL, f"crashed at t = {c['t_s']:.2f} s")
 
     @property
     def t(self) -> float:

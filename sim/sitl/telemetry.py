@@ -141,8 +141,7 @@ def build(name: str, v, s: Snapshot):
             _SENSORS, _SENSORS, _SENSORS, 100, 16000, -1, 100, 0, min(v.bad_total(), 65535),
             0, 0, 0, 0, 0, 0, 0)
     if name == "EXTENDED_SYS_STATE":
-        landed = M.MAV_LANDED_STATE_IN_AIR if v.armed else M.MAV_LANDED_STATE_UNDEFINED
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed)
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, v.landed_state())
     if name == "BATTERY_STATUS":
         return M.MAVLink_battery_status_message(
             0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 32767, [16000] + [65535] * 9,

@@ -20,6 +20,11 @@ Rules (PX4-like, see docs/SITL.md):
 * in OFFBOARD, no valid setpoint for COM_OF_LOSS_T s -> Hold (failsafe), with a STATUSTEXT;
 * disarming in the air is denied unless forced (param2 = 21196); a disarmed vehicle's
   rotors go to minimum speed;
+* a land detector (slow, little thrust, for 0.35 s) says ON_GROUND in EXTENDED_SYS_STATE;
+  armed on the ground in Hold the rotors idle; MAV_CMD_NAV_TAKEOFF (AUTO.TAKEOFF) climbs at
+  MPC_TKO_SPEED to param7 (AMSL; NaN: MIS_TAKEOFF_ALT over home), then Hold; MAV_CMD_NAV_LAND
+  (AUTO.LAND) descends at MPC_LAND_SPEED until the detector says landed; landed and armed
+  for COM_DISARM_LAND s disarms (0: never), as PX4 does;
 * bad input (NaN, non-unit quaternions, thrust outside [0, 1], NaN command params,
   unknown names) is counted in ``counters`` and never reaches the rotors.
 """
@@ -40,6 +45,12 @@ FORCE_DISARM = 21196
 GAIN_ROWS = ("LAM", "GQ", "GK", "EPS", "MU", "Q0", "K0", "QMAX", "KMAX")
 AXES = "RPY"
 HOLD_MODES = (px4.HOLD, px4.POSCTL_MODE)
+TAKEOFF_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_TAKEOFF)
+LAND_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_LAND)
+# the land detector (PX4's multicopter one, simplified): slower than these, and asking for less
+# than LAND_THRUST of the hover thrust (or disarmed), for LAND_TRIGGER_S of sim time = landed
+LAND_VZ, LAND_VXY, LAND_THRUST, LAND_TRIGGER_S = 0.3, 0.5, 0.7, 0.35
+TAKEOFF_REACHED_M = 0.2  # AUTO.TAKEOFF hands over to Hold this close to its altitude
 STREAM_MIN_HZ = 2.0
 THRUST_BODY_SET = 32  # ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET (not in pymavlink 2.4.50)
 
@@ -77,6 +88,11 @@ class Vehicle:
         self.sp_type_mask = 0
         self.sp_pos = None  # own position (ENU) when the newest valid setpoint arrived
         self.last_sp_boot_ms = -1  # time_boot_ms of the last valid setpoint (lockstep)
+        self.landed = False  # the land detector's verdict
+        self._calm_since_us = None  # since when the detector's conditions hold
+        self._disarm_param = "COM_DISARM_LAND"  # which delay the auto-disarm waits
+        self._takeoff_z = math.nan  # AUTO.TAKEOFF's target altitude (ENU z)
+        self.hover_n = mission.nominal_vehicle()[0] * mission.gravity_m_s2
         self.params = self._make_params(mission)
         self.schedules = [tm.Schedule(self.params) for _ in links]
         self.hold = PositionHold(mission.nominal_vehicle()[0], self.params["QL_MAX_THRUST"],
@@ -90,6 +106,12 @@ class Vehicle:
         t.add("MAV_TYPE", INT32, M.MAV_TYPE_QUADROTOR, doc="vehicle type", readonly=True)
         t.add("SYS_AUTOSTART", INT32, 4001, doc="airframe id (generic quadrotor x)", readonly=True)
         t.add("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard loss timeout, s")
+        t.add("COM_DISARM_LAND", REAL32, 2.0, 0.0, 20.0, "auto-disarm after landing, s (0: never)")
+        t.add("COM_DISARM_PRFLT", REAL32, 10.0, 0.0, 60.0,
+              "auto-disarm after arming on the ground without a take-off, s (0: never)")
+        t.add("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.0, 100.0, "take-off altitude over home, m")
+        t.add("MPC_TKO_SPEED", REAL32, 1.5, 0.1, 5.0, "take-off climb speed, m/s")
+        t.add("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 3.0, "landing descent speed, m/s")
         t.add("QL_MAX_THRUST", REAL32, mission.vehicle.max_thrust_n, 1.0, 1e5,
               "collective thrust (N) meant by SET_ATTITUDE_TARGET thrust = 1.0",
               on_set=lambda v: setattr(self.hold, "thrust_max", v))
@@ -154,8 +176,65 @@ class Vehicle:
             tgt[3] = self.sp_thrust * self.params["QL_MAX_THRUST"]
             self.arr.rate_ff[i, :] = self.sp_rates
         else:
-            self.arr.targets[i, :] = self.hold.update(dt, pos, vel)
+            self.arr.targets[i, :] = self.hold.update(dt, pos, vel, self._climb(pos))
             self.arr.rate_ff[i, :] = 0.0
+            if self.landed and self.mode not in (TAKEOFF_MODE,):  # on the ground: rotors idle
+                self.arr.targets[i, :] = (0.0, 0.0, self.hold.yaw, 0.0)
+                self.hold.engage(pos, q, 0.0)
+        self._detect_landing(vel)
+
+    def _climb(self, pos) -> float:
+        """The hold point's vertical speed in AUTO.TAKEOFF and AUTO.LAND (m/s, up), 0 otherwise;
+        hands a take-off that reached its altitude over to Hold."""
+        if self.mode == TAKEOFF_MODE:
+            if pos[2] > self._takeoff_z - TAKEOFF_REACHED_M:
+                self.hold.p_hold[2] = self._takeoff_z
+                self.mode = px4.HOLD
+                self._log(f"vehicle {self.sysid}: take-off done -> Hold")
+                return 0.0
+            return self.params["MPC_TKO_SPEED"] if self.hold.p_hold[2] < self._takeoff_z else 0.0
+        if self.mode == LAND_MODE and not self.landed:
+            return -self.params["MPC_LAND_SPEED"]
+        return 0.0
+
+    def _detect_landing(self, vel) -> None:
+        """PX4's idea, simplified: slow and asking for little thrust (or disarmed) for a while is
+        landed; a climb or a thrust near hover is not. Landed and armed long enough disarms. Not
+        in OFFBOARD: there the ground station owns the thrust (a brief low-thrust command in the
+        air must never read as landed, and landed would let the vehicle disarm)."""
+        thrust = float(self.arr.targets[self.index, 3]) if self.armed else 0.0
+        calm = (self.mode != px4.OFFBOARD_MODE and abs(vel[2]) < LAND_VZ
+                and math.hypot(vel[0], vel[1]) < LAND_VXY and thrust < LAND_THRUST * self.hover_n)
+        if not calm:
+            self._calm_since_us = None
+            if self.landed and (thrust >= LAND_THRUST * self.hover_n or abs(vel[2]) >= LAND_VZ):
+                self.landed = False
+                self._disarm_param = "COM_DISARM_LAND"
+                self.statustext(M.MAV_SEVERITY_INFO, "Takeoff detected")
+            return
+        if self._calm_since_us is None:
+            self._calm_since_us = self.now_us
+        since = (self.now_us - self._calm_since_us) * 1e-6
+        if not self.landed and since >= LAND_TRIGGER_S:
+            self.landed = True
+            self.statustext(M.MAV_SEVERITY_INFO, "Landing detected")
+            if self.mode == LAND_MODE:
+                self.mode = px4.HOLD
+        delay = self.params[self._disarm_param]
+        if self.landed and self.armed and delay > 0.0 and since >= LAND_TRIGGER_S + delay:
+            self.arr.armed[self.index] = False
+            self.statustext(M.MAV_SEVERITY_INFO, "Disarmed by landing")
+            self._log(f"vehicle {self.sysid}: landed, disarmed")
+
+    def landed_state(self) -> int:
+        """MAV_LANDED_STATE for EXTENDED_SYS_STATE, from the land detector and the mode."""
+        if self.landed:
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.mode == TAKEOFF_MODE:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if self.mode == LAND_MODE:
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
 
     def snapshot(self) -> tm.Snapshot:
         if self.snap is None:
@@ -314,6 +393,8 @@ class Vehicle:
             self.mode = want
             self._log(f"vehicle {self.sysid}: -> OFFBOARD")
             return M.MAV_RESULT_ACCEPTED
+        if want in (TAKEOFF_MODE, LAND_MODE):
+            return self._takeoff(math.nan) if want == TAKEOFF_MODE else self._land()
         if want in HOLD_MODES:
             was_hold = self.mode in HOLD_MODES
             if not was_hold and self.state is not None:
@@ -388,6 +469,10 @@ class Vehicle:
             return M.MAV_RESULT_ACCEPTED
         if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
             return self._arm(p[0], p[1])
+        if cmd == M.MAV_CMD_NAV_TAKEOFF:
+            return self._takeoff(p[6])
+        if cmd == M.MAV_CMD_NAV_LAND:
+            return self._land()
         if cmd == M.MAV_CMD_DO_SET_MODE:
             base = _int(p[0])
             if not base & px4.CUSTOM_MODE_ENABLED:
@@ -396,10 +481,48 @@ class Vehicle:
         self.counters["unsupported_command"] += 1
         return M.MAV_RESULT_UNSUPPORTED
 
+    def _takeoff(self, alt_amsl: float) -> int:
+        """AUTO.TAKEOFF to ``alt_amsl`` (m above mean sea level, as PX4 takes param7; NaN:
+        MIS_TAKEOFF_ALT over home). Needs the vehicle armed, as PX4 does."""
+        if not self.armed or self.state is None:
+            self.statustext(M.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
+            return M.MAV_RESULT_TEMPORARILY_REJECTED
+        home_z = -self.home_ned[2]
+        z = (home_z + self.params["MIS_TAKEOFF_ALT"] if math.isnan(alt_amsl)
+             else alt_amsl - self.origin[2])
+        if not math.isfinite(z):
+            raise ValueError("take-off altitude is not finite")
+        pos, _, q, _ = self.state
+        if z <= pos[2]:
+            self.statustext(M.MAV_SEVERITY_CRITICAL, "Takeoff denied: altitude below the vehicle")
+            return M.MAV_RESULT_DENIED
+        self.hold.engage(pos, q, float(self.arr.targets[self.index, 3]))
+        self.hold.f0 = np.array([0.0, 0.0, self.hover_n])  # from the ground: its weight, not idle
+        self._takeoff_z = z
+        self.mode = TAKEOFF_MODE
+        self.statustext(M.MAV_SEVERITY_INFO, f"Takeoff to {z - home_z:.1f} m above home")
+        self._log(f"vehicle {self.sysid}: -> AUTO.TAKEOFF to z = {z:.2f} m")
+        return M.MAV_RESULT_ACCEPTED
+
+    def _land(self) -> int:
+        """AUTO.LAND: descend at MPC_LAND_SPEED where it is until the land detector says landed."""
+        if not self.armed or self.state is None:
+            return M.MAV_RESULT_TEMPORARILY_REJECTED
+        if self.mode != LAND_MODE:
+            if self.mode not in HOLD_MODES + (TAKEOFF_MODE,):
+                self.start_hold(self.state[0], self.state[2])
+            self.mode = LAND_MODE
+            self.statustext(M.MAV_SEVERITY_INFO, "Landing at current position")
+            self._log(f"vehicle {self.sysid}: -> AUTO.LAND")
+        return M.MAV_RESULT_ACCEPTED
+
     def _arm(self, p1: float, p2: float) -> int:
         if p1 == 1.0:
             if not self.armed:
                 self.arr.armed[self.index] = True
+                if self.landed:  # armed on the ground: COM_DISARM_PRFLT to take off, from now
+                    self._calm_since_us = self.now_us - int(LAND_TRIGGER_S * 1e6)
+                    self._disarm_param = "COM_DISARM_PRFLT"
                 if self.state is not None:
                     self.hold.engage(self.state[0], self.state[2], 0.0)
                     self.mode = px4.HOLD if self.mode not in HOLD_MODES else self.mode
@@ -408,11 +531,12 @@ class Vehicle:
         if p1 == 0.0:
             if not self.armed:
                 return M.MAV_RESULT_ACCEPTED
-            if _int(p2) != FORCE_DISARM:
+            if _int(p2) != FORCE_DISARM and not self.landed:
                 self.statustext(M.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
                 return M.MAV_RESULT_DENIED
             self.arr.armed[self.index] = False
-            self._log(f"vehicle {self.sysid}: force-disarmed in the air")
+            self._log(f"vehicle {self.sysid}: " + ("disarmed on the ground" if self.landed
+                                                   else "force-disarmed in the air"))
             return M.MAV_RESULT_ACCEPTED
         raise ValueError(f"arm param1 {p1}")
 
