@@ -19,7 +19,7 @@ limiting decaying mode is the payload bouncing on its cables, lambda ~ -94 +- 29
 
 import numpy as np
 from numba import njit
-from quadlift.sim.contact import contact_wrenches, update_contacts
+from quadlift.sim.contact import contact_wrenches, near_ground, update_contacts
 from quadlift.sim.layout import BODY, QUAD
 
 _RK4_SCRATCH_ROWS = 6  # k1, k2, k3, k4, stage state, spare
@@ -179,11 +179,16 @@ def rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension
 
     ``gust`` is the tuple (start, duration, amplitude, count) of ``sim.wind.GustField``;
     ``tension`` ends holding the tensions at the start of the step. ``contact``: the ground's
-    arrays (``sim.contact``), its wrench evaluated at every stage when the ground is on (off,
-    nothing of it is touched: passing arrays between kernels costs reference counting).
+    arrays (``sim.contact``), its wrench evaluated at every stage while a body is near the
+    ground (otherwise zero, and the contact kernels are not called: passing their arrays costs
+    reference counting, +40 % of a step).
     """
     ground, pts, npts, radius, ck, cc, anchor, touching, _, wrench, _ = contact
-    on = ground[0] != 0.0
+    on = near_ground(x, ground, radius)
+    if not on and ground[0] != 0.0:
+        for j in range(wrench.shape[0]):
+            for i in range(6):
+                wrench[j, i] = 0.0
     g_start, g_dur, g_amp, g_count = gust
     k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
     nx = x.shape[0]
@@ -246,7 +251,7 @@ def physics_step(x, step, dt, wcmd, world):
     rk4_step(x, t, dt, wcmd, pay, quad, cab, g, gust, g_ptr, work, dist, tension, contact)
     count_slack(tension, taut, slack_events, slack_steps)
     ground, pts, npts, radius, ck, cc, anchor, touching, approach, _, impact = contact
-    if ground[0] != 0.0:
+    if near_ground(x, ground, radius):
         update_contacts(x, ground, pts, npts, radius, ck, cc, anchor, touching, approach, impact)
 
 
