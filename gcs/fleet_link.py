@@ -45,6 +45,7 @@ class VehicleState:
         self.pos_wall = None  # perf_counter of the newest LOCAL_POSITION_NED
         self.heartbeat = None
         self.rotor_speeds = np.full(4, np.nan)
+        self.q = np.full(4, np.nan)  # attitude (w, x, y, z; FLU -> ENU) of the newest ATTITUDE_QUATERNION
         self.gains = np.full((2, 3), np.nan)
         self.acks: dict[int, int] = {}  # command -> result of the newest COMMAND_ACK
         self.params: dict[str, float] = {}
@@ -122,6 +123,12 @@ class FleetLink:
             v.params[name] = px4_param_value(msg)
         elif t == "ACTUATOR_OUTPUT_STATUS":
             v.rotor_speeds[:] = msg.actuator[:4]
+        elif t == "ATTITUDE_QUATERNION":
+            q = (msg.q1, msg.q2, msg.q3, msg.q4)
+            if all(math.isfinite(c) for c in q) and abs(sum(c * c for c in q) - 1.0) < 1e-3:
+                v.q[:] = frames.quat_ned_frd_to_enu_flu(q)
+            else:
+                self.counters["bad_state"] += 1
         elif t == "DEBUG_FLOAT_ARRAY":
             if _text(msg.name) == ASM_GAINS_NAME:
                 v.gains[:] = np.asarray(msg.data[:6]).reshape(2, 3)

@@ -260,8 +260,22 @@ class GroundStation:
                 raise GcsError(f"{what} refused or unanswered (vehicle: MAV_RESULT): {bad}")
         if self.control_start_us is None:
             self.control_start_us = self.latest.t_us
+            self._hand_over()
         self._hb_seen = [v.hb_count for v in fl.vehicles]  # modes are judged on heartbeats after this
         self._say(f"armed, OFFBOARD at sim time {self.latest.t:.3f} s")
+
+    def _hand_over(self) -> None:
+        """Tell the controller what the vehicles carry as it takes over (GroundControl.engage):
+        each one's thrust from its reported rotor speeds (the airframe's c_T w^2 per rotor)
+        and its attitude; without both from every vehicle, it starts from its nominal masses."""
+        vs = self.fleet.vehicles
+        w = np.array([v.rotor_speeds for v in vs])
+        q = np.array([v.q for v in vs])
+        if not (np.isfinite(w).all() and np.isfinite(q).all()):
+            self._say("no rotor speeds or attitude from every vehicle yet: the controller starts "
+                      "from its nominal masses")
+            return
+        self.ctrl.engage(self.mission.vehicle.thrust_coeff * (w**2).sum(axis=1), q)
 
     def _await(self, pendings, what: str) -> None:
         """Service requests until all are answered or spent, keeping the link alive; bounded."""

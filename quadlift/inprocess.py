@@ -37,6 +37,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     thrust0 = 4.0 * model.quads[:, 5] * w0[:, 0] ** 2
     onboard = Onboard(mission, onboard_kind(kind), x0, thrust0)
     n = mission.vehicle_count
+    ctrl.engage(thrust0, np.array([x0[quad_offset(i) + QUAT:quad_offset(i) + QUAT + 4] for i in range(n)]))
     steps = mission.rates.ground_steps
     n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))
     log = FlightLog(mission, n_ticks, mission.rates.ground_hz, log_hz)

@@ -8,6 +8,7 @@ what holds here, with margin.
 """
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ import pytest
 from quadlift.commands.run import mission_for
 from quadlift.inprocess import run_mission
 from quadlift.mission import PAPER_WINDOWS, load_mission
+
+ROOT = Path(__file__).resolve().parent.parent
 
 CASES = [(0.5, 1), (-0.5, 1), (0.5, 2), (-0.5, 2)]  # (nominal mass error, gust seed)
 
@@ -172,3 +175,22 @@ def test_a_tilted_formation_carries_a_sideways_acceleration_with_equal_tensions(
     _, _, _, tilted = _circle_without_wind(True)
     assert np.median(tilted) < 0.04  # measured 0.023 (9 % without the filter's lead, 13 % with
     assert tilted.max() < 0.05  # the level attachment points untilted); max 0.030
+
+
+@pytest.mark.parametrize("e", [0.5, -0.5])
+def test_taking_over_a_hovering_fleet_does_not_bump_the_payload(e):
+    # at rest on its own reference with 50 % wrong nominal masses: the ASM loops start from the
+    # load the vehicles carry (GroundController.engage), so the payload stays put; started from
+    # the nominal masses alone (the SM baseline keeps that start) it climbs or falls metres
+    from quadlift.overrides import mission_with
+
+    sets = {"mass_error": e, "duration_s": 10.5, "windows": [], "wind.enabled": False,
+            "safety.startup_error_m": 50.0, "safety.payload_error_m": 50.0}
+    m = mission_with(ROOT / "missions" / "hover.toml", sets)
+    for kind, bound in (("asm", 0.05), ("sm", None)):
+        _, log = run_mission(m, kind)
+        worst = np.linalg.norm(log.fast_error()[1], axis=1).max()
+        if bound is None:
+            assert worst > 1.0, worst  # the bump the hand-over removes
+        else:
+            assert worst < bound, worst

@@ -18,8 +18,9 @@ not import ``sim``. :class:`GroundControl` supplies everything else the runners 
 new controller subclasses it and writes ``update``: ``tick`` (what the logs and the safety
 envelope record: fill at least ``tick.ref`` and ``tick.error``), the nominal masses, the
 attachment points, the desired cable directions, gain and bias arrays for the logs (empty
-unless the controller adapts), and ``accelerations`` for the station's Smith predictor
-(default: none known, the states coast).
+unless the controller adapts), ``accelerations`` for the station's Smith predictor
+(default: none known, the states coast) and ``engage`` (what the vehicles carry when control
+begins; default: ignored).
 """
 
 from dataclasses import dataclass
@@ -88,3 +89,9 @@ class GroundControl:
         """(1 + N, 3) the acceleration the last targets give the payload and each vehicle, for
         the station's Smith predictor (quadlift.control.align); default: none known."""
         return np.zeros((self.n + 1, 3))
+
+    def engage(self, thrust_n: np.ndarray, quad_q: np.ndarray) -> None:
+        """Called once before the first update with what the vehicles carry as control begins:
+        each one's collective thrust (N, from its rotor speeds) and attitude quaternion (N, 4;
+        w, x, y, z, body -> world), so a controller can start from the load already carried
+        instead of its nominal masses. Default: nothing."""
