@@ -145,10 +145,11 @@ def test_a_sweep_keeps_every_flight_as_a_row_and_its_report_rebuilds(tmp_path):
     out = tmp_path / "out"
     r = _cli("sweep", str(path), "--out", str(out), "--quiet")
     assert r.returncode == 0, r.stderr
-    assert r.stdout.splitlines()[0] == "sweep: done: 4 of 4 flights: 2 completed, 2 diverged"
+    assert r.stdout.splitlines()[0] == "sweep: done: 4 of 4 flights: 3 completed, 1 diverged"
     rows = _rows(out)
+    # ASM takes over from the load the vehicles carry; SM starts from the -50 % nominal masses
     assert [(x["controller"], x["mass_error"], x["status"]) for x in rows] == [
-        ("asm", 0.0, "completed"), ("asm", -0.5, "diverged"), ("sm", 0.0, "completed"),
+        ("asm", 0.0, "completed"), ("asm", -0.5, "completed"), ("sm", 0.0, "completed"),
         ("sm", -0.5, "diverged")]
     sm = rows[3]  # the -50 % nominal mass sags the hovering payload: the envelope's 2 m at t = 1 s
     assert sm["reason"].startswith("payload 2.0") and sm["reason"].endswith("(bound 2 m)")
