@@ -176,3 +176,19 @@ def test_message_interval_per_link(veh):
     assert veh.schedules[1].interval_us("ATTITUDE") == 0
     cmd(veh, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0, link=1)
     assert veh.schedules[1].interval_us("ATTITUDE") == 20000
+
+
+def test_a_vehicle_hovering_alone_is_not_taken_for_landed(veh):
+    # hover.toml flies +50 % nominal masses: a vehicle whose cable went slack holds its own
+    # weight, 1/1.5 of the hover it believes in; still, level and in Hold for 2 s it is in the air
+    weight = 4.0 * 9.81  # the true 4 kg, newtons
+    for k in range(400):
+        veh.arr.targets[0, 3] = weight
+        veh.now_us = k * 5000
+        veh._detect_landing(np.zeros(3))
+    assert not veh.landed and veh.landed_state() == M.MAV_LANDED_STATE_IN_AIR
+    veh.arr.targets[0, 3] = 0.2 * veh.hover_n  # near idle, as on the ground
+    for k in range(400, 480):
+        veh.now_us = k * 5000
+        veh._detect_landing(np.zeros(3))
+    assert veh.landed and veh.landed_state() == M.MAV_LANDED_STATE_ON_GROUND

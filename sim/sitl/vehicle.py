@@ -20,7 +20,8 @@ Rules (PX4-like, see docs/SITL.md):
 * in OFFBOARD, no valid setpoint for COM_OF_LOSS_T s -> Hold (failsafe), with a STATUSTEXT;
 * disarming in the air is denied unless forced (param2 = 21196); a disarmed vehicle's
   rotors go to minimum speed;
-* a land detector (slow, little thrust, for 0.35 s) says ON_GROUND in EXTENDED_SYS_STATE;
+* a land detector (slow, under 30 % of hover thrust, for 0.35 s) says ON_GROUND in
+  EXTENDED_SYS_STATE;
   armed on the ground in Hold the rotors idle; MAV_CMD_NAV_TAKEOFF (AUTO.TAKEOFF) climbs at
   MPC_TKO_SPEED to param7 (AMSL; NaN: MIS_TAKEOFF_ALT over home), then Hold; MAV_CMD_NAV_LAND
   (AUTO.LAND) descends at MPC_LAND_SPEED until the detector says landed; landed and armed
@@ -48,8 +49,10 @@ HOLD_MODES = (px4.HOLD, px4.POSCTL_MODE)
 TAKEOFF_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_TAKEOFF)
 LAND_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_LAND)
 # the land detector (PX4's multicopter one, simplified): slower than these, and asking for less
-# than LAND_THRUST of the hover thrust (or disarmed), for LAND_TRIGGER_S of sim time = landed
-LAND_VZ, LAND_VXY, LAND_THRUST, LAND_TRIGGER_S = 0.3, 0.5, 0.7, 0.35
+# than LAND_THRUST of the nominal hover thrust (or disarmed), for LAND_TRIGGER_S of sim time =
+# landed. 0.3: a vehicle hovering alone on a slack cable asks for its true weight, which is
+# 0.67 of a nominal hover that overestimates its mass by 50 % (0.7 read that as landed)
+LAND_VZ, LAND_VXY, LAND_THRUST, LAND_TRIGGER_S = 0.3, 0.5, 0.3, 0.35
 TAKEOFF_REACHED_M = 0.2  # AUTO.TAKEOFF hands over to Hold this close to its altitude
 STREAM_MIN_HZ = 2.0
 THRUST_BODY_SET = 32  # ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET (not in pymavlink 2.4.50)
