@@ -76,7 +76,7 @@ class FlightLog:
         self.fast_ref_t = np.full(n_ticks, np.nan)
         self.fast_pos = np.full((n_ticks, 3), np.nan)
         self.ref_shift = 0.0  # s the reference was paused for so far (a station's Hold)
-        self._attach_body = np.zeros((n, 3))  # the controller's, from the first full row
+        self._attach_body = mission.payload.attachments()  # b_i, for the measured cable angles
 
     def wants(self, tick: int) -> bool:
         """Whether ``record`` stores the full row at this tick (else only the fast columns)."""
@@ -94,7 +94,7 @@ class FlightLog:
 
         Only what was measured and commanded is stored here (this runs inside the control
         loop); the Euler angles and the measured cable angles are derived in ``arrays``.
-        ``ctrl`` is the ground controller (its last tick, gains and attachment points).
+        ``ctrl`` is the ground controller (its last tick and gains).
         """
         self.record_fast(tick, t, payload_pos)
         if not self.wants(tick):
@@ -115,7 +115,6 @@ class FlightLog:
         a["gains_payload"][r] = ctrl.gains_p
         a["gains_formation"][r] = ctrl.gains_f
         a["gains_attitude"][r] = attitude_gains
-        self._attach_body = ctrl.attach_body
         self.rows = r + 1
 
     def arrays(self) -> dict:

@@ -63,6 +63,22 @@ def _chol_solve(h, free, nf, rhs, out):
     return True
 
 
+@njit(cache=True, inline="always")
+def _first_bound(i, xi, target, lo_i, hi_i, alpha, block, side):
+    """The active-set ratio test for one free variable: moving x_i toward ``target``, does its
+    bound stop the step before ``alpha``? Returns the (alpha, index, side) that stops first."""
+    step = target - xi
+    if step < 0.0 and target < lo_i:
+        ratio = (lo_i - xi) / step
+        if ratio < alpha:
+            return ratio, i, -1
+    elif step > 0.0 and target > hi_i:
+        ratio = (hi_i - xi) / step
+        if ratio < alpha:
+            return ratio, i, 1
+    return alpha, block, side
+
+
 @njit(cache=True)
 def box_qp(h, c, lo, hi, x):
     """argmin 1/2 x^T H x - c^T x subject to lo <= x <= hi, H symmetric positive definite.
@@ -105,15 +121,7 @@ def box_qp(h, c, lo, hi, x):
             alpha, block, side = 1.0, -1, 0
             for a in range(nf):
                 i = free[a]
-                d = sol[a] - x[i]
-                if d < 0.0 and sol[a] < lo[i]:
-                    r = (lo[i] - x[i]) / d
-                    if r < alpha:
-                        alpha, block, side = r, i, -1
-                elif d > 0.0 and sol[a] > hi[i]:
-                    r = (hi[i] - x[i]) / d
-                    if r < alpha:
-                        alpha, block, side = r, i, 1
+                alpha, block, side = _first_bound(i, x[i], sol[a], lo[i], hi[i], alpha, block, side)
             for a in range(nf):
                 i = free[a]
                 x[i] += alpha * (sol[a] - x[i])
@@ -220,15 +228,7 @@ def eq_box_qp(d, u, a, lo, hi, x):
             if state[i] != 0:
                 continue
             sol[i] = (d[0, i] * lam[0] + d[1, i] * lam[1] + d[2, i] * lam[2]) / a[i]
-            step = sol[i] - x[i]
-            if step < 0.0 and sol[i] < lo[i]:
-                ratio = (lo[i] - x[i]) / step
-                if ratio < alpha:
-                    alpha, block, side = ratio, i, -1
-            elif step > 0.0 and sol[i] > hi[i]:
-                ratio = (hi[i] - x[i]) / step
-                if ratio < alpha:
-                    alpha, block, side = ratio, i, 1
+            alpha, block, side = _first_bound(i, x[i], sol[i], lo[i], hi[i], alpha, block, side)
         if block >= 0:
             for i in range(n):
                 if state[i] == 0:

@@ -181,7 +181,7 @@ class Vehicle:
         else:
             self.arr.targets[i, :] = self.hold.update(dt, pos, vel, self._climb(pos))
             self.arr.rate_ff[i, :] = 0.0
-            if self.landed and self.mode not in (TAKEOFF_MODE,):  # on the ground: rotors idle
+            if self.landed and self.mode != TAKEOFF_MODE:  # on the ground: rotors idle
                 self.arr.targets[i, :] = (0.0, 0.0, self.hold.yaw, 0.0)
                 self.hold.engage(pos, q, 0.0)
         self._detect_landing(vel)
