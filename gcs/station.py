@@ -8,8 +8,10 @@ streams SET_ATTITUDE_TARGET to each vehicle. The clock is the simulator's: every
 sample carries sim time, and the mission's reference, events and windows are read
 on that clock.
 
-* Real time (or any speedup): a tick is computed on each new payload sample, with
-  the newest vehicle states.
+* Real time (or any speedup): the station ticks on its own estimate of the simulator's
+  clock (:meth:`GroundStation._sim_now_us`), every ground tick, on the newest states
+  carried forward: a lost payload sample, or two released together by a jittered link,
+  does not cost the vehicles a setpoint.
 * Lockstep: the simulator waits for the commands of tick T; the station answers T
   once it has the payload sample of T and every vehicle's LOCAL_POSITION_NED of T,
   and answers again (same commands) if the simulator repeats T.
@@ -47,6 +49,9 @@ UNUSED_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNIO
                   M.MAVLINK_MSG_ID_ATTITUDE_TARGET)
 PX4 = M.MAV_AUTOPILOT_PX4
 QUAD = M.MAV_TYPE_QUADROTOR
+
+
+CLOCK_RESET_S = 0.1  # s of sim time: a sample this much later than the clock estimate resets it
 
 
 class GcsError(Exception):
@@ -112,7 +117,7 @@ class GroundStation:
         self.latencies: list[float] = []
         self._last_tick_wall = None
         self.counters = {"ticks": 0, "missed_ticks": 0, "resent_ticks": 0, "stale_events": 0,
-                         "reengaged": 0}
+                         "reengaged": 0, "clock_resets": 0}
         self.slack = {"events": 0, "after_transient": 0}
         self._slack_prev = None
         self.limited_ticks = 0
@@ -147,6 +152,9 @@ class GroundStation:
         self._logged_us = -1  # sim time of the newest payload sample logged
         self._said_behind = False
         self._arrived = 0  # newer payload samples that arrived while flying
+        self._clock_marks = np.full(64, -np.inf)  # sample sim s - speedup * arrival wall s (real time)
+        self._n_marks = 0
+        self._lags = np.zeros(64)  # how much later than the least delayed one a sample arrived, sim s
         self._flying = False
         self._env = Envelope(mission, self.ctrl.attach_body)
 
@@ -333,6 +341,7 @@ class GroundStation:
             if self.latest is None or s.t_us > self.latest.t_us:
                 self.latest, self.latest_wall, newer = s, time.perf_counter(), True
                 self._arrived += self._flying
+                self._mark_clock(s.t_us)
             elif s.t_us == self.latest.t_us:
                 newer = newer or self.cfg.lockstep  # a repeated lockstep tick needs an answer
         for t_us in clocks:
@@ -342,6 +351,39 @@ class GroundStation:
         return newer
 
     # ------------------------------------------------------------------ flying
+    def _sim_now_us(self, wall: float) -> float:
+        """Real time: the simulator's clock as the station can know it, from the least delayed
+        of the latest 64 payload samples (sample time + speedup x wall time since it arrived).
+        A lower bound by the downlink's smallest delay, which the uplink horizon covers; over
+        a window, so it follows a simulator that fell behind its own pace."""
+        return (float(self._clock_marks.max()) + self.cfg.speedup * wall) * 1e6
+
+    def _mark_clock(self, t_us: int) -> None:
+        """A newer payload sample arrived (real time): a mark for the clock estimate. A sample
+        later than the estimate's least delayed one by over CLOCK_RESET_S of sim time is no
+        jitter: the simulator stood still or slowed (a stopped process, a loaded machine), and
+        the estimate starts again from it (ticks answered ahead of it are given back)."""
+        if self.cfg.lockstep:
+            return
+        mark = t_us * 1e-6 - self.cfg.speedup * self.latest_wall
+        lag = float(self._clock_marks.max()) - mark if self._n_marks else 0.0
+        if lag > CLOCK_RESET_S:
+            self._clock_marks[:] = -np.inf
+            self._n_marks = 0
+            self.answered_us = min(self.answered_us, t_us - self.tick_us)
+            self.counters["clock_resets"] += 1
+            lag = 0.0
+        self._clock_marks[self._n_marks % self._clock_marks.size] = mark
+        self._n_marks += 1
+        self._lags[self._n_marks % self._lags.size] = lag
+
+    def _wait_s(self, wall: float) -> float:
+        """How long the loop may sleep in poll: until the station's next tick in real time."""
+        if self.cfg.lockstep or not self._flying or self._n_marks == 0:
+            return 0.05
+        next_us = max(self.answered_us, 0) + self.tick_us
+        return min(max((next_us - self._sim_now_us(wall)) * 1e-6 / self.cfg.speedup, 0.0), 0.05)
+
     def _stale(self, now: float, t_us: int) -> str | None:
         """Why the data is too old to fly on, or None. Impaired lockstep: by the sim time of tick
         ``t_us`` (deterministic); otherwise by wall time since the newest sample arrived."""
@@ -360,26 +402,30 @@ class GroundStation:
 
         Impaired lockstep: the newest clock record, once every vehicle's SYSTEM_TIME of that
         tick is in (all the tick delivered came before them). Lockstep: the newest payload
-        sample, once every vehicle's state of that tick is in. Real time: the newest payload
-        sample, when it is new."""
+        sample, once every vehicle's state of that tick is in. Real time: the tick the
+        station's estimate of the simulator's clock is in, when it is new and every vehicle
+        has been heard."""
         if self._beat_mode:
             t_us = self._clock_us
             if t_us <= self.beat_us or not all(v.clock_ms == t_us // 1000 for v in self.fleet.vehicles):
                 return None
             return t_us
+        if not self.cfg.lockstep:
+            if self._n_marks == 0 or not all(v.boot_ms >= 0 for v in self.fleet.vehicles):
+                return None
+            t_us = int(self._sim_now_us(time.perf_counter()) // self.tick_us) * self.tick_us
+            return t_us if t_us > self.answered_us else None
         t_us = self.latest.t_us
         if t_us <= self.answered_us:
             return None
-        if self.cfg.lockstep:
-            ready = all(v.boot_ms == t_us // 1000 for v in self.fleet.vehicles)
-        else:
-            ready = all(v.boot_ms >= 0 for v in self.fleet.vehicles)
-        return t_us if ready else None
+        return t_us if all(v.boot_ms == t_us // 1000 for v in self.fleet.vehicles) else None
 
     def fly(self) -> str:
         """Fly until the mission's end, the envelope is left, or a stop request; returns the end
         status. Every wait is bounded: ``give_up_s`` without a tick to answer ends it "lost"."""
         self._flying = True
+        self._clock_marks[:] = -np.inf  # the clock is judged on samples of the flight (a paused
+        self._n_marks = 0               # simulator's clock starts as the station engages)
         try:
             return self._fly()
         finally:
@@ -391,7 +437,7 @@ class GroundStation:
         self._stale_since = None
         wait_note = time.perf_counter() + 2.0
         while not self.stop:
-            newer = self._pump(0.05)
+            newer = self._pump(self._wait_s(time.perf_counter()))
             now = time.perf_counter()
             self._heartbeat()
             self._relay_statustexts()
@@ -537,8 +583,11 @@ class GroundStation:
         quad_v = np.array([v.vel for v in fl.vehicles])
         if self.cfg.lockstep and not self._beat_mode:
             t_act_us = t_us  # a perfect lockstep link: the command acts at the sample's tick
-        else:
+        elif self._beat_mode:
             t_act_us = t_us + self._delay_us()
+        else:  # the clock estimate lags the simulator by the least downlink delay, not the median
+            lag_us = float(np.median(self._lags[: min(self._n_marks, self._lags.size)])) * 1e6
+            t_act_us = t_us + max(int(round(self._delay_us() - lag_us)), 0)
         if not self.cfg.predict:
             t_act_us = t_us
         h_p = (t_act_us - s.t_us) * 1e-6
@@ -553,6 +602,8 @@ class GroundStation:
             p_p, v_p, q_p, quad_p = s.position, s.velocity, s.quaternion, quad_m
         self._age_p.append(h_p)
         self._age_q.append(float(h_q.max()))
+        if len(self._age_p) % 200 == 0:  # once a second: the loop delay, for the controller's margins
+            self.ctrl.link_delay(float(np.median(self._age_p[-200:])))
         t = t_act_us * 1e-6
         steps = 1
         if self._t_prev_us is not None:
@@ -602,23 +653,22 @@ class GroundStation:
         return self._delay_est_us
 
     def _answer_stats(self) -> tuple[float, float]:
-        """(fraction of the ground ticks since control began that were answered, fraction of the
-        payload samples that arrived meanwhile that were answered). A lost sample lowers the
-        first only; a station too slow for its clock, both."""
+        """(fraction of the ground ticks since control began that were answered, new payload
+        samples per answered tick). In real time the station ticks on its own clock, so only a
+        station too slow for its speed-up lowers the first; a lossy link lowers the second."""
         span = (self.answered_us - self.control_start_us) / self.tick_us + 1
-        return self.counters["ticks"] / span, self.counters["ticks"] / max(self._arrived, 1)
+        return self.counters["ticks"] / span, self._arrived / max(self.counters["ticks"], 1)
 
     def _keeping_up(self, t_us: int) -> None:
-        """Say once, after 2 s of sim time, if the station answers fewer than 95 % of the samples
-        that arrive (real time: it answers the newest, so a slow station skips some)."""
+        """Say once, after 2 s of sim time, if the station answers fewer than 95 % of its ticks
+        (real time: a tick it reaches late is skipped, its interval integrated over)."""
         if self._said_behind or self.cfg.lockstep or t_us - self.control_start_us < 2e6:
             return
-        rate, answered = self._answer_stats()
-        if answered < 0.95:
+        rate, _ = self._answer_stats()
+        if rate < 0.95:
             hz = self.mission.rates.ground_hz
-            self._say(f"cannot keep up at speedup {self.cfg.speedup:g}: answering {answered:.0%} of the "
-                      f"payload samples that arrive (control at {rate * hz:.0f} of {hz:g} Hz sim); missed "
-                      f"ticks are integrated over")
+            self._say(f"cannot keep up at speedup {self.cfg.speedup:g}: control at {rate * hz:.0f} of "
+                      f"{hz:g} Hz sim ({rate:.0%} of the ticks); missed ticks are integrated over")
         self._said_behind = True
 
     def _record(self, quad_p: np.ndarray) -> None:
@@ -731,18 +781,20 @@ class GroundStation:
                     float(np.percentile(ap, 99) * 1e3) if ap.size else None,
                 "horizon_vehicle_ms_median": med(aq),
                 "timesync_rtt_ms_median": None if self._beat_mode else med(np.asarray(self._delays)),
-                "uplink_ms": self._delay_est_us * 1e-3 if self._beat_mode else None}
+                "uplink_ms": self._delay_est_us * 1e-3 if self._beat_mode else None,
+                "cable_hold_omega_rad_s": getattr(self.ctrl, "hold_omega", None)}
 
     def _rate_summary(self) -> dict:
         """Did the station answer every sample it got? (a speed-up it cannot follow)"""
         hz = self.mission.rates.ground_hz
         if self.control_start_us is None or not self.counters["ticks"]:
             return {"answered_fraction": None}
-        rate, answered = self._answer_stats()
+        rate, per_tick = self._answer_stats()
         real = not self.cfg.lockstep
         return {"speedup": self.cfg.speedup if real else None, "achieved_rate_hz": rate * hz, "ground_hz": hz,
-                "answered_fraction": answered if real else None,
-                "keeps_up": bool(answered >= 0.95) if real else None,
+                "answered_fraction": rate if real else None,
+                "payload_samples_per_tick": per_tick if real else None,
+                "keeps_up": bool(rate >= 0.95) if real else None,
                 "controller_ms_per_tick": self._update_ms}
 
     def _close_files(self) -> None:

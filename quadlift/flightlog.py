@@ -76,6 +76,7 @@ class FlightLog:
         self.fast_ref_t = np.full(n_ticks, np.nan)
         self.fast_pos = np.full((n_ticks, 3), np.nan)
         self.ref_shift = 0.0  # s the reference was paused for so far (a station's Hold)
+        self.window_offset = 0.0  # s of sim time where the windows' time starts (an operation's route)
         self._attach_body = mission.payload.attachments()  # b_i, for the measured cable angles
 
     def wants(self, tick: int) -> bool:

@@ -51,6 +51,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     slack_mark = None
     limited_ticks = 0
     envelope = Envelope(mission, ctrl.attach_body)
+    op = ctrl if mission.operation.enabled else None  # the phase machine (control.operation)
     reason = None
     ground = mission.ground.enabled  # (without one, the envelope's altitude floor says a fall)
     crashes = []
@@ -60,8 +61,15 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         quad_p = x[pos_idx]
         quad_v = x[vel_idx]
         targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
-        if reason is None:  # the first breach is the flight's status; it flies on (see run_mission)
-            e = ctrl.tick.error
+        if op is not None:
+            op.observe_tensions(t, plant.tension)
+            if op.route_start_s is not None:
+                log.ref_shift = log.window_offset = op.route_start_s
+            if op.failed or op.finished:
+                reason = reason or (f"operation {op.failed}" if op.failed else None)
+                break
+        if reason is None and (op is None or op.flying_payload):  # the first breach is the
+            e = ctrl.tick.error  # flight's status; it flies on (see run_mission)
             reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), p_p, q_p,
                                      quad_p)
         onboard.targets[:] = targets
@@ -107,6 +115,10 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         },
     }
     finite = finite and bool(np.isfinite(x).all())
+    if op is not None:
+        counters["operation"] = op.summary()
+        if not op.finished and reason is None:
+            reason = f"operation: still in phase {op.phase} at the end of the mission's duration_s"
     summary = summarize(mission, kind, log, wall, finite, counters)
     summary["status"] = "diverged" if reason or not finite else "completed"
     summary["reason"] = reason if reason or finite else "the state went non-finite"

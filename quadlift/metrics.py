@@ -29,6 +29,8 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
     its windows over what it flew before that.
     """
     t, err = log.fast_error()
+    flown = float(t[-1] + 1.0 / mission.rates.ground_hz) if t.size else 0.0
+    t = t - log.window_offset  # an operation's windows are on route time
     windows = []
     max_err = 0.0
     for w in mission.windows:
@@ -37,7 +39,6 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
         sel = (t >= w.t0_s) & (t <= w.t1_s)
         if sel.any():
             max_err = max(max_err, float(np.linalg.norm(err[sel], axis=1).max()))
-    flown = float(t[-1] + 1.0 / mission.rates.ground_hz) if t.size else 0.0
     return {
         "controller": kind,
         "mission": mission.name,

@@ -292,6 +292,9 @@ class Initial:
     payload_position_m: Vec3 = (3.0, 0.0, 0.0)
     payload_velocity_m_s: Vec3 = (0.0, 0.0, 0.0)
     payload_attitude_rad: Vec3 = (0.0, 0.0, 0.0)
+    # the payload rests level on the [ground] at payload_position_m (whose z must be its resting
+    # height), the vehicles landed and disarmed beside it, every cable slack (the [operation])
+    on_ground: bool = False
 
     def position(self) -> np.ndarray:
         return np.asarray(self.payload_position_m, dtype=float)
@@ -703,6 +706,33 @@ class Ground:
     crash_speed_m_s: float = 3.0
 
 
+@dataclass(frozen=True)
+class Operation:
+    """The operation around the route (``quadlift.control.operation``, docs/OPERATION.md): take
+    off to the pickup points, the pickup ramp, lift-off, a climb to the route's start, the
+    route for ``route_s``, a transfer above ``setdown_m``, the set-down, slackening, landing
+    ``land_offset_m`` outward. Speeds in m/s, times in s. With an operation the ``[[windows]]``
+    are in route time (from the start of the route phase: the RMS of the route); ``events``
+    stay on sim time (the simulator applies them, and it does not know the phases)."""
+
+    enabled: bool = False
+    takeoff_speed_m_s: float = 1.0
+    pickup_slack_m: float = 0.3
+    pickup_speed_m_s: float = 0.1
+    pickup_tension_rate_n_s: float = 8.0
+    liftoff_height_m: float = 0.05
+    climb_s: float = 10.0
+    route_s: float = 60.0
+    transfer_s: float = 10.0
+    setdown_m: tuple[float, float] = (8.0, 0.0)
+    setdown_height_m: float = 1.0
+    setdown_speed_m_s: float = 0.3
+    slacken_speed_m_s: float = 0.2
+    land_offset_m: float = 1.0
+    land_speed_m_s: float = 0.5
+    phase_timeout_s: float = 60.0
+
+
 PAPER_WINDOWS = (Window("before", 10.0, 60.0), Window("after", 70.0, 100.0))
 PAPER_DESCRIPTION = (
     "The paper's scenario: Doakhan, Kabganian, Azimi, Eur. J. Control 69 (2023), section 4"
@@ -736,6 +766,7 @@ class Mission:
     link: Link = field(default_factory=Link)
     safety: Safety = field(default_factory=Safety)
     ground: Ground = field(default_factory=Ground)
+    operation: Operation = field(default_factory=Operation)
 
     # ---- conveniences
     @property
@@ -844,6 +875,7 @@ class Mission:
                 "payload_position_m": lst(i.payload_position_m),
                 "payload_velocity_m_s": lst(i.payload_velocity_m_s),
                 "payload_attitude_deg": [_deg(a) for a in i.payload_attitude_rad],
+                **({"on_ground": True} if i.on_ground else {}),
             },
             "reference": {
                 "kind": r.kind,
@@ -920,6 +952,9 @@ class Mission:
             **({"ground": {k: (v if isinstance(v, bool) else float(v))
                            for k, v in dataclasses.asdict(self.ground).items()}}
                if self.ground.enabled else {}),
+            **({"operation": {k: (v if isinstance(v, bool) else lst(v) if isinstance(v, tuple) else float(v))
+                              for k, v in dataclasses.asdict(self.operation).items()}}
+               if self.operation.enabled else {}),
         }
 
     def _safety_dict(self) -> dict[str, float]:
@@ -1139,7 +1174,8 @@ class _Parser:
     # ---- the mission
     TOP_KEYS = ("name", "description", "duration_s", "seed", "gravity_m_s2", "vehicles",
                 "payload", "cables", "formation", "initial", "reference", "events", "wind",
-                "windows", "nominal", "controller", "rates", "origin", "link", "safety", "ground")
+                "windows", "nominal", "controller", "rates", "origin", "link", "safety", "ground",
+                "operation")
 
     def mission(self, data: dict) -> Mission:
         d = self.table(data, "", self.TOP_KEYS)
@@ -1173,8 +1209,10 @@ class _Parser:
                     rates=rates, origin=self.origin(d.get("origin", {})),
                     link=self.link(d.get("link", {}), seed, count, duration),
                     safety=self.safety(d.get("safety", {}), duration),
-                    ground=self.ground(d.get("ground", _MISSING)))
+                    ground=self.ground(d.get("ground", _MISSING)),
+                    operation=self.operation(d.get("operation", _MISSING)))
         self.check_formation(m)
+        self.check_operation(m)
         self.check_above_ground(m)
         self.check_balance(m)
         self.check_hover_thrust(m)
@@ -1279,7 +1317,7 @@ class _Parser:
                          initial_pitch_rad=out["initial_pitch_deg"])
 
     def initial(self, data) -> Initial:
-        keys = ("payload_position_m", "payload_velocity_m_s", "payload_attitude_deg")
+        keys = ("payload_position_m", "payload_velocity_m_s", "payload_attitude_deg", "on_ground")
         t = self.table(data, "initial", keys)
         b = Initial()
         att = self.vector(t.get("payload_attitude_deg", [_deg(a) for a in b.payload_attitude_rad]),
@@ -1294,6 +1332,7 @@ class _Parser:
                                                    b.payload_velocity_m_s),
                                              "initial.payload_velocity_m_s", 3),
             payload_attitude_rad=_rad(att),
+            on_ground=self.boolean(t.get("on_ground", False), "initial.on_ground"),
         )
 
     def reference(self, data, duration: float) -> Reference:
@@ -1646,6 +1685,43 @@ class _Parser:
             friction=self.nonneg(t.get("friction", b.friction), k + "friction"),
             crash_speed_m_s=self.positive(t.get("crash_speed_m_s", b.crash_speed_m_s),
                                           k + "crash_speed_m_s"))
+
+    def operation(self, data) -> Operation:
+        if data is _MISSING:
+            return Operation()
+        t = self.table(data, "operation", tuple(f.name for f in dataclasses.fields(Operation)))
+        b, k = Operation(), "operation."
+        vals = {}
+        for f in dataclasses.fields(Operation):
+            if f.name == "enabled":
+                vals[f.name] = self.boolean(t.get(f.name, True), k + f.name)
+            elif f.name == "setdown_m":
+                vals[f.name] = self.vector(t.get(f.name, b.setdown_m), k + f.name, 2)
+            elif f.name in ("pickup_slack_m",):
+                vals[f.name] = self.nonneg(t.get(f.name, getattr(b, f.name)), k + f.name)
+            else:
+                vals[f.name] = self.positive(t.get(f.name, getattr(b, f.name)), k + f.name)
+        return Operation(**vals)
+
+    def check_operation(self, m: Mission) -> None:
+        """A start on the ground needs a ground and the operation that lifts from it; the
+        operation starts from the ground; the payload rests at its resting height."""
+        ini, op, gr = m.initial, m.operation, m.ground
+        if ini.on_ground and not gr.enabled:
+            self.fail("initial.on_ground", "needs a [ground] to rest on")
+        if ini.on_ground and not op.enabled:
+            self.fail("initial.on_ground", "needs an [operation] that takes off from the ground")
+        if op.enabled and not ini.on_ground:
+            self.fail("operation", "starts from the ground: set initial.on_ground = true")
+        if not ini.on_ground:
+            return
+        rest = gr.altitude_m + 0.5 * m.payload.size_m[2]
+        if abs(ini.payload_position_m[2] - rest) > 1e-3:
+            self.fail("initial.payload_position_m", f"z = {ini.payload_position_m[2]:g} m; a payload on "
+                      f"the ground rests at z = {rest:g} m (ground.altitude_m + half the box's height)")
+        if op.pickup_slack_m >= m.cables.rest_length_m:
+            self.fail("operation.pickup_slack_m", f"got {op.pickup_slack_m:g} m; must be below "
+                      f"cables.rest_length_m = {m.cables.rest_length_m:g} m")
 
     def check_above_ground(self, m: Mission) -> None:
         """A body that starts below the ground would be thrown out of it by its contact springs."""

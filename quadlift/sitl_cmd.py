@@ -32,6 +32,9 @@ def register(sub) -> None:
     p.add_argument("--lockstep", action="store_true",
                    help="advance one ground tick only after every vehicle received a "
                    "SET_ATTITUDE_TARGET stamped with the last published sim time")
+    p.add_argument("--start-on-offboard", action="store_true",
+                   help="real time: sim time stands still at 0 until every vehicle is armed in "
+                   "OFFBOARD (the take-over happens at the same sim time as in lockstep)")
     from quadlift.commands.link_flags import add_link_flags
     from quadlift.commands.run import add_overrides
 
@@ -137,9 +140,10 @@ def _run(args, CliError) -> int:
     import math
 
     from quadlift.commands.link_flags import apply_link_flags
-    from quadlift.commands.run import mission_for
+    from quadlift.commands.run import mission_for, refuse_operation
 
     mission = mission_for(args.mission, args.mass_error, args.seed, args.sets)
+    refuse_operation(mission, "quadlift sitl")
     mission = apply_link_flags(mission, args, CliError)
     if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number (or use --free)")
@@ -170,7 +174,7 @@ def _run(args, CliError) -> int:
         bind=args.bind, remote_host=args.remote_host, gcs_port=args.gcs_port,
         gcs_local_base=args.gcs_local_base, api_remote_base=args.api_remote_base,
         api_local_base=args.api_local_base, speedup=0.0 if args.free else args.speedup,
-        lockstep=args.lockstep, log_dir=log_dir, origin=origin,
+        lockstep=args.lockstep, start_on_offboard=args.start_on_offboard, log_dir=log_dir, origin=origin,
         zenoh_endpoint=None if args.zenoh == "off" else args.zenoh, fleet=args.fleet,
         payload_hz=args.payload_hz, duration_s=args.duration, status_s=args.status,
     )

@@ -56,8 +56,31 @@ def hover_state(model, position, roll, pitch, attitude=(0.0, 0.0, 0.0), velocity
     return x, wcmd, tens
 
 
+def ground_state(mission, model: PlantModel):
+    """A start on the ground: the payload resting level at its initial position, each vehicle
+    landed (feet on the ground, level, rotors stopped) below its pickup point, beside the
+    payload (along the formation's desired direction), so every cable is slack."""
+    n = model.n
+    ground = mission.ground.altitude_m
+    x = np.zeros(state_size(n))
+    p = np.asarray(mission.initial.payload_position_m, dtype=float)
+    x[POS:POS + 3] = p
+    x[QUAT] = 1.0
+    dirs = np.asarray(mission.formation.desired_directions(), dtype=float)
+    spot = p + model.cables[:, :3] + dirs * mission.cables.rest_length_m
+    for i in range(n):
+        o = quad_offset(i)
+        x[o + POS:o + POS + 2] = spot[i, :2]
+        x[o + POS + 2] = ground + mission.vehicle.gear_height_m
+        x[o + QUAT] = 1.0
+    return x, np.zeros((n, 4)), np.zeros(n)
+
+
 def initial_state(mission, model: PlantModel):
-    """The mission's start: payload at its initial pose, cables at the initial angles, in balance."""
+    """The mission's start: payload at its initial pose, cables at the initial angles, in balance
+    (or resting on the ground, ``initial.on_ground``: :func:`ground_state`)."""
+    if mission.initial.on_ground:
+        return ground_state(mission, model)
     ini, f = mission.initial, mission.formation
     return hover_state(
         model,

@@ -21,7 +21,7 @@ from pathlib import Path
 from quadlift.cli import CliError, output_dir
 from quadlift.commands.gcs import EXIT_DIVERGED, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
-from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
+from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for, refuse_operation
 from quadlift.overrides import toml_literal
 
 SITL_READY = "quadlift sitl: ready"
@@ -69,6 +69,7 @@ def _py(*args) -> list:
 
 def cmd_fly(args) -> int:
     m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
+    refuse_operation(m, "quadlift fly")
     m = apply_link_flags(m, args, CliError)
     if not args.lockstep and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number")
@@ -91,12 +92,14 @@ def cmd_fly(args) -> int:
                    "--gcs-port", str(pt["gcs"]), "--gcs-local-base", str(pt["gcs_local"]),
                    "--api-remote-base", str(pt["api"]), "--api-local-base", str(pt["vehicle"]),
                    "--zenoh", pt["zenoh"])
-    sitl_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
+    # real time: the simulator's clock starts when the station has the fleet, so every clock
+    # mode takes over at sim time 0 and flies the same mission timeline
+    sitl_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup), "--start-on-offboard"]
     sitl_cmd += _link_args(args)
     sitl_cmd += ["--set", f"controller.kind={toml_literal(kind)}"]  # its onboard attitude loop
     gcs_cmd = _py("quadlift.cli", "gcs", *common, "--controller", kind, "--out", str(out),
                   "--api-base", str(pt["api"]), "--vehicle-base", str(pt["vehicle"]),
-                  "--zenoh", pt["zenoh"], "--at-end", "disarm")
+                  "--zenoh", pt["zenoh"])
     gcs_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
     gcs_cmd += ["--no-predict"] if args.no_predict else []
     gcs_cmd += ["--quiet"] if args.quiet else []

@@ -19,8 +19,9 @@ new controller subclasses it and writes ``update``: ``tick`` (what the logs and 
 envelope record: fill at least ``tick.ref`` and ``tick.error``), the nominal masses, the
 attachment points, the desired cable directions, gain and bias arrays for the logs (empty
 unless the controller adapts), ``accelerations`` for the station's Smith predictor
-(default: none known, the states coast) and ``engage`` (what the vehicles carry when control
-begins; default: ignored).
+(default: none known, the states coast), ``engage`` (what the vehicles carry when control
+begins; default: ignored) and ``link_delay`` (the loop delay the station measures; default:
+ignored).
 """
 
 from dataclasses import dataclass
@@ -71,6 +72,9 @@ class GroundControl:
         self.bias_p = np.zeros(3)  # adaptive biases (m/s^2)
         self.bias_f = np.zeros((n, 3))
         self.tick = GroundTick.zeros(n)
+        # t -> (p, v, a): the path to track instead of the mission's reference, when set (an
+        # [operation]'s climb, route, transfer and set-down; quadlift.control.operation)
+        self.path = None
 
     def update(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float | None = None) -> np.ndarray:
         raise NotImplementedError(f"{type(self).__name__} must implement update()")
@@ -95,3 +99,8 @@ class GroundControl:
         each one's collective thrust (N, from its rotor speeds) and attitude quaternion (N, 4;
         w, x, y, z, body -> world), so a controller can start from the load already carried
         instead of its nominal masses. Default: nothing."""
+
+    def link_delay(self, delay_s: float) -> None:
+        """Called by a ground station with the loop delay it measures (s of sim time, from a
+        state's sample to when the command computed from it acts; median over the last second),
+        so a controller can keep its fast loops inside their phase margin. Default: nothing."""

@@ -24,6 +24,8 @@ from quadlift.control.loops import (
 from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
+HOLD_PHASE_RAD = 0.5  # the slack-cable hold's frequency times the loop delay, at most (link_delay)
+
 
 class GroundController(GroundControl):
     """Adaptive sliding-mode payload and formation control with QP tension distribution.
@@ -66,6 +68,7 @@ class GroundController(GroundControl):
         # Slack-cable hold (``controller.cable_hold_omega_rad_s``; see loops.formation_targets).
         self._rest_length = float(cab.rest_length_m)
         self._hold_w = float(ctl.cable_hold_omega_rad_s)
+        self._hold_w_set = self._hold_w  # the mission's; lowered over a delayed link (link_delay)
         # The formation is laid out in the payload's heading (no twist, psi_C = psi_P), low-pass
         # filtered (``controller.formation_heading_tau_s``; 0 = no filter): following the
         # measured heading tick by tick couples the payload's fast yaw swings straight into
@@ -132,6 +135,8 @@ class GroundController(GroundControl):
         and the reference's first point fades out along a quintic minimum-jerk law, so
         the start is a feasible climb rather than a 16 m step (see docs/DEVIATIONS.md).
         """
+        if self.path is not None:
+            return self.path(t)
         p, v, a = reference_state(self._ref, t)
         if t < self._blend_s:
             s, ds, dds = minimum_jerk(t / self._blend_s)
@@ -173,6 +178,22 @@ class GroundController(GroundControl):
             return  # no trustworthy measurement: the nominal start
         self.bias_p[2] = self.bias_f[:, 2] = self.g * (rho - 1.0)
 
+    def link_delay(self, delay_s: float) -> None:
+        """Keep the slack-cable hold inside its phase margin over a delayed link: omega tau <=
+        HOLD_PHASE_RAD (0.5 rad, 29 deg of lag at the hold's own frequency). The hold is a
+        stiff spring-damper on the cable length (20 rad/s): behind the 55-60 ms of a 25 +- 5 ms
+        one-way link it is lagged 1.1 rad and pumps the light payload after the drop. Measured,
+        campaigns/link-grid.toml cell 25 ms, 10 % loss, -50 %, seed 1, RMS after the drop:
+        0.152 m at 20 rad/s, 0.144 m at 10 rad/s (formation lam 14 instead of 20: 0.168 m; 10:
+        diverged). Up to ~25 ms of loop delay the mission's value stands (a perfect link and
+        in process: unchanged, bit for bit)."""
+        w = self._hold_w_set
+        if delay_s > 0.0 and math.isfinite(delay_s):
+            w = min(w, HOLD_PHASE_RAD / delay_s)
+        if w != self._hold_w:
+            self._hold_w = w
+            self._pre = self._pre[:-1] + (w,)
+
     def accelerations(self, p_p: np.ndarray, quad_p: np.ndarray) -> np.ndarray:
         """(1 + N, 3) the acceleration the last targets give the payload (row 0) and each
         vehicle, as this controller models the bodies: for a Smith predictor (``p_p``/``quad_p``
@@ -205,6 +226,11 @@ class GroundController(GroundControl):
         out[1:, 2] -= self.g
         out[1:] *= np.clip(self.g / np.maximum(self.g + self.bias_f[:, 2], 1e-9), 0.1, 10.0)[:, None]
         return out
+
+    @property
+    def hold_omega(self) -> float:
+        """The slack-cable hold's frequency now (rad/s; link_delay may have lowered it)."""
+        return self._hold_w
 
     @property
     def qp_fallbacks(self) -> int:

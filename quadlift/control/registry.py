@@ -58,9 +58,15 @@ def controller_class(spec: str) -> type:
 
 
 def make_controller(mission, spec: str | None = None):
-    """The ground controller ``spec`` (default: the mission's ``controller.kind``) for ``mission``."""
+    """The ground controller ``spec`` (default: the mission's ``controller.kind``) for ``mission``,
+    inside the phase machine of its ``[operation]`` when it has one."""
     spec = spec or mission.controller.kind
-    return controller_class(spec)(mission, spec)
+    ctrl = controller_class(spec)(mission, spec)
+    if mission.operation.enabled:  # from the ground and back (quadlift.control.operation)
+        from quadlift.control.operation import Operation
+
+        return Operation(mission, ctrl)
+    return ctrl
 
 
 def onboard_kind(spec: str) -> str:

@@ -70,6 +70,7 @@ class SitlConfig:
     api_local_base: int = 14580  # ... from 14580 + i
     speedup: float = 1.0  # 0 = free-running
     lockstep: bool = False
+    start_on_offboard: bool = False  # real time: sim time stands still until every vehicle flies OFFBOARD
     log_dir: str | None = None  # .tlog per vehicle + sitl.log; None = no files
     origin: tuple = PX4_SITL_HOME
     zenoh_endpoint: str | None = "tcp/127.0.0.1:7447"  # None = no Zenoh
@@ -184,9 +185,9 @@ class FleetProcess:
 
     @property
     def _link_live(self) -> bool:
-        """Do the impairments apply now? Not before a lockstep plant's first tick (sim time
-        stands still there, so no delay could elapse)."""
-        return self._started or not self.cfg.lockstep
+        """Do the impairments apply now? Not before the first tick of a plant whose clock waits
+        for its station (lockstep, or a paused start): no delay could elapse there."""
+        return self._started or not (self.cfg.lockstep or self.cfg.start_on_offboard)
 
     def _offer_down(self, ch):
         def hook(link, buf, frames):
@@ -298,7 +299,8 @@ class FleetProcess:
         for pair in self.links:
             pair[API].send_direct(msg)
 
-    def republish_lockstep(self) -> None:
+    def republish(self) -> None:
+        """While sim time stands still (lockstep, a paused start): the state again, every 0.5 s."""
         if self.impair is not None and self._started:
             # in flight, the clock again (what was released stays released; more state would
             # make what the station knows depend on the wall clock)
@@ -369,7 +371,7 @@ class FleetProcess:
             return True
         # an impaired simulator's clock records tell a connecting station which protocol runs
         if now - self._last_republish > (0.1 if self.impair is not None and not self._started else 0.5):
-            self.republish_lockstep()
+            self.republish()
             self._last_republish = now
             if self._started and now - self._last_answer > self.cfg.lockstep_timeout_s:
                 self.log.error("lockstep: no answer to sim time %.3f s in %g s; stopping", self.t,
@@ -379,6 +381,25 @@ class FleetProcess:
                 self.counters["lockstep_timeout"] += 1
                 self.stop = True
         return False
+
+    def _await_offboard(self) -> None:
+        """A paused start: sim time stands at 0 (the vehicles answer, the state is sent again
+        every 0.5 s) until every vehicle is armed in OFFBOARD, so a real-time flight takes
+        over at the same sim time, and flies the same mission timeline, as a lockstep one."""
+        from quadlift.mavlink_bridge import px4
+
+        next_status = time.perf_counter() + self.cfg.status_s
+        while not self.stop and not all(v.armed and v.mode == px4.OFFBOARD_MODE for v in self.vehicles):
+            self.poll(0.05)
+            now = time.perf_counter()
+            if now - self._last_republish > 0.5:
+                self.republish()
+                self._last_republish = now
+            if self.cfg.status_s > 0 and now >= next_status:
+                line = "quadlift sitl: paused at sim time 0 until every vehicle is armed in OFFBOARD"
+                sys.stderr.write(line + "\n")
+                self.log.info(line)
+                next_status = now + max(self.cfg.status_s, 5.0)
 
     # ------------------------------------------------------------------ the loop
     def run(self, ready_cb=None) -> int:
@@ -391,6 +412,9 @@ class FleetProcess:
             ready_cb(self)
         next_status = time.perf_counter() + cfg.status_s
         self._last_republish = self._last_answer = time.perf_counter()
+        if cfg.start_on_offboard and not cfg.lockstep:
+            self._await_offboard()
+            clock = Clock(cfg.speedup)  # the pace starts with the flight
         end_us = None if cfg.duration_s is None else int(round(cfg.duration_s * 1e6))
         self.wall_start = time.perf_counter()
         try:

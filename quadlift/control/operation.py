@@ -1,0 +1,351 @@
+"""The operation around the paper's flight: from the ground, through the route, and back down.
+
+:class:`Operation` wraps the mission's payload controller (``GroundControl``) in a phase
+machine that every runner drives the same way (``update(t, states) -> targets``; pure, no
+I/O). Phases, in order (docs/OPERATION.md has each one's entry, exit and timeout):
+
+``takeoff``  every vehicle climbs from its landing spot to its pickup point: above the
+             payload's cable attachment along the formation's desired direction, the cable
+             ``pickup_slack_m`` short of taut (the cables stay slack).
+``pickup``   the pickup ramp: each vehicle rises at ``pickup_speed_m_s`` until its cable is
+             taut (by geometry), then holds its place and adds a pull along its cable that
+             grows at ``pickup_tension_rate_n_s``, until the payload is ``liftoff_height_m``
+             off the ground: the tension rises at a set rate, whatever the payload weighs.
+``climb``    the payload controller takes over, told what the vehicles carry (their commanded
+             thrusts: ``GroundControl.engage``, bumpless); a minimum-jerk path takes the payload
+             from where it lifted off to the route's start.
+``route``    the mission's reference, on route time (t minus the route's start).
+``transfer`` a minimum-jerk path from where the route ended to above the set-down point.
+``setdown``  the payload descends at ``setdown_speed_m_s`` until it rests on the ground.
+``slacken``  the vehicles, on their own position loops again, descend until every cable is
+             slack by geometry (vehicle to attachment point shorter than the rest length).
+``land``     each vehicle moves ``land_offset_m`` outward and descends to the ground.
+``done``     every vehicle has landed: thrust 0 (a real fleet is disarmed by its station).
+
+In the phases without the payload controller (takeoff, pickup, slacken, land) each vehicle
+flies a position loop of the station's own (PX4's outer loop, in the station): a PD with
+feed-forward on the nominal mass and an integral on the vertical error that learns the
+weight the nominal mass gets wrong (and, in the pickup, the load), held while landed.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadlift.control.loops import thrust_attitude
+from quadlift.geometry import euler_to_quat, quat_to_matrix, static_tensions
+from quadlift.reference import minimum_jerk, reference_state
+
+PHASES = ("takeoff", "pickup", "climb", "route", "transfer", "setdown", "slacken", "land", "done")
+_OMEGA = 3.0  # rad/s, the vehicles' position loop (critically damped; softer wanders 0.2 m in the gusts)
+_KI = 4.0  # 1/s^3: the vertical integral's rate (a PID is stable for ki < kp kd = 2 omega^3 = 54;
+#   a vehicle whose nominal mass is half its true one sees every gain halved: 2 < 13.5)
+APPROACH_M = 0.1  # m of slack left below which a pickup climb slows (to a tenth at taut)
+LIFTOFF_WATCH_S = 3.0  # s after lift-off that still count toward its peak tension
+
+
+@dataclass
+class PhaseRecord:
+    name: str
+    start_s: float
+    end_s: float | None = None
+    outcome: str = "running"  # "completed", "timed out", "aborted"
+
+    def as_dict(self) -> dict:
+        return {"phase": self.name, "start_s": self.start_s, "end_s": self.end_s,
+                "outcome": self.outcome}
+
+
+class Operation:
+    """The phase machine around ``inner`` (the payload controller, a ``GroundControl``), with
+    the same protocol: what the runners read of a controller (gains, biases, ``tick``, the
+    nominal masses) is the payload controller's. ``failed`` holds the one-line reason once a
+    phase timed out; ``finished`` is true once every vehicle has landed."""
+
+    def __init__(self, mission, inner):
+        self.mission, self.inner = mission, inner
+        self.op = mission.operation
+        n = self.n = inner.n
+        self.m_q = np.asarray(inner.m_q_hat, float)
+        self.max_tilt = math.radians(mission.controller.max_tilt_deg)
+        self.max_thrust = mission.vehicle.max_thrust_n
+        self.yaw = float(mission.controller.yaw_rad)
+        # the integral may carry whatever the thrust can: the weight the nominal mass gets
+        # wrong and the vehicle's share of the payload (m/s^2 on the nominal mass)
+        self._i_max = self.max_thrust / self.m_q - inner.g
+        self.attach = np.asarray(inner.attach_body, float)
+        self.rest = float(mission.cables.rest_length_m)
+        self.dirs = np.asarray(mission.formation.desired_directions(), float)  # (N, 3)
+        self.inner.ground_z = float(mission.ground.altitude_m)
+        self.inner.gear = float(mission.vehicle.gear_height_m)
+        self.rest_z = self.inner.ground_z + 0.5 * float(mission.payload.size_m[2])  # payload centre at rest
+        self.targets = np.zeros((n, 4))
+        self._integral = np.zeros(n)
+        self._pull = np.zeros(n)  # N along each cable: the pickup ramp (then the payload controller's)
+        self._taut = np.zeros(n, bool)
+        self._sp = np.zeros((n, 3))  # position set-points of the position phases
+        self._sp_v = np.zeros((n, 3))
+        self.phase = "takeoff"
+        self.timeline = [PhaseRecord("takeoff", 0.0)]
+        self.failed: str | None = None
+        self.route_start_s: float | None = None
+        self._path = None  # (t0, duration, p0, p1) of a minimum-jerk payload path
+        self._descent = None  # (t0, z0) of the set-down descent
+        self._start = None  # phase start positions
+        self._landed = np.zeros(n, bool)
+        self.touchdown = {"payload_m_s": None, "vehicles_m_s": [None] * n}
+        self._payload_down = False
+        self._inner_on = False
+        weight = mission.payload.mass_kg * mission.gravity_m_s2
+        self.hover_tension_n = float(static_tensions(self.attach, self.dirs.T, np.eye(3), weight)[0].max())
+        self.peak_liftoff_n = 0.0
+        self._liftoff_s: float | None = None
+        inner.path = self.path_state  # the payload controller tracks the phase's path
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def finished(self) -> bool:
+        return self.phase == "done"
+
+    @property
+    def flying_payload(self) -> bool:
+        """Is the payload controller in charge (its error is the payload's from its path)?"""
+        return self._inner_on
+
+    def engage(self, thrust_n, quad_q) -> None:
+        """The start is on the ground: the payload controller is engaged at lift-off instead."""
+
+    def link_delay(self, delay_s: float) -> None:
+        self.inner.link_delay(delay_s)
+
+    def accelerations(self, p_p, quad_p):
+        return self.inner.accelerations(p_p, quad_p) if self._inner_on else np.zeros((self.n + 1, 3))
+
+    @property
+    def qp_fallbacks(self) -> int:
+        return self.inner.qp_fallbacks
+
+    def __getattr__(self, name):  # tick, gains, biases, masses, directions: the payload controller's
+        if name in ("inner", "__setstate__"):
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    # ------------------------------------------------------------------ the tick
+    def update(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float | None = None) -> np.ndarray:
+        dt = self.inner.dt if dt is None else dt
+        if self._start is None:
+            self._begin_positions(quad_p)
+        self._watch_touchdowns(p_p, v_p, quad_p, quad_v)
+        self._advance(t, p_p, v_p, q_p, quad_p, quad_v)
+        ph = self.phase
+        if ph in ("climb", "route", "transfer", "setdown"):
+            out = self.inner.update(t, p_p, v_p, q_p, quad_p, quad_v, dt=dt)
+            self.targets[:] = out
+            return self.targets
+        if ph == "done":
+            self.targets[:] = 0.0
+            self.targets[:, 2] = self.yaw
+            return self.targets
+        self._move_setpoints(ph, dt, quad_p)
+        if ph == "pickup":
+            self._ramp(quad_p, p_p, q_p, dt)
+        self._position_loop(quad_p, quad_v, dt, integrate=~self._landed | (ph in ("takeoff", "pickup")))
+        self.inner.tick.ref[:] = p_p
+        self.inner.tick.error[:] = 0.0
+        return self.targets
+
+    # ------------------------------------------------------------------ phases
+    def _enter(self, t: float, name: str, outcome: str = "completed") -> None:
+        rec = self.timeline[-1]
+        rec.end_s, rec.outcome = t, outcome
+        self.phase = name
+        self.timeline.append(PhaseRecord(name, t))
+        if name == "done":
+            self.timeline[-1].end_s, self.timeline[-1].outcome = t, "completed"
+
+    def _fail(self, t: float, why: str) -> None:
+        self.failed = f"{self.phase}: {why} (t = {t:.2f} s)"
+        rec = self.timeline[-1]
+        rec.end_s, rec.outcome = t, "timed out"
+
+    def _begin_positions(self, quad_p) -> None:
+        self._start = np.array(quad_p, float)
+        self._sp[:] = quad_p
+        self._sp_v[:] = 0.0
+
+    def _pickup_points(self, p_p) -> np.ndarray:
+        """Above each attachment point, along the desired direction, ``pickup_slack_m`` short of taut."""
+        anchor = p_p + self.attach  # the payload rests level
+        return anchor + self.dirs * (self.rest - self.op.pickup_slack_m)
+
+    def _advance(self, t, p_p, v_p, q_p, quad_p, quad_v) -> None:
+        """Phase exits: conditions on what the station measures, and every phase's timeout."""
+        if self.failed is not None or self.phase == "done":
+            return
+        op = self.op
+        ph = self.phase
+        since = t - self.timeline[-1].start_s
+        if ph not in ("climb", "route", "transfer") and since > op.phase_timeout_s:  # (timed phases end)
+            self._fail(t, f"not done after {op.phase_timeout_s:g} s")
+            return
+        if ph == "takeoff":
+            goal = self._pickup_points(p_p)
+            # settled, not passing through: the pickup's crawl needs a vehicle that holds its
+            # height (its integral has learned the weight its nominal mass gets wrong)
+            if (np.linalg.norm(quad_p - goal, axis=1).max() < 0.15
+                    and np.linalg.norm(quad_v, axis=1).max() < 0.1):
+                self._enter(t, "pickup")
+        elif ph == "pickup":
+            if p_p[2] > self.rest_z + op.liftoff_height_m:
+                self._enter(t, "climb")
+                self._liftoff_s = t
+                self.inner.engage(self._thrust_newtons(), self._quats())
+                start = np.asarray(reference_state(self.mission.reference, 0.0)[0])
+                self._path = (t, op.climb_s, np.array(p_p, float), start)
+                self._inner_on = True
+        elif ph == "climb":
+            if since >= op.climb_s:
+                self._enter(t, "route")
+                self.route_start_s = t
+        elif ph == "route":
+            if t - self.route_start_s >= op.route_s:
+                self._enter(t, "transfer")
+                end = reference_state(self.mission.reference, op.route_s)[0]
+                goal = np.array([op.setdown_m[0], op.setdown_m[1], self.rest_z + op.setdown_height_m])
+                self._path = (t, op.transfer_s, np.array(end, float), goal)
+        elif ph == "transfer":
+            if since >= op.transfer_s:
+                self._enter(t, "setdown")
+                self._descent = (t, float(self._path[3][2]))
+        elif ph == "setdown":
+            if self._payload_down and abs(v_p[2]) < 0.05:
+                self._enter(t, "slacken")
+                self._inner_on = False
+                self._sp[:] = quad_p
+                self._sp_v[:] = 0.0
+                self._integral[:] = (self.targets[:, 3] / self.m_q - self.inner.g)  # carry on the thrust held
+                self._pull[:] = 0.0
+        elif ph == "slacken":
+            if (self._cable_lengths(p_p, q_p, quad_p) < self.rest - 0.05).all():
+                self._enter(t, "land")
+                self._start = np.array(quad_p, float)
+        elif ph == "land":
+            if self._landed.all():
+                self._enter(t, "done")
+
+    def path_state(self, t: float):
+        """(p, v, a) of the payload's path in the current phase."""
+        ph = self.phase
+        if ph == "route":
+            return reference_state(self.mission.reference, t - self.route_start_s)
+        if ph in ("climb", "transfer"):
+            t0, dur, p0, p1 = self._path
+            s, ds, dds = minimum_jerk((t - t0) / dur)
+            d = p1 - p0
+            return p0 + s * d, ds / dur * d, dds / dur**2 * d
+        if ph == "setdown":
+            t0, z0 = self._descent
+            sp = self.op.setdown_speed_m_s
+            z = max(z0 - sp * (t - t0), self.rest_z - 0.05)  # aims a little below rest: presses down
+            x, y = self.op.setdown_m
+            return (np.array([x, y, z]), np.array([0.0, 0.0, -sp if z > self.rest_z - 0.05 else 0.0]),
+                    np.zeros(3))
+        return np.zeros(3), np.zeros(3), np.zeros(3)
+
+    # ------------------------------------------------------------------ the vehicles' own loops
+    def _move_setpoints(self, ph: str, dt: float, quad_p) -> None:
+        op = self.op
+        if ph == "takeoff":
+            self._toward(self._pickup_points(self._payload_rest()), op.takeoff_speed_m_s, dt)
+        elif ph == "slacken":
+            self._sp_v[:] = (0.0, 0.0, -op.slacken_speed_m_s)
+            self._sp += self._sp_v * dt
+        elif ph == "land":
+            out = self._start - np.array([op.setdown_m[0], op.setdown_m[1], 0.0])
+            out[:, 2] = 0.0
+            out /= np.maximum(np.linalg.norm(out, axis=1), 1e-9)[:, None]
+            goal = self._start + out * op.land_offset_m
+            if np.linalg.norm(self._sp[:, :2] - goal[:, :2], axis=1).max() > 0.05:
+                goal[:, 2] = self._start[:, 2]  # out first, then down
+                self._toward(goal, op.land_speed_m_s, dt)
+            else:
+                goal[:, 2] = self.inner.ground_z + self.inner.gear - 0.3  # aims below the ground: presses down
+                self._toward(goal, op.land_speed_m_s, dt)
+
+    def _ramp(self, quad_p, p_p, q_p, dt: float) -> None:
+        """The pickup: a slack cable's vehicle climbs; a taut one's holds and pulls harder."""
+        length = self._cable_lengths(p_p, q_p, quad_p)
+        self._taut |= length >= self.rest
+        climbing = ~self._taut
+        # the last APPROACH_M of slack at a crawl: a stiff cable snapping taut under a vehicle
+        # climbing at v pulls v sqrt(k m) (63 N at 0.1 m/s on the paper's cable), 1.8x the hover
+        # tension, where the ramp wants none
+        speed = self.op.pickup_speed_m_s * np.clip((self.rest - length) / APPROACH_M, 0.1, 1.0)
+        self._sp_v[:] = 0.0
+        self._sp_v[climbing, 2] = speed[climbing]
+        self._sp += self._sp_v * dt
+        self._pull += np.where(self._taut, self.op.pickup_tension_rate_n_s * dt, 0.0)
+
+    def _payload_rest(self) -> np.ndarray:
+        x, y = self.mission.initial.payload_position_m[:2]
+        return np.array([x, y, self.rest_z])
+
+    def _toward(self, goal, speed: float, dt: float) -> None:
+        """Move each set-point toward ``goal`` at most ``speed`` m/s."""
+        d = goal - self._sp
+        dist = np.linalg.norm(d, axis=1)
+        step = np.minimum(dist, speed * dt)
+        unit = d / np.maximum(dist, 1e-9)[:, None]
+        self._sp += unit * step[:, None]
+        self._sp_v[:] = unit * np.where(dist > speed * dt, speed, 0.0)[:, None]
+
+    def _position_loop(self, quad_p, quad_v, dt: float, integrate) -> None:
+        """PD with nominal-mass feed-forward, integral on z (held for a landed vehicle)."""
+        w = _OMEGA
+        e = self._sp - quad_p
+        ev = self._sp_v - quad_v
+        self._integral += np.where(integrate, _KI * e[:, 2] * dt, 0.0)
+        np.clip(self._integral, -self.inner.g, self._i_max, out=self._integral)
+        acc = w * w * e + 2.0 * w * ev
+        acc[:, 2] += self.inner.g + self._integral
+        for i in range(self.n):
+            u = self.m_q[i] * acc[i] + self._pull[i] * self.dirs[i]
+            roll, pitch, thrust, _ = thrust_attitude(u[0], u[1], max(u[2], 0.0), self.yaw, self.max_tilt)
+            self.targets[i] = (roll, pitch, self.yaw, min(thrust, self.max_thrust))
+
+    def _thrust_newtons(self) -> np.ndarray:
+        return self.targets[:, 3].copy()
+
+    def _quats(self) -> np.ndarray:
+        """The attitudes the vehicles were last commanded (what they hold, near enough)."""
+        return np.array([euler_to_quat(r, p, y) for r, p, y, _ in self.targets])
+
+    def _cable_lengths(self, p_p, q_p, quad_p) -> np.ndarray:
+        r = quat_to_matrix(np.asarray(q_p, float))
+        return np.linalg.norm(quad_p - (p_p + self.attach @ r.T), axis=1)
+
+    def _watch_touchdowns(self, p_p, v_p, quad_p, quad_v) -> None:
+        """First contact of the payload (set-down) and of each vehicle (landing): its speed."""
+        if self.phase == "setdown" and not self._payload_down and p_p[2] <= self.rest_z + 0.01:
+            self._payload_down = True
+            self.touchdown["payload_m_s"] = float(np.linalg.norm(v_p))
+        if self.phase == "land":
+            low = quad_p[:, 2] <= self.inner.ground_z + self.inner.gear + 0.02
+            for i in np.flatnonzero(low & ~self._landed):
+                self.touchdown["vehicles_m_s"][i] = float(np.linalg.norm(quad_v[i]))
+            slow = np.linalg.norm(quad_v, axis=1) < 0.1
+            self._landed |= low & slow
+
+    def observe_tensions(self, t: float, tensions) -> None:
+        """The cable tensions measured (the payload record's): the peak from the pickup until
+        ``LIFTOFF_WATCH_S`` after lift-off is the lift-off's (for the summary, not the control)."""
+        if self.phase == "pickup" or (self._liftoff_s is not None and t - self._liftoff_s <= LIFTOFF_WATCH_S):
+            self.peak_liftoff_n = max(self.peak_liftoff_n, float(np.max(tensions)))
+
+    def summary(self) -> dict:
+        return {"phases": [r.as_dict() for r in self.timeline], "failed": self.failed,
+                "route_start_s": self.route_start_s,
+                "liftoff": {"peak_tension_n": self.peak_liftoff_n, "hover_tension_n": self.hover_tension_n,
+                            "ratio": self.peak_liftoff_n / self.hover_tension_n},
+                "touchdown": self.touchdown}
