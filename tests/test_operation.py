@@ -42,7 +42,8 @@ def test_a_phase_that_cannot_finish_times_out_and_the_flight_is_not_a_success():
     'diverged' with the phase and the reason, never 'completed'."""
     from quadlift.overrides import mission_with
 
-    m = mission_with(str(LIFT), {"operation.pickup_tension_rate_n_s": 0.01, "operation.phase_timeout_s": 20.0})
+    m = mission_with(str(LIFT), {"operation.pickup_tension_rate_n_s": 0.01,
+                                 "operation.phase_timeout_s": 20.0})
     s, _ = run_mission(m)
     assert s["status"] == "diverged"
     assert s["reason"].startswith("operation pickup: not done after 20 s"), s["reason"]
@@ -50,7 +51,8 @@ def test_a_phase_that_cannot_finish_times_out_and_the_flight_is_not_a_success():
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda t: t.replace("[ground]\naltitude_m = 0.0\n", ""), "initial.on_ground: needs a [ground] to rest on"),
+    (lambda t: t.replace("[ground]\naltitude_m = 0.0\n", ""),
+     "initial.on_ground: needs a [ground] to rest on"),
     (lambda t: t.replace("on_ground = true", "on_ground = false"),
      "operation: starts from the ground: set initial.on_ground = true"),
     (lambda t: t.replace("[0.0, 0.0, 0.5]", "[0.0, 0.0, 0.7]"),

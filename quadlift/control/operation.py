@@ -37,7 +37,6 @@ from quadlift.control.loops import thrust_attitude
 from quadlift.geometry import euler_to_quat, quat_to_matrix, static_tensions
 from quadlift.reference import minimum_jerk, reference_state
 
-PHASES = ("takeoff", "pickup", "climb", "route", "transfer", "setdown", "slacken", "land", "done")
 _OMEGA = 3.0  # rad/s, the vehicles' position loop (critically damped; softer wanders 0.2 m in the gusts)
 _KI = 4.0  # 1/s^3: the vertical integral's rate (a PID is stable for ki < kp kd = 2 omega^3 = 54;
 #   a vehicle whose nominal mass is half its true one sees every gain halved: 2 < 13.5)
@@ -77,9 +76,9 @@ class Operation:
         self.attach = np.asarray(inner.attach_body, float)
         self.rest = float(mission.cables.rest_length_m)
         self.dirs = np.asarray(mission.formation.desired_directions(), float)  # (N, 3)
-        self.inner.ground_z = float(mission.ground.altitude_m)
-        self.inner.gear = float(mission.vehicle.gear_height_m)
-        self.rest_z = self.inner.ground_z + 0.5 * float(mission.payload.size_m[2])  # payload centre at rest
+        self.ground_z = float(mission.ground.altitude_m)
+        self.gear = float(mission.vehicle.gear_height_m)
+        self.rest_z = self.ground_z + 0.5 * float(mission.payload.size_m[2])  # payload centre at rest
         self.targets = np.zeros((n, 4))
         self._integral = np.zeros(n)
         self._pull = np.zeros(n)  # N along each cable: the pickup ramp (then the payload controller's)
@@ -270,7 +269,7 @@ class Operation:
                 goal[:, 2] = self._start[:, 2]  # out first, then down
                 self._toward(goal, op.land_speed_m_s, dt)
             else:
-                goal[:, 2] = self.inner.ground_z + self.inner.gear - 0.3  # aims below the ground: presses down
+                goal[:, 2] = self.ground_z + self.gear - 0.3  # below the ground: presses down
                 self._toward(goal, op.land_speed_m_s, dt)
 
     def _ramp(self, quad_p, p_p, q_p, dt: float) -> None:
@@ -311,7 +310,8 @@ class Operation:
         acc[:, 2] += self.inner.g + self._integral
         for i in range(self.n):
             u = self.m_q[i] * acc[i] + self._pull[i] * self.dirs[i]
-            roll, pitch, thrust, _ = thrust_attitude(u[0], u[1], max(u[2], 0.0), self.yaw, self.max_tilt)
+            roll, pitch, thrust, _ = thrust_attitude(u[0], u[1], max(u[2], 0.0), self.yaw,
+                                                     self.max_tilt)
             self.targets[i] = (roll, pitch, self.yaw, min(thrust, self.max_thrust))
 
     def _thrust_newtons(self) -> np.ndarray:
@@ -331,7 +331,7 @@ class Operation:
             self._payload_down = True
             self.touchdown["payload_m_s"] = float(np.linalg.norm(v_p))
         if self.phase == "land":
-            low = quad_p[:, 2] <= self.inner.ground_z + self.inner.gear + 0.02
+            low = quad_p[:, 2] <= self.ground_z + self.gear + 0.02
             for i in np.flatnonzero(low & ~self._landed):
                 self.touchdown["vehicles_m_s"][i] = float(np.linalg.norm(quad_v[i]))
             slow = np.linalg.norm(quad_v, axis=1) < 0.1
