@@ -86,6 +86,7 @@ class GroundStation:
         self.kind = kind or mission.controller.kind
         self.n = mission.vehicle_count
         self.ctrl = make_controller(mission, self.kind)
+        self.op = self.ctrl if mission.operation.enabled else None  # from the ground and back
         self._warm_up()
         self.tick_us = int(round(1e6 / mission.rates.ground_hz))
         self.end_us = int(round(mission.duration_s * 1e6))
@@ -157,6 +158,7 @@ class GroundStation:
         self._lags = np.zeros(64)  # how much later than the least delayed one a sample arrived, sim s
         self._flying = False
         self._env = Envelope(mission, self.ctrl.attach_body)
+        self._phases_said = 0
 
     # ------------------------------------------------------------------ setup
     def _warm_up(self) -> None:
@@ -254,7 +256,8 @@ class GroundStation:
         """Stream setpoints, arm, and switch every vehicle to OFFBOARD (PX4's order)."""
         fl = self.fleet
         self._hover = np.zeros((self.n, 4))
-        self._hover[:, 3] = (self.ctrl.m_q_hat + self.ctrl.m_p_hat / self.n) * self.ctrl.g
+        if self.op is None:  # in the air: level, hover thrust; on the ground: idle
+            self._hover[:, 3] = (self.ctrl.m_q_hat + self.ctrl.m_p_hat / self.n) * self.ctrl.g
         self._deadline = time.perf_counter() + self.cfg.connect_timeout_s
         for _ in range(5):
             self._stream_hover()
@@ -265,7 +268,12 @@ class GroundStation:
             pend = fl.start_command(cmd, params, None, self._clock(), **self._retry)
             self._await([pend], what)
             if bad := pend.refused():
-                raise GcsError(f"{what} refused or unanswered (vehicle: MAV_RESULT): {bad}")
+                self._relay_statustexts()  # the vehicles' reasons ("Arming denied: ...") first
+                if self.op is not None:
+                    self._stand_down([i for i in range(self.n) if i + 1 not in bad])
+                raise GcsError(f"{what} refused or unanswered (vehicle: MAV_RESULT): {bad}"
+                               + ("; the payload stays on the ground, the other vehicles are disarmed"
+                                  if self.op is not None else ""))
         if self.control_start_us is None:
             self.control_start_us = self.latest.t_us
             self._hand_over()
@@ -457,6 +465,10 @@ class GroundStation:
                     self._delay_est_us = 0
                 self.beat_us = t_us
             if t_us is not None and t_us >= self.end_us:
+                if self.op is not None and not self.op.finished:
+                    self.reason = (f"operation: still in phase {self.op.phase} at the end of the "
+                                   f"mission's duration_s")
+                    return "diverged"
                 return "completed"
             # silence: on sim time at an impaired lockstep tick, on the wall clock in real time
             # (tick or not: a frozen simulator sends none); a perfect lockstep link has none
@@ -497,7 +509,8 @@ class GroundStation:
             wait_note = now + 2.0
             if self._stale_since is not None and self._held_from_us >= 0:
                 self._ref_shift_us += max(t_us - self._held_from_us - self.tick_us, 0)
-                self.flog.ref_shift = self._ref_shift_us * 1e-6
+                self.flog.ref_shift = self._ref_shift_us * 1e-6 + (
+                    self.op.route_start_s or 0.0 if self.op is not None else 0.0)
             self._control(t_us, now)
             if self._stale_since is not None:  # after the tick's setpoints: PX4 wants a stream
                 self._say("data fresh again: re-engaging OFFBOARD")
@@ -512,6 +525,8 @@ class GroundStation:
                 self.reason = why
                 self._say(f"safety envelope left: {why}")
                 return "diverged"
+            if self.op is not None and (end := self._operation_end()) is not None:
+                return end
             if cfg.progress and self.counters["ticks"] % 400 == 0:
                 self._progress(t_us * 1e-6)
         return "stopped"
@@ -553,8 +568,30 @@ class GroundStation:
         self._offboard = self.fleet.set_mode(px4.OFFBOARD, 0, list(vehicles), now, **self._retry)
         self._next_offboard = now + 2.0
 
+    def _operation_end(self) -> str | None:
+        """The phase machine's verdict: "completed" once the fleet landed, "diverged" when a
+        phase timed out; None while it runs. Says every phase change as it happens."""
+        op = self.op
+        while len(op.timeline) > self._phases_said:
+            rec = op.timeline[self._phases_said]
+            self._say(f"phase {rec.name} from t = {rec.start_s:.2f} s")
+            self._phases_said += 1
+        if op.failed:
+            self.reason = f"operation {op.failed}"
+            self._say(self.reason)
+            return "diverged"
+        return "completed" if op.finished else None
+
     def _envelope(self, t_us: int) -> str | None:
-        """Why the flight left the mission's [safety] envelope this tick, or None."""
+        """Why the flight left the mission's [safety] envelope this tick, or None (an operation's
+        payload bounds hold while the payload controller flies; the altitude floor always)."""
+        if self.op is not None and not self.op.flying_payload:
+            s = self.latest
+            floor = self.mission.safety.altitude_floor_m
+            low = int(np.argmin(self._quad_m[:, 2]))
+            if not (s.position[2] >= floor and self._quad_m[low, 2] >= floor):
+                return f"payload or vehicle {low + 1} below the floor {floor:g} m at t = {t_us * 1e-6:.2f} s"
+            return None
         t = t_us * 1e-6
         s = self.latest
         return self._env.breach(t, t - (self.control_start_us or 0) * 1e-6,
@@ -611,6 +648,11 @@ class GroundStation:
         self._t_prev_us = t_act_us
         targets = self.ctrl.update(t - self._ref_shift_us * 1e-6, p_p, v_p, q_p, quad_p, quad_v,
                                    dt=steps * self._dt)
+        if self.op is not None:
+            self.op.observe_tensions(t - self._ref_shift_us * 1e-6, s.tensions)
+            if self.op.route_start_s is not None:  # the windows and the log on route time
+                self.flog.window_offset = self.op.route_start_s
+                self.flog.ref_shift = self._ref_shift_us * 1e-6 + self.op.route_start_s
         if self.cfg.predict and t_act_us != t_us:
             self._history.add(t, self.ctrl.accelerations(p_p, quad_p))
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
@@ -711,6 +753,9 @@ class GroundStation:
             sys.stderr.write("\n")
         if self.reason:
             self._say(f"{status}: {self.reason}")
+        if self.op is not None and self.op.finished:
+            self.status = self._land_and_disarm(status)
+            return
         res = self._final(px4.AUTO, px4.AUTO_LOITER)
         held = [i + 1 for i, r in res.items() if r == M.MAV_RESULT_ACCEPTED]
         self._say(f"{status}; Hold accepted by vehicle(s) {held}")
@@ -720,6 +765,51 @@ class GroundStation:
             self._say(f"force-disarm: {{vehicle: MAV_RESULT}} = { {i + 1: r for i, r in res.items()} }")
         self.status = status
 
+    def _land_and_disarm(self, status: str) -> str:
+        """The fleet is on its feet: AUTO.LAND (PX4 detects the landing and disarms itself after
+        COM_DISARM_LAND), then wait, bounded, for every vehicle's heartbeat to say disarmed."""
+        res = self._final(None, None, M.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan, math.nan))
+        self._say(f"landing: {{vehicle: MAV_RESULT}} = { {i + 1: r for i, r in res.items()} }")
+        end = time.perf_counter() + 15.0
+        while time.perf_counter() < end and not all(
+                v.heartbeat is not None and not v.heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+                for v in self.fleet.vehicles):
+            self._keep_ticking(0.05)
+        armed = [v.sysid for v in self.fleet.vehicles
+                 if v.heartbeat is None or v.heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED]
+        self._relay_statustexts()
+        if armed:
+            self.reason = f"vehicle(s) {armed} still armed 15 s after landing"
+            self._say(f"{self.reason}: force-disarming")
+            self._final(None, None, M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))
+            return "diverged"
+        self._say(f"{status}: the payload set down, every vehicle landed and disarmed")
+        return status
+
+    def _stand_down(self, vehicles) -> None:
+        """Disarm (on the ground: a normal disarm) the vehicles an aborted start had armed."""
+        if vehicles:
+            pend = self.fleet.start_command(M.MAV_CMD_COMPONENT_ARM_DISARM, (0,), vehicles, self._clock(),
+                                            **self._retry)
+            end = time.perf_counter() + 5.0
+            while not pend.service(self._clock()) and time.perf_counter() < end:
+                self._keep_ticking(0.01)
+            self._say(f"disarmed on the ground: vehicle(s) {[i + 1 for i in vehicles]}")
+
+    def _keep_ticking(self, timeout: float) -> None:
+        """Read the links and keep a lockstep simulator ticking after the flight (so the vehicles'
+        own modes fly on sim time): impaired, clock answers only; perfect, idle setpoints stamped
+        with the tick (a vehicle not in OFFBOARD ignores them)."""
+        if not self._pump(timeout):
+            return
+        if self._beat_mode and self._clock_us > self.beat_us:
+            self.beat_us = self._clock_us
+            self._answer_clock(self.beat_us)
+        elif self.cfg.lockstep and not self._beat_mode and self.latest.t_us > self.answered_us:
+            self.answered_us = self.latest.t_us
+            idle = np.zeros((self.n, 4))
+            self.fleet.send_attitude_targets(self.answered_us // 1000, idle, self.max_thrust)
+
     def _final(self, main, sub, cmd=M.MAV_CMD_DO_SET_MODE, params=None, wall_s: float = 5.0) -> dict:
         """One last command to every vehicle, retransmitted; an impaired lockstep simulator is
         kept ticking (clock answers only) so that delayed answers can arrive. Bounded."""
@@ -727,9 +817,7 @@ class GroundStation:
         pend = self.fleet.start_command(cmd, params, None, self._clock(), **self._retry)
         end = time.perf_counter() + wall_s
         while not pend.service(self._clock()) and time.perf_counter() < end:
-            if self._pump(0.01) and self._beat_mode and self._clock_us > self.beat_us:
-                self.beat_us = self._clock_us
-                self._answer_clock(self.beat_us)
+            self._keep_ticking(0.01)
         return pend.result
 
     def summary(self) -> dict:
@@ -766,6 +854,7 @@ class GroundStation:
             **self.counters,
             "link_counters": dict(self.fleet.link_counters()),
             "payload_counters": dict(self.payload.counters) if self.payload else {},
+            **({"operation": self.op.summary()} if self.op is not None else {}),
         }
         return summarize(self.mission, self.kind, self.flog, wall, finite, counters)
 

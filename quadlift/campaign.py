@@ -18,7 +18,7 @@ import numpy as np
 from quadlift.mission import MissionError
 from quadlift.overrides import mission_from
 
-MODES = ("run", "fly")
+MODES = ("run", "fly", "fly-realtime")
 _TOP = ("name", "description", "mission", "mode", "set", "grid", "random", "report")
 
 

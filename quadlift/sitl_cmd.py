@@ -140,10 +140,9 @@ def _run(args, CliError) -> int:
     import math
 
     from quadlift.commands.link_flags import apply_link_flags
-    from quadlift.commands.run import mission_for, refuse_operation
+    from quadlift.commands.run import mission_for
 
     mission = mission_for(args.mission, args.mass_error, args.seed, args.sets)
-    refuse_operation(mission, "quadlift sitl")
     mission = apply_link_flags(mission, args, CliError)
     if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number (or use --free)")

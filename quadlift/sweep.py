@@ -79,12 +79,15 @@ def _run(spec) -> dict:
     return summary
 
 
+FLY_CLOCK = {"fly": ("--lockstep",), "fly-realtime": ()}  # a campaign's mode: `quadlift fly`'s clock
+
+
 def _fly(spec) -> dict:
     m = _mission(spec)  # validated on the worker too: a bad flight fails here, not in a subprocess
     with tempfile.TemporaryDirectory(prefix="quadlift-flight-") as tmp, _port_slot() as slot:
         out = Path(spec["keep"]) if spec["keep"] else Path(tmp) / "out"
-        cmd = [sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet", "--out", str(out),
-               "--port-offset", str(PORT_BASE + 100 * slot)]
+        cmd = [sys.executable, "-m", "quadlift.cli", "fly", *FLY_CLOCK[spec["mode"]], "--quiet", "--out",
+               str(out), "--port-offset", str(PORT_BASE + 100 * slot)]
         if not spec["pin"]:
             cmd.append("--no-pin")
         if spec["mission_text"] is not None:
@@ -172,7 +175,8 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
     todo = [f for f in camp.flights if f.key not in done]
     cpus = os.cpu_count() or 1
     if workers is None:
-        workers = max(1, cpus // 2) if camp.mode == "fly" else cpus
+        # a lockstep pair wants a CPU each; a real-time flight wants the machine to itself
+        workers = {"run": cpus, "fly": max(1, cpus // 2), "fly-realtime": 1}[camp.mode]
     meta = _meta(camp, workers, scheduler)
     if resume and (out / META).exists():  # the flights kept were flown by the first run
         first = read_meta(out / META)
@@ -180,7 +184,7 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
                                                        "flights": len(todo)}]
         meta["started"], meta["commit"] = first["started"], first["commit"]
     (out / META).write_text(json.dumps(meta, indent=2) + "\n")
-    specs = [_spec(camp, f, out if keep_logs else None, pin=camp.mode == "fly" and workers == 1
+    specs = [_spec(camp, f, out if keep_logs else None, pin=camp.mode != "run" and workers == 1
                    and not scheduler and cpus >= 2) for f in todo]
     say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
     say(f"quadlift sweep: {camp.name}: {len(camp.flights)} flights ({len(done)} done before), mode "
@@ -201,7 +205,7 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
 def _spec(camp: Campaign, f: Flight, keep_root: Path | None, pin: bool) -> dict:
     over = camp.overrides(f)
     base, text = camp.base(f)
-    words = ["quadlift", "run" if camp.mode == "run" else "fly --lockstep"]
+    words = ["quadlift", "run" if camp.mode == "run" else " ".join(["fly", *FLY_CLOCK[camp.mode]])]
     if base:
         words.append(_rel(base))
     words += [f"--set '{k}={toml_literal(v)}'" for k, v in over.items()]

@@ -115,7 +115,7 @@ controller = { choice = ["asm", "fl"] }
 @pytest.mark.parametrize("body, message", [
     ("colour = 1\n", "colour: unknown key; allowed keys: description, grid, mission, mode, name, random, "
                      "report, set"),
-    ('mode = "fast"\n', "mode: got 'fast'; must be one of run, fly"),
+    ('mode = "fast"\n', "mode: got 'fast'; must be one of run, fly, fly-realtime"),
     ("[grid]\nseed = []\n", "grid.seed: empty list; give at least one value"),
     ('[grid]\n"a,b" = [[1, 2], [3]]\n', "grid.a,b: 2 keys vary together: every value must be a list of 2"),
     ("[random]\ndraws = 2\nx = { normal = [0, 1] }\n", "random.x: got {'normal': [0, 1]}; must be "),

@@ -270,6 +270,8 @@ def test_a_frozen_simulator_makes_the_station_hold_then_resume(tmp_path):
         assert "data fresh again: re-engaging OFFBOARD" in text
         s = json.loads((tmp_path / "g" / "summary.json").read_text())
         assert s["stale_events"] == 1 and s["reengaged"] == 1 and s["status"] == "completed", text
+        # the station's estimate of the simulator's clock ran on through the freeze: it starts again
+        assert s["clock_resets"] >= 1, s["clock_resets"]
     finally:
         if gcs is not None and gcs.poll() is None:
             gcs.kill()
@@ -498,3 +500,17 @@ def test_bad_payload_records_are_dropped_and_counted():
         if sub is not None:
             sub.close()
         pub_session.close()
+
+
+def test_fly_in_real_time_takes_over_at_sim_time_zero(tmp_path):
+    """`quadlift fly` at a speed-up starts the simulator paused until the fleet is in OFFBOARD, so
+    the station takes over at sim time 0 as in lockstep, ticks on its own clock, and leaves the
+    fleet in Hold at the end (no force-disarm in the air: no crash)."""
+    mission = short_paper(tmp_path, duration=10.0)
+    r = fly(mission, tmp_path / "rt", "--speedup", "2", offset=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "rt" / "summary.json").read_text())
+    assert s["status"] == "completed" and s["control_start_s"] == 0.0
+    assert s["sim"]["crashes"] == [] and s["held_vehicles"] == [1, 2, 3, 4]
+    assert s["keeping_up"]["payload_samples_per_tick"] > 0.5  # ticks on its clock, on the newest samples
+    assert "force-disarm" not in r.stderr

@@ -82,3 +82,29 @@ def test_land_detect_and_auto_disarm_then_take_off_again(fleet):
     assert "vehicle 1: take-off done -> Hold" in log
     s = json.loads((tmp / "sitl_summary.json").read_text())
     assert s["crashes"] == []  # 0.7 m/s touch-downs, below the 3 m/s crash speed
+
+
+def test_a_fleet_on_the_ground_connects_landed_and_disarmed(tmp_path):
+    """missions/lift.toml's fleet sits on the ground: QGroundControl's connect sequence passes and
+    every vehicle shows a disarmed PX4 quadrotor, landed (EXTENDED_SYS_STATE), at ground level."""
+    from tests.test_sitl_udp import qgc_connect
+
+    s = SitlProc(BASE + 1000, "--speedup", "4", mission="missions/lift.toml")
+    g = None
+    try:
+        s.wait_ready()
+        g = GcsLink(s.gcs_port)
+        assert g.wait_vehicles(4, 10.0), f"heard only {sorted(g.peers)}"
+        for sysid in range(1, 5):
+            qgc_connect(g, sysid)
+            hb = g.recv_match("HEARTBEAT", sysid, timeout=3.0)
+            assert hb.type == M.MAV_TYPE_QUADROTOR and hb.autopilot == M.MAV_AUTOPILOT_PX4
+            assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+            assert hb.system_status == M.MAV_STATE_STANDBY
+            assert landed_state(g, sysid) == M.MAV_LANDED_STATE_ON_GROUND
+            lp = g.recv_match("LOCAL_POSITION_NED", sysid, timeout=2.0)
+            assert abs(lp.z + 0.2) < 0.02 and abs(lp.vz) < 0.01  # on its feet (gear 0.2 m)
+    finally:
+        if g is not None:
+            g.close()
+        s.stop()

@@ -50,43 +50,45 @@ def test_heartbeat_identity(gcs):
         assert hb.get_srcComponent() == 1
 
 
+def qgc_connect(gcs, sysid) -> int:
+    """QGroundControl's connect sequence against one vehicle (../shared/MAVLINK.md); its uid."""
+    # AUTOPILOT_VERSION via REQUEST_MESSAGE: the ack and the message
+    gcs.drain()
+    gcs.send(sysid, M.MAVLink_command_long_message(sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                   M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+    ack = gcs.recv_match("COMMAND_ACK", sysid, timeout=2.0)
+    av = gcs.recv_match("AUTOPILOT_VERSION", sysid, timeout=2.0)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and ack.target_system == gcs.sysid
+    assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    # full parameter download; drop one index and re-request it by index
+    gcs.drain()
+    gcs.send(sysid, M.MAVLink_param_request_list_message(sysid, 1))
+    got, count = {}, None
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and (count is None or len(got) < count - 1):
+        m = gcs.recv_match("PARAM_VALUE", sysid, timeout=1.0)
+        if m is None:
+            break
+        count = m.param_count
+        if m.param_index != 5:  # pretend index 5 was lost
+            got[m.param_index] = m
+    assert count and count > 40 and sorted(got) == [i for i in range(count) if i != 5]
+    gcs.send(sysid, M.MAVLink_param_request_read_message(sysid, 1, b"", 5))
+    m = gcs.recv_match("PARAM_VALUE", sysid, lambda m: m.param_index == 5, timeout=2.0)
+    assert m is not None and m.param_count == count
+    # mission download: count 0 with the same mission type
+    gcs.send(sysid, M.MAVLink_mission_request_list_message(sysid, 1, 0))
+    mc = gcs.recv_match("MISSION_COUNT", sysid, timeout=2.0)
+    assert mc.count == 0 and mc.mission_type == 0
+    # HOME_POSITION on request
+    ack = command(gcs, sysid, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    assert gcs.recv_match("HOME_POSITION", sysid, timeout=2.0) is not None
+    return av.uid
+
+
 def test_qgc_connect_sequence_every_vehicle(gcs):
-    uids = set()
-    for sysid in range(1, N + 1):
-        # AUTOPILOT_VERSION via REQUEST_MESSAGE: the ack and the message
-        gcs.drain()
-        gcs.send(sysid, M.MAVLink_command_long_message(sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
-                                                       M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
-        ack = gcs.recv_match("COMMAND_ACK", sysid, timeout=2.0)
-        av = gcs.recv_match("AUTOPILOT_VERSION", sysid, timeout=2.0)
-        assert ack.result == M.MAV_RESULT_ACCEPTED and ack.target_system == gcs.sysid
-        assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-        uids.add(av.uid)
-        # full parameter download; drop one index and re-request it by index
-        gcs.drain()
-        gcs.send(sysid, M.MAVLink_param_request_list_message(sysid, 1))
-        got, count = {}, None
-        end = time.monotonic() + 5.0
-        while time.monotonic() < end and (count is None or len(got) < count - 1):
-            m = gcs.recv_match("PARAM_VALUE", sysid, timeout=1.0)
-            if m is None:
-                break
-            count = m.param_count
-            if m.param_index != 5:  # pretend index 5 was lost
-                got[m.param_index] = m
-        assert count and count > 40 and sorted(got) == [i for i in range(count) if i != 5]
-        gcs.send(sysid, M.MAVLink_param_request_read_message(sysid, 1, b"", 5))
-        m = gcs.recv_match("PARAM_VALUE", sysid, lambda m: m.param_index == 5, timeout=2.0)
-        assert m is not None and m.param_count == count
-        # mission download: count 0 with the same mission type
-        gcs.send(sysid, M.MAVLink_mission_request_list_message(sysid, 1, 0))
-        mc = gcs.recv_match("MISSION_COUNT", sysid, timeout=2.0)
-        assert mc.count == 0 and mc.mission_type == 0
-        # HOME_POSITION on request
-        ack = command(gcs, sysid, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
-        assert ack.result == M.MAV_RESULT_ACCEPTED
-        assert gcs.recv_match("HOME_POSITION", sysid, timeout=2.0) is not None
-    assert len(uids) == N
+    assert len({qgc_connect(gcs, sysid) for sysid in range(1, N + 1)}) == N
 
 
 def test_telemetry_streams_and_frames(gcs):

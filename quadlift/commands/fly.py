@@ -21,7 +21,7 @@ from pathlib import Path
 from quadlift.cli import CliError, output_dir
 from quadlift.commands.gcs import EXIT_DIVERGED, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
-from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for, refuse_operation
+from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 from quadlift.overrides import toml_literal
 
 SITL_READY = "quadlift sitl: ready"
@@ -69,7 +69,6 @@ def _py(*args) -> list:
 
 def cmd_fly(args) -> int:
     m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
-    refuse_operation(m, "quadlift fly")
     m = apply_link_flags(m, args, CliError)
     if not args.lockstep and not (math.isfinite(args.speedup) and args.speedup > 0):
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number")

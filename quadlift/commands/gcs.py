@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from quadlift.cli import CliError, output_dir
-from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for, refuse_operation
+from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
 #: exit statuses besides 0 (completed) and 2 (bad input)
 EXIT_NONFINITE, EXIT_LOST, EXIT_DIVERGED, EXIT_INTERRUPTED = 1, 3, 5, 130
@@ -107,7 +107,6 @@ def cmd_gcs(args) -> int:
     if args.command_tries < 1:
         raise CliError(f"--command-tries: got {args.command_tries}; must be >= 1")
     m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
-    refuse_operation(m, "quadlift gcs")
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
     kind = m.controller.kind

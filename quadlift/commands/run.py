@@ -56,16 +56,6 @@ def mission_for(path, mass_error=None, seed=None, sets=(), controller=None):
     return m
 
 
-def refuse_operation(m, command: str) -> None:
-    """The [operation] flies in process only so far: say so, never fly half of it."""
-    from quadlift.cli import CliError
-
-    if m.operation.enabled:
-        raise CliError(f"{m.source}: [operation]: {command} does not fly the operation from the ground "
-                       f"yet (the vehicles' take-off, arming and landing through MAVLink are to come); "
-                       f"fly it in process: quadlift run {m.source}")
-
-
 def register(sub) -> None:
     p = sub.add_parser("run", help="fly a mission in process (no sockets) and write its summary")
     p.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")

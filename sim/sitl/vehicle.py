@@ -58,6 +58,9 @@ STREAM_MIN_HZ = 2.0
 THRUST_BODY_SET = 32  # ATTITUDE_TARGET_TYPEMASK_THRUST_BODY_SET (not in pymavlink 2.4.50)
 
 
+ARM_THRUST_MARGIN = 1.2  # arming needs QL_MAX_THRUST >= this times the nominal hover thrust
+
+
 def _f(x) -> float:
     return float(x)
 
@@ -91,7 +94,9 @@ class Vehicle:
         self.sp_type_mask = 0
         self.sp_pos = None  # own position (ENU) when the newest valid setpoint arrived
         self.last_sp_boot_ms = -1  # time_boot_ms of the last valid setpoint (lockstep)
-        self.landed = False  # the land detector's verdict
+        self.landed = bool(mission.initial.on_ground)  # the land detector's verdict
+        if mission.initial.on_ground:  # PX4 starts on the ground, disarmed
+            arrays.armed[index] = False
         self._calm_since_us = None  # since when the detector's conditions hold
         self._disarm_param = "COM_DISARM_LAND"  # which delay the auto-disarm waits
         self._takeoff_z = math.nan  # AUTO.TAKEOFF's target altitude (ENU z)
@@ -521,6 +526,12 @@ class Vehicle:
 
     def _arm(self, p1: float, p2: float) -> int:
         if p1 == 1.0:
+            if not self.armed and self.params["QL_MAX_THRUST"] < ARM_THRUST_MARGIN * self.hover_n:
+                # a preflight check, as PX4 has its own: a vehicle that could not hover on its
+                # thrust must not take off (and a test can make one vehicle fail to arm)
+                self.counters["arm_denied"] += 1
+                self.statustext(M.MAV_SEVERITY_CRITICAL, "Arming denied: QL_MAX_THRUST below hover")
+                return M.MAV_RESULT_DENIED
             if not self.armed:
                 self.arr.armed[self.index] = True
                 if self.landed:  # armed on the ground: COM_DISARM_PRFLT to take off, from now
