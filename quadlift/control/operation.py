@@ -41,6 +41,7 @@ _OMEGA = 3.0  # rad/s, the vehicles' position loop (critically damped; softer wa
 _KI = 4.0  # 1/s^3: the vertical integral's rate (a PID is stable for ki < kp kd = 2 omega^3 = 54;
 #   a vehicle whose nominal mass is half its true one sees every gain halved: 2 < 13.5)
 APPROACH_M = 0.1  # m of slack left below which a pickup climb slows (to a tenth at taut)
+TAKEOVER_WATCH_S = 10.0  # s after lift-off over which the take-over's excursion is measured
 LIFTOFF_WATCH_S = 3.0  # s after lift-off that still count toward its peak tension
 
 
@@ -99,6 +100,7 @@ class Operation:
         weight = mission.payload.mass_kg * mission.gravity_m_s2
         self.hover_tension_n = float(static_tensions(self.attach, self.dirs.T, np.eye(3), weight)[0].max())
         self.peak_liftoff_n = 0.0
+        self.takeover_max_m = 0.0  # the payload's largest distance from its path after lift-off
         self._liftoff_s: float | None = None
         inner.path = self.path_state  # the payload controller tracks the phase's path
 
@@ -138,6 +140,9 @@ class Operation:
         self._watch_touchdowns(p_p, v_p, quad_p, quad_v)
         self._advance(t, p_p, v_p, q_p, quad_p, quad_v)
         ph = self.phase
+        if ph == "climb" and t - self._liftoff_s <= TAKEOVER_WATCH_S:  # how bumpless the take-over is
+            off = float(np.linalg.norm(np.asarray(p_p) - self.path_state(t)[0]))
+            self.takeover_max_m = max(self.takeover_max_m, off)
         if ph in ("climb", "route", "transfer", "setdown"):
             out = self.inner.update(t, p_p, v_p, q_p, quad_p, quad_v, dt=dt)
             self.targets[:] = out
@@ -347,5 +352,6 @@ class Operation:
         return {"phases": [r.as_dict() for r in self.timeline], "failed": self.failed,
                 "route_start_s": self.route_start_s,
                 "liftoff": {"peak_tension_n": self.peak_liftoff_n, "hover_tension_n": self.hover_tension_n,
-                            "ratio": self.peak_liftoff_n / self.hover_tension_n},
+                            "ratio": self.peak_liftoff_n / self.hover_tension_n,
+                            "max_error_10s_m": self.takeover_max_m},
                 "touchdown": self.touchdown}
