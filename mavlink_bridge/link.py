@@ -1,10 +1,12 @@
 """A non-blocking UDP MAVLink endpoint with a robust per-datagram parser.
 
-``UdpLink`` binds a local port and sends to a remote address. Like PX4's UDP links, it
-answers the source of valid frames, so a client that talks to the vehicle from any port is
-answered there; but it keeps its peer while that peer talks: another address takes the
-link over only after the current peer has been silent for ``PEER_HOLD_S`` (a replayed or
-foreign frame from elsewhere cannot cut a live ground station off).
+``UdpLink`` binds a local port and sends to a remote address. Whom it answers (a vehicle's
+links, ``follow_peer``): the configured remote until a ground station speaks; a new address
+becomes the peer only with a HEARTBEAT whose type is MAV_TYPE_GCS (what QGroundControl,
+MAVProxy, MAVSDK and ``quadlift gcs`` send), and only once the current peer has been silent
+for ``PEER_HOLD_S``. A valid frame of any other kind from elsewhere (a stray vehicle's
+telemetry, a replayed command) is acted on as the vehicle's rules say but never moves the
+link, so it cannot cut a live ground station off (counted: ``other_peer``).
 
 Every datagram is parsed on its own (UDP frames never span datagrams): garbage, bad
 CRC, truncated and unknown-id frames are counted in ``stats`` and dropped; nothing a
@@ -31,6 +33,11 @@ class _Sink:
 
     def write(self, buf):
         self.link._emit(bytes(buf))
+
+
+def is_gcs_heartbeat(msg) -> bool:
+    """A ground station's HEARTBEAT (MAV_TYPE_GCS): what may take a vehicle's link."""
+    return msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT and msg.type == mavlink.MAV_TYPE_GCS
 
 
 def classify_bad(reason: str) -> str:
@@ -165,14 +172,15 @@ class UdpLink:
             self.stats["rx_datagrams"] += 1
             msgs = self.parse_datagram(data)
             if msgs and self.follow_peer:
-                self._follow(addr)
+                self._follow(addr, msgs)
             out.extend(msgs)
         return out
 
-    def _follow(self, addr) -> None:
+    def _follow(self, addr, msgs) -> None:
         now = time.monotonic()
         if addr != self.remote:
-            if self._peer_wall is not None and now - self._peer_wall < PEER_HOLD_S:
+            held = self._peer_wall is not None and now - self._peer_wall < PEER_HOLD_S
+            if held or not any(is_gcs_heartbeat(m) for m in msgs):
                 self.stats["other_peer"] += 1
                 return
             self.remote = addr

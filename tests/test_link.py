@@ -134,6 +134,8 @@ def test_junk_cannot_hang_a_lockstep_flight(tmp_path):
     assert time.perf_counter() - t0 < 150
     assert r.returncode in (0, 3), r.stdout + r.stderr
     assert r.stdout.splitlines()[0].startswith(("status: completed", "status: lost"))
+    vc = json.loads((tmp_path / "out" / "sitl_summary.json").read_text())["vehicle_counters"]
+    assert vc["other_heartbeats"] > 0  # the junk's valid quadrotor heartbeats: not a ground station's
 
 
 def test_bad_link_flags_get_one_line_errors(tmp_path):
@@ -185,3 +187,51 @@ def test_an_outage_holds_the_fleet_pauses_the_mission_and_rejoins_it(tmp_path):
     assert err[t >= 8.0].max() < 1.0
     log = (tmp_path / "out" / "sitl.log").read_text()
     assert log.count("-> OFFBOARD") == 8  # engaged once, taken back once: never held twice
+
+
+def test_a_vehicle_link_moves_only_to_a_ground_station_heartbeat():
+    """Whom a vehicle's link answers (mavlink_bridge/link.py): a stray quadrotor's HEARTBEAT from
+    elsewhere never takes it; a GCS HEARTBEAT does, but not while the current peer talks."""
+    from quadlift.mavlink_bridge.link import PEER_HOLD_S, UdpLink
+
+    station = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    station.bind(("127.0.0.1", 0))
+    link = UdpLink("127.0.0.1", 0, "127.0.0.1", station.getsockname()[1], 1)
+    here = ("127.0.0.1", link.sock.getsockname()[1])
+    others = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    stray, qgc = others
+    for s in (stray, qgc, station):
+        s.settimeout(1.0)
+    stray.bind(("127.0.0.1", 0))
+    qgc.bind(("127.0.0.1", 0))
+
+    def heartbeat(sock, mav_type, sysid):
+        hb = M.MAVLink_heartbeat_message(mav_type, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+        sock.sendto(hb.pack(M.MAVLink(None, srcSystem=sysid, srcComponent=1)), here)
+        time.sleep(0.05)
+        return link.receive()
+
+    def answered(sock):
+        link.send(M.MAVLink_system_time_message(0, 0))
+        try:
+            return bool(sock.recv(1000))
+        except TimeoutError:
+            return False
+
+    try:
+        assert heartbeat(stray, M.MAV_TYPE_QUADROTOR, 200)  # received, acted on...
+        assert link.remote == station.getsockname() and answered(station)  # ...but not answered
+        assert heartbeat(qgc, M.MAV_TYPE_GCS, 255)  # no ground station heard yet: QGC takes it
+        assert link.remote == qgc.getsockname() and answered(qgc)
+        heartbeat(station, M.MAV_TYPE_GCS, 255)  # QGC talks: the station waits its turn
+        assert link.remote == qgc.getsockname()
+        time.sleep(PEER_HOLD_S + 0.1)
+        heartbeat(stray, M.MAV_TYPE_QUADROTOR, 200)  # QGC quiet: still only a GCS may take it
+        assert link.remote == qgc.getsockname()
+        heartbeat(station, M.MAV_TYPE_GCS, 255)
+        assert link.remote == station.getsockname() and answered(station)
+        assert link.stats["peer_changes"] == 2 and link.stats["other_peer"] == 3
+    finally:
+        link.close()
+        for s in (stray, qgc, station):
+            s.close()

@@ -647,7 +647,8 @@ class Vehicle:
             self._reply(link, M.MAVLink_timesync_message(self.now_us * 1000, int(msg.ts1)))
 
     def _on_heartbeat(self, msg, link):
-        self.counters["gcs_heartbeats"] += 1
+        # a ground station's, or another system's (a vehicle's, a companion's): not a GCS
+        self.counters["gcs_heartbeats" if msg.type == M.MAV_TYPE_GCS else "other_heartbeats"] += 1
 
     _handlers = {
         "SET_ATTITUDE_TARGET": _on_set_attitude_target,
