@@ -80,6 +80,7 @@ class UdpLink:
         # of the socket (the simulator's link impairments); it sends with ``send_datagram``
         self.out_hook = None
         self._peer_wall = None  # monotonic time of the current peer's last valid frame
+        self.muted = False  # nothing leaves the socket (an injected link failure), counted
 
     # ---- sending
     def begin_batch(self) -> None:
@@ -124,6 +125,9 @@ class UdpLink:
 
     def send_datagram(self, buf: bytes, frames: int = 1) -> None:
         """One datagram on the socket; ``stats`` counts frames (tx) and datagrams (tx_datagrams)."""
+        if self.muted:
+            self.stats["tx_muted"] += frames
+            return
         try:
             self.sock.sendto(buf, self.remote)
             self.stats["tx"] += frames

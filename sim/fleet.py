@@ -30,7 +30,7 @@ from quadlift.control.attitude import attitude_torque, quat_euler
 
 @njit(cache=True)
 def fly(x, step0, n_steps, dt, att_every, targets, rate_ff, j_hat, att_par, att_gains, mode,
-        armed, wcmd, saturated, sat_steps, world, w_est, lead):
+        armed, wcmd, saturated, sat_steps, world, w_est, lead, motor_scale):
     """Advance n_steps; targets rows are (roll, pitch, yaw, thrust N). Returns the new step."""
     quad = world[1]
     n = quad.shape[0]
@@ -56,7 +56,7 @@ def fly(x, step0, n_steps, dt, att_every, targets, rate_ff, j_hat, att_par, att_
                 for j in range(4):
                     c = w_est[i, j] + (wcmd[i, j] - w_est[i, j]) * gain
                     c = min(max(c, quad[i, 8]), quad[i, 9])
-                    wcmd[i, j] = c
+                    wcmd[i, j] = c * motor_scale[i, j]  # a failed motor (sitl/failures.py)
                     w_est[i, j] = c + (w_est[i, j] - c) * a
         for i in range(n):
             if saturated[i]:
@@ -93,10 +93,12 @@ class Onboard:
         # onboard model of the rotor speeds, starting where the plant's rotors start (thrust0)
         ct = mission.vehicle.thrust_coeff
         self.w_est = np.tile(np.sqrt(np.maximum(thrust0, 0.0) / (4.0 * ct))[:, None], (1, 4))
+        # what of its commanded speed each motor reaches: 1, or less after an injected failure
+        self.motor_scale = np.ones((n, 4))
 
     def fly(self, plant, n_steps: int) -> None:
         """Advance ``plant`` (a ``sim.simulator.Plant``) n_steps with this firmware on board."""
         plant.step = fly(plant.x, plant.step, n_steps, plant.dt, self.every, self.targets,
                          self.rate_ff, self.j_hat, self.par, self.gains, self.mode, self.armed,
                          plant.wcmd, self.saturated, self.sat_steps, plant.world, self.w_est,
-                         self.lead)
+                         self.lead, self.motor_scale)

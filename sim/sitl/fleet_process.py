@@ -498,6 +498,7 @@ class FleetProcess:
             "link_counters": dict(self.link_counters()),
             "vehicle_counters": dict(self.vehicle_counters()),
             "crashes": self.crashes,
+            "faults": [f for v in self.vehicles for f in v.failures.log],
             "lockstep_timeout": bool(self.counters["lockstep_timeout"]),
             "impairments": self.impair.summary() if self.impair is not None else {},
         }

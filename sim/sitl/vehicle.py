@@ -40,6 +40,7 @@ from quadlift.mavlink_bridge import frames, px4
 from quadlift.mavlink_bridge.params import INT32, REAL32, ParamTable
 from quadlift.sim.hold import PositionHold
 from quadlift.sim.sitl import telemetry as tm
+from quadlift.sim.sitl.failures import Failures
 
 M = mavlink
 FORCE_DISARM = 21196
@@ -103,6 +104,7 @@ class Vehicle:
         self.hover_n = mission.nominal_vehicle()[0] * mission.gravity_m_s2
         self.params = self._make_params(mission)
         self.schedules = [tm.Schedule(self.params) for _ in links]
+        self.failures = Failures(index, arrays.motor_scale, links)
         self.hold = PositionHold(mission.nominal_vehicle()[0], self.params["QL_MAX_THRUST"],
                                  self.params["QL_HOLD_KP"], self.params["QL_HOLD_KD"],
                                  self.params["QL_HOLD_KI"], math.radians(self.params["QL_HOLD_TILT"]))
@@ -120,6 +122,9 @@ class Vehicle:
         t.add("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.0, 100.0, "take-off altitude over home, m")
         t.add("MPC_TKO_SPEED", REAL32, 1.5, 0.1, 5.0, "take-off climb speed, m/s")
         t.add("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 3.0, "landing descent speed, m/s")
+        t.add("SYS_FAILURE_EN", INT32, 0, 0, 1, "failure injection (MAV_CMD_INJECT_FAILURE) allowed")
+        t.add("QL_FAIL_MOT_EFF", REAL32, 0.5, 0.0, 1.0,
+              "thrust fraction of a motor degraded by MAV_CMD_INJECT_FAILURE (FAILURE_TYPE_SLOW)")
         t.add("QL_MAX_THRUST", REAL32, mission.vehicle.max_thrust_n, 1.0, 1e5,
               "collective thrust (N) meant by SET_ATTITUDE_TARGET thrust = 1.0",
               on_set=lambda v: setattr(self.hold, "thrust_max", v))
@@ -301,9 +306,8 @@ class Vehicle:
             names = sched.due(now)
             if not names:
                 continue
-            s = self.snapshot()
             link.begin_batch()  # one datagram per link and tick
-            for name in names:
+            for name, s in self.failures.telemetry(names, self.snapshot()):
                 link.send(tm.build(name, self, s))
                 sent += 1
             link.end_batch()
@@ -481,6 +485,8 @@ class Vehicle:
             return self._takeoff(p[6])
         if cmd == M.MAV_CMD_NAV_LAND:
             return self._land()
+        if cmd == M.MAV_CMD_INJECT_FAILURE:
+            return self._inject_failure(p)
         if cmd == M.MAV_CMD_DO_SET_MODE:
             base = _int(p[0])
             if not base & px4.CUSTOM_MODE_ENABLED:
@@ -488,6 +494,20 @@ class Vehicle:
             return self.set_mode(_int(p[1]), _int(p[2]))
         self.counters["unsupported_command"] += 1
         return M.MAV_RESULT_UNSUPPORTED
+
+    def _inject_failure(self, p) -> int:
+        """MAV_CMD_INJECT_FAILURE (sim/sitl/failures.py); refused unless SYS_FAILURE_EN = 1, as PX4."""
+        if int(self.params["SYS_FAILURE_EN"]) != 1:
+            self.counters["failure_refused"] += 1
+            self.statustext(M.MAV_SEVERITY_WARNING, "Failure injection disabled (SYS_FAILURE_EN)")
+            return M.MAV_RESULT_DENIED
+        snap = self.snapshot() if self.state is not None else None
+        result, text = self.failures.inject(_int(p[0]), _int(p[1]), _int(p[2]), self.now_us,
+                                            self.params["QL_FAIL_MOT_EFF"], snap)
+        if text:
+            self.statustext(M.MAV_SEVERITY_CRITICAL, text)
+            self._log(f"vehicle {self.sysid}: {text}")
+        return result
 
     def _takeoff(self, alt_amsl: float) -> int:
         """AUTO.TAKEOFF to ``alt_amsl`` (m above mean sea level, as PX4 takes param7; NaN:
