@@ -83,12 +83,13 @@ def test_failures_are_refused_until_enabled_then_act_and_are_recorded(tmp_path):
 def test_a_degraded_motor_reaches_sqrt_eff_of_its_command_so_eff_of_its_thrust():
     """In the compiled fleet kernel: motor 3 scaled to sqrt(0.5) of its command settles at that
     fraction of the firmware's commanded speed (first-order lag), so its thrust is halved."""
-    from quadlift.mission import load_mission
     from quadlift.sim.fleet import Onboard
     from quadlift.sim.layout import ROTORS, quad_offset
     from quadlift.sim.model import PlantModel
     from quadlift.sim.simulator import Plant
     from quadlift.sim.state import initial_state
+
+    from quadlift.mission import load_mission
 
     m = load_mission("missions/hover.toml")
     model = PlantModel.from_mission(m)
