@@ -13,13 +13,27 @@ from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
 from quadlift.metrics import summarize
+from quadlift.mission import LINK_FAULTS
 from quadlift.progress import show as show_progress
+from quadlift.sim.faults import DEFAULT_MOTOR_EFF, FaultSchedule, motor_scale
 from quadlift.sim.fleet import Onboard
 from quadlift.sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
 from quadlift.sim.model import PlantModel
 from quadlift.sim.simulator import Plant
 from quadlift.sim.state import initial_state
 from quadlift.sim.wind import gusts_for
+
+
+class InProcessError(ValueError):
+    """A mission the in-process runner cannot fly as written (one line)."""
+
+    @classmethod
+    def check(cls, mission) -> None:
+        for j, f in enumerate(mission.faults):
+            if f.kind in LINK_FAULTS:
+                raise cls(f"{mission.source}: faults[{j}].kind: {f.kind} is a fault of a vehicle's "
+                          f"MAVLink telemetry or link, which the in-process run does not have: fly it "
+                          f"with quadlift fly")
 
 
 def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False):
@@ -30,6 +44,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     station, which holds a real fleet there, the in-process flight flies on to the end (nothing
     is at stake, and Table 1 compares whole flights: the paper's SM and FL rows are far off)."""
     kind = kind or mission.controller.kind
+    InProcessError.check(mission)
     model = PlantModel.from_mission(mission)
     x0, w0, _ = initial_state(mission, model)
     plant = Plant(model, x0, mission.rates.physics_dt_s, gusts=gusts_for(mission), wcmd=w0)
@@ -55,6 +70,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     reason = None
     ground = mission.ground.enabled  # (without one, the envelope's altitude floor says a fall)
     crashes = []
+    schedule, faults = FaultSchedule(mission.faults), []
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
@@ -80,6 +96,13 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         if slack_mark is None and t >= transient_s:
             slack_mark = int(plant.slack_events.sum())
         onboard.fly(plant, steps)
+        for start, f in schedule.due(int(round(plant.t * 1e6))):  # motors and cables (no link here)
+            if f.kind == "cable_cut":
+                plant.cut_cable(f.vehicle - 1)
+            else:
+                onboard.motor_scale[f.vehicle - 1, f.motor - 1] = motor_scale(
+                    (1 if f.kind == "motor_off" else 5) if start else 0, DEFAULT_MOTOR_EFF)
+            faults.append({"t_s": plant.t, "vehicle": f.vehicle, "kind": f.kind, "start": start})
         if ground:
             for c in plant.new_crashes(mission.safety.altitude_floor_m):
                 crashes.append(c)
@@ -106,6 +129,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         "saturation_s_per_vehicle": (onboard.sat_steps * dt).tolist(),
         "tilt_or_thrust_limited_s": limited_ticks / mission.rates.ground_hz,
         "crashes": crashes,
+        "faults": faults,
         "final_gains": {
             "payload": ctrl.gains_p.tolist(),
             "formation": ctrl.gains_f.tolist(),

@@ -340,6 +340,25 @@ class Event:
     payload_inertia_kgm2: Vec3
 
 
+FAULT_KINDS = ("motor_off", "motor_degraded", "position_off", "position_stuck", "link_off", "cable_cut")
+#: the faults only a vehicle on MAVLink has (in process there is no telemetry and no link)
+LINK_FAULTS = ("position_off", "position_stuck", "link_off")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """At ``t_s`` (sim time) vehicle ``vehicle`` (1..N) suffers ``kind`` (FAULT_KINDS): a motor
+    (``motor`` 1-4) off or degraded (to ``QL_FAIL_MOT_EFF``, 0.5, of its thrust), its position
+    stream off or stuck, its MAVLink link off, or its cable cut; for ``duration_s`` (None: to the
+    end; a cut cable stays cut). The same failures as MAV_CMD_INJECT_FAILURE (docs/SITL.md)."""
+
+    t_s: float
+    vehicle: int
+    kind: str
+    motor: int = 1
+    duration_s: float | None = None
+
+
 @dataclass(frozen=True)
 class Wind:
     """Seeded discrete 1 - cosine gusts, independent per body and axis.
@@ -767,6 +786,7 @@ class Mission:
     safety: Safety = field(default_factory=Safety)
     ground: Ground = field(default_factory=Ground)
     operation: Operation = field(default_factory=Operation)
+    faults: tuple[Fault, ...] = ()
 
     # ---- conveniences
     @property
@@ -955,6 +975,8 @@ class Mission:
             **({"operation": {k: (v if isinstance(v, bool) else lst(v) if isinstance(v, tuple) else float(v))
                               for k, v in dataclasses.asdict(self.operation).items()}}
                if self.operation.enabled else {}),
+            **({"faults": [{k: v for k, v in dataclasses.asdict(f).items() if v is not None}
+                           for f in self.faults]} if self.faults else {}),
         }
 
     def _safety_dict(self) -> dict[str, float]:
@@ -1105,12 +1127,12 @@ class _Parser:
     def nonneg(self, v, key, **kw) -> float:
         return self.number(v, key, lo=0.0, lo_open=False, **kw)
 
-    def integer(self, v: Any, key: str, *, lo: int, what: str) -> int:
+    def integer(self, v: Any, key: str, *, lo: int, what: str, hi: int | None = None) -> int:
         if isinstance(v, bool) or not isinstance(v, int):
             if isinstance(v, float) and v.is_integer():
                 self.bad(key, v, f"must be an integer (write {int(v)}, not {v!r})", typed=True)
             self.bad(key, v, "must be an integer", typed=True)
-        if v < lo:
+        if v < lo or (hi is not None and v > hi):
             self.bad(key, v, what)
         return int(v)
 
@@ -1175,7 +1197,7 @@ class _Parser:
     TOP_KEYS = ("name", "description", "duration_s", "seed", "gravity_m_s2", "vehicles",
                 "payload", "cables", "formation", "initial", "reference", "events", "wind",
                 "windows", "nominal", "controller", "rates", "origin", "link", "safety", "ground",
-                "operation")
+                "operation", "faults")
 
     def mission(self, data: dict) -> Mission:
         d = self.table(data, "", self.TOP_KEYS)
@@ -1210,7 +1232,8 @@ class _Parser:
                     link=self.link(d.get("link", {}), seed, count, duration),
                     safety=self.safety(d.get("safety", {}), duration),
                     ground=self.ground(d.get("ground", _MISSING)),
-                    operation=self.operation(d.get("operation", _MISSING)))
+                    operation=self.operation(d.get("operation", _MISSING)),
+                    faults=self.faults(d.get("faults", []), count, duration))
         self.check_formation(m)
         self.check_operation(m)
         self.check_above_ground(m)
@@ -1702,6 +1725,31 @@ class _Parser:
             else:
                 vals[f.name] = self.positive(t.get(f.name, getattr(b, f.name)), k + f.name)
         return Operation(**vals)
+
+    def faults(self, data, count: int, duration: float) -> tuple[Fault, ...]:
+        if not isinstance(data, list):
+            self.bad("faults", data, "must be an array of tables ([[faults]])", typed=True)
+        out = []
+        for j, e in enumerate(data):
+            p = f"faults[{j}]"
+            t = self.table(e, p, tuple(f.name for f in dataclasses.fields(Fault)))
+            for k in ("t_s", "vehicle", "kind"):
+                if k not in t:
+                    self.fail(f"{p}.{k}", "missing; every [[faults]] entry needs t_s, vehicle and kind")
+            ts = self.nonneg(t["t_s"], p + ".t_s")
+            if ts > duration:
+                self.bad(p + ".t_s", ts, f"must be within [0, duration_s = {duration:g}]")
+            vehicle = self.integer(t["vehicle"], p + ".vehicle", lo=1, hi=count,
+                                   what=f"must be a vehicle, 1..{count}")
+            kind = self.choice(t["kind"], p + ".kind", FAULT_KINDS)
+            motor = self.integer(t.get("motor", 1), p + ".motor", lo=1, hi=4, what="must be a motor, 1..4")
+            dur = t.get("duration_s")
+            if dur is not None:
+                dur = self.positive(dur, p + ".duration_s")
+                if kind == "cable_cut":
+                    self.fail(p + ".duration_s", "a cut cable stays cut: leave duration_s out")
+            out.append(Fault(ts, vehicle, kind, motor, dur))
+        return tuple(sorted(out, key=lambda f: f.t_s))
 
     def check_operation(self, m: Mission) -> None:
         """A start on the ground needs a ground and the operation that lifts from it; the

@@ -50,6 +50,10 @@ class Plant:
     def t(self) -> float:
         return self.step * self.dt
 
+    def cut_cable(self, i: int) -> None:
+        """Cable i parts: its rest length becomes infinite, so it never pulls again."""
+        self.model.cables[i, 5] = np.inf
+
     @property
     def n(self) -> int:
         return self.model.n

@@ -196,7 +196,7 @@ BAD_CASES = [
      " size_m"),
     ("unknown top-level key", "durration_s = 10\n",
      "durration_s: unknown key; allowed keys: cables, controller, description, duration_s, "
-     "events, formation, gravity_m_s2, ground, initial, link, name, nominal, operation, origin, payload, "
+     "events, faults, formation, gravity_m_s2, ground, initial, link, name, nominal, operation, origin, payload, "
      "rates, reference, safety, seed, vehicles, wind, windows"),
     ("top-level key under a table", "[wind]\nenabled = false\nevents = []\n",
      "wind.events: unknown key; allowed keys: enabled, gust_duration_s, gust_gap_s, "

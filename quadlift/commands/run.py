@@ -79,8 +79,13 @@ def cmd_run(args) -> int:
         raise CliError(f"--log-hz: got {args.log_hz}; must be a positive number")
     m = mission_for(args.mission, args.mass_error, args.seed, args.sets, args.controller)
     kind = m.controller.kind
+    from quadlift.inprocess import InProcessError, run_mission
+
+    try:
+        InProcessError.check(m)
+    except InProcessError as e:
+        raise CliError(str(e)) from None
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-{kind}"))
-    from quadlift.inprocess import run_mission
 
     print(f"quadlift run: {m.name} ({m.source}), controller {kind}, mass error "
           f"{m.nominal.mass_error:+.0%}, gust seed {m.wind.seed}", file=sys.stderr)

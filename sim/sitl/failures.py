@@ -18,10 +18,9 @@ Anything else is MAV_RESULT_UNSUPPORTED. Every accepted injection is recorded (t
 type, instance) for sitl_summary.json and said in a STATUSTEXT.
 """
 
-import math
-
 import numpy as np
 from pymavlink.dialects.v20 import common as M
+from quadlift.sim.faults import INJECTION, motor_scale
 
 POSITION_STREAMS = frozenset(("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT"))
 UNITS = {M.FAILURE_UNIT_SYSTEM_MOTOR: "motor", M.FAILURE_UNIT_SENSOR_GPS: "position",
@@ -53,7 +52,7 @@ class Failures:
         if unit == "motor":
             if not 0 <= instance <= 4:
                 return M.MAV_RESULT_DENIED, None
-            scale = {"ok": 1.0, "off": 0.0, "degraded": math.sqrt(efficiency)}[kind]
+            scale = motor_scale(type_id, efficiency)
             cols = range(4) if instance == 0 else (instance - 1,)
             for j in cols:
                 self.motor_scale[self.index, j] = scale
@@ -69,6 +68,19 @@ class Failures:
         self.log.append({"t_s": now_us * 1e-6, "vehicle": self.index + 1, "unit": unit, "type": kind,
                          "instance": int(instance)})
         return M.MAV_RESULT_ACCEPTED, ("Failure cleared: " if kind == "ok" else "Failure injected: ") + what
+
+    def scheduled(self, fault, start: bool, now_us: int, efficiency: float, snapshot):
+        """A mission [[faults]] entry (not a cable cut) starting or ending: the same injection."""
+        unit, ftype = INJECTION[fault.kind]
+        instance = fault.motor if unit == M.FAILURE_UNIT_SYSTEM_MOTOR else 0
+        return self.inject(unit, ftype if start else M.FAILURE_TYPE_OK, instance, now_us, efficiency,
+                           snapshot)
+
+    def cut(self, now_us: int) -> str:
+        """The vehicle's cable was cut (the plant's job): recorded and said like any failure."""
+        self.log.append({"t_s": now_us * 1e-6, "vehicle": self.index + 1, "unit": "cable", "type": "cut",
+                         "instance": 0})
+        return "Failure injected: cable cut"
 
     def telemetry(self, names, snapshot):
         """The streams due (names) and the snapshot each is built from, after the position failure."""

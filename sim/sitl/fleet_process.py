@@ -44,6 +44,7 @@ from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
+from quadlift.sim.faults import FaultSchedule
 from quadlift.sim.fleet import Onboard
 from quadlift.sim.layout import POS, QUAT, RATE, ROTORS, VEL, quad_offset
 from quadlift.sim.model import PlantModel
@@ -156,6 +157,7 @@ class FleetProcess:
                 self._fd_map[link.fileno()] = (i, k, link)
         self._fds = list(self._fd_map)
         self.impair = LinkImpairments(mission.link, n, self.tick_us) if mission.link.active else None
+        self._faults = FaultSchedule(mission.faults)
         self._up = [[None, None] for _ in range(n)]  # impaired channels per vehicle and link
         self._down = [[None, None] for _ in range(n)]
         self._answered_ms = [-1] * n  # impaired lockstep: the tick each vehicle's link last saw answered
@@ -332,7 +334,22 @@ class FleetProcess:
         else:
             for c in self.plant.new_crashes(self._floor):
                 self._note_crash(c)
+        self._apply_faults()
         self._refresh()
+
+    def _apply_faults(self) -> None:
+        """The mission's [[faults]] due by now, through each vehicle's failure injection."""
+        for start, f in self._faults.due(self.now_us):
+            v = self.vehicles[f.vehicle - 1]
+            if f.kind == "cable_cut":
+                self.plant.cut_cable(f.vehicle - 1)
+                text = v.failures.cut(self.now_us)
+            else:
+                snap = v.snapshot() if v.state is not None else None
+                _, text = v.failures.scheduled(f, start, self.now_us, v.params["QL_FAIL_MOT_EFF"], snap)
+            if text:
+                v.statustext(M.MAV_SEVERITY_CRITICAL, text)
+                self.log.warning("vehicle %d: %s at t = %.3f s (mission [[faults]])", v.sysid, text, self.t)
 
     def _note_crash(self, c: dict) -> None:
         """A body that hit the ground too fast, or without a ground fell below the floor

@@ -1,0 +1,93 @@
+"""The mission's [[faults]] (quadlift.mission.Fault, sim/faults.py): parsed with one-line errors,
+flown in process (motors and cables) and through MAVLink (every kind, via the vehicles' failure
+injection), with closed-loop outcomes."""
+
+import json
+
+import numpy as np
+import pytest
+from quadlift.sim.faults import FaultSchedule
+
+from quadlift.inprocess import InProcessError, run_mission
+from quadlift.mission import MissionError, parse_mission
+from quadlift.overrides import mission_with
+from tests.test_gcs import fly, short_paper
+
+
+def test_the_schedule_gives_each_edge_once_in_time_order():
+    m = parse_mission({"faults": [{"t_s": 5.0, "vehicle": 1, "kind": "motor_off", "duration_s": 2.0},
+                                  {"t_s": 6.0, "vehicle": 2, "kind": "cable_cut"}]}, "t")
+    s = FaultSchedule(m.faults)
+    assert s.due(4_999_999) == []
+    assert [(a, f.kind) for a, f in s.due(6_000_000)] == [(True, "motor_off"), (True, "cable_cut")]
+    assert [(a, f.kind) for a, f in s.due(7_000_000)] == [(False, "motor_off")]
+    assert s.due(99_000_000) == []
+
+
+@pytest.mark.parametrize("fault, message", [
+    ({"t_s": 5.0, "vehicle": 0, "kind": "motor_off"}, "faults[0].vehicle: got 0; must be a vehicle, 1..4"),
+    ({"t_s": 5.0, "vehicle": 1, "kind": "motor_off", "motor": 5},
+     "faults[0].motor: got 5; must be a motor, 1..4"),
+    ({"t_s": 500.0, "vehicle": 1, "kind": "motor_off"},
+     "faults[0].t_s: got 500.0; must be within [0, duration_s = 100]"),
+    ({"t_s": 5.0, "vehicle": 1, "kind": "cable_cut", "duration_s": 1.0},
+     "faults[0].duration_s: a cut cable stays cut: leave duration_s out"),
+    ({"vehicle": 1, "kind": "motor_off"},
+     "faults[0].t_s: missing; every [[faults]] entry needs t_s, vehicle and kind"),
+])
+def test_a_bad_fault_is_refused_in_one_line(fault, message):
+    with pytest.raises(MissionError) as e:
+        parse_mission({"faults": [fault]}, "t")
+    assert str(e.value) == f"t: {message}"
+
+
+def test_a_degraded_motor_flies_on_within_twice_the_nominal_rms():
+    """Issue 17: one motor of four at 50 % thrust from t = 30 s, in process, +50 %, seed 1."""
+    nominal, _ = run_mission(mission_with("missions/paper.toml", {}))
+    s, _ = run_mission(mission_with("missions/paper.toml", {"faults": [
+        {"t_s": 30.0, "vehicle": 2, "kind": "motor_degraded", "motor": 1}]}))
+    assert s["status"] == "completed" and s["faults"][0]["kind"] == "motor_degraded"
+    for w, w0 in zip(s["windows"], nominal["windows"], strict=True):
+        assert w["rms_m"]["norm"] <= 2.0 * w0["rms_m"]["norm"], (w, w0)
+
+
+def test_a_motor_off_brings_its_vehicle_down_and_the_flight_is_not_a_success():
+    s, log = run_mission(mission_with("missions/paper.toml", {"faults": [
+        {"t_s": 20.0, "vehicle": 3, "kind": "motor_off", "motor": 2}]}))
+    assert s["status"] == "diverged" and s["reason"], s["reason"]
+
+
+def test_a_cut_cable_pulls_no_more():
+    cut = [{"t_s": 20.0, "vehicle": 1, "kind": "cable_cut"}]
+    s, log = run_mission(mission_with("missions/paper.toml", {"duration_s": 30.0, "windows": [], "events": [],
+                                                              "faults": cut}))
+    a = log.arrays()
+    after, before = a["t"] > 20.05, (a["t"] > 15.0) & (a["t"] < 20.0)
+    assert np.all(a["tension"][after, 0] == 0.0) and np.all(a["tension"][before, 0] > 0.0)
+
+
+def test_link_faults_are_refused_in_process():
+    m = mission_with("missions/paper.toml", {"faults": [{"t_s": 20.0, "vehicle": 1, "kind": "position_off"}]})
+    with pytest.raises(InProcessError, match=r"faults\[0\]\.kind: position_off is a fault of a vehicle's "
+                       r"MAVLink telemetry or link, which the in-process run does not have: fly it with "
+                       r"quadlift fly$"):
+        run_mission(m)
+
+
+def test_scheduled_faults_through_mavlink_are_said_and_recorded(tmp_path):
+    """Lockstep: a degraded motor from 4 s and vehicle 2's position stream stuck for 0.3 s (under
+    the station's 0.5 s stale bound): the vehicles say so, the station relays it, the flight
+    completes, and sitl_summary.json records each edge at its sim time."""
+    text = short_paper(tmp_path, duration=10.0).read_text() + (
+        '\n[[faults]]\nt_s = 4.0\nvehicle = 1\nkind = "motor_degraded"\nmotor = 2\n'
+        '\n[[faults]]\nt_s = 6.0\nvehicle = 2\nkind = "position_stuck"\nduration_s = 0.3\n')
+    mission = tmp_path / "faults.toml"
+    mission.write_text(text)
+    r = fly(mission, tmp_path / "out", "--lockstep", offset=1900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "vehicle 1 says: Failure injected: motor 2 degraded" in r.stderr
+    assert "vehicle 2 says: Failure injected: position stuck" in r.stderr
+    assert "vehicle 2 says: Failure cleared: position ok" in r.stderr
+    faults = json.loads((tmp_path / "out" / "sitl_summary.json").read_text())["faults"]
+    assert [(f["vehicle"], f["unit"], f["type"], round(f["t_s"], 3)) for f in faults] == [
+        (1, "motor", "degraded", 4.0), (2, "position", "stuck", 6.0), (2, "position", "ok", 6.3)]
