@@ -196,8 +196,8 @@ BAD_CASES = [
      " size_m"),
     ("unknown top-level key", "durration_s = 10\n",
      "durration_s: unknown key; allowed keys: cables, controller, description, duration_s, "
-     "events, faults, formation, gravity_m_s2, ground, initial, link, name, nominal, operation, origin, payload, "
-     "rates, reference, safety, seed, vehicles, wind, windows"),
+     "events, faults, formation, gravity_m_s2, ground, initial, link, name, nominal, operation, "
+     "origin, payload, rates, reference, safety, seed, vehicles, wind, windows"),
     ("top-level key under a table", "[wind]\nenabled = false\nevents = []\n",
      "wind.events: unknown key; allowed keys: enabled, gust_duration_s, gust_gap_s, "
      "payload_force_n, payload_moment_nm, quad_force_n, quad_moment_nm, seed"),
