@@ -701,10 +701,12 @@ class GroundStation:
         span = (self.answered_us - self.control_start_us) / self.tick_us + 1
         return self.counters["ticks"] / span, self._arrived / max(self.counters["ticks"], 1)
 
-    def _keeping_up(self, t_us: int) -> None:
-        """Say once, after 2 s of sim time, if the station answers fewer than 95 % of its ticks
-        (real time: a tick it reaches late is skipped, its interval integrated over)."""
-        if self._said_behind or self.cfg.lockstep or t_us - self.control_start_us < 2e6:
+    def _keeping_up(self, t_us: int, final: bool = False) -> None:
+        """Say once, after 2 s of sim time (or at the end of a shorter flight), if the station
+        answers fewer than 95 % of its ticks (real time: a tick it reaches late is skipped, its
+        interval integrated over)."""
+        if self._said_behind or self.cfg.lockstep or self.control_start_us is None \
+                or not self.counters["ticks"] or (t_us - self.control_start_us < 2e6 and not final):
             return
         rate, _ = self._answer_stats()
         if rate < 0.95:
@@ -751,6 +753,7 @@ class GroundStation:
         if self.cfg.progress and self.latest is not None:
             self._progress(self.latest.t)
             sys.stderr.write("\n")
+        self._keeping_up(self.answered_us, final=True)
         if self.reason:
             self._say(f"{status}: {self.reason}")
         if self.op is not None and self.op.finished:
