@@ -604,10 +604,6 @@ class GroundStation:
             while v.statustexts:
                 self._say(f"vehicle {v.sysid} says: {v.statustexts.popleft()}")
 
-    def _pending(self) -> bool:
-        """Lockstep: the newest sample is still unanswered (its vehicle states came later)."""
-        return self.latest is not None and self.latest.t_us > self.answered_us
-
     def _next_us(self) -> int:
         return self.answered_us + self.tick_us if self.answered_us >= 0 else 0
 

@@ -12,15 +12,16 @@ I/O). Phases, in order (docs/OPERATION.md has each one's entry, exit and timeout
              grows at ``pickup_tension_rate_n_s``, until the payload is ``liftoff_height_m``
              off the ground: the tension rises at a set rate, whatever the payload weighs.
 ``climb``    the payload controller takes over, told what the vehicles carry (their commanded
-             thrusts: ``GroundControl.engage``, bumpless); a minimum-jerk path takes the payload
-             from where it lifted off to the route's start.
+             thrusts, through its take-over hook ``GroundControl.engage``); a minimum-jerk path
+             takes the payload from where it lifted off to the route's start.
 ``route``    the mission's reference, on route time (t minus the route's start).
 ``transfer`` a minimum-jerk path from where the route ended to above the set-down point.
 ``setdown``  the payload descends at ``setdown_speed_m_s`` until it rests on the ground.
 ``slacken``  the vehicles, on their own position loops again, descend until every cable is
              slack by geometry (vehicle to attachment point shorter than the rest length).
 ``land``     each vehicle moves ``land_offset_m`` outward and descends to the ground.
-``done``     every vehicle has landed: thrust 0 (a real fleet is disarmed by its station).
+``done``     every vehicle has landed: thrust 0 (through MAVLink the station then commands
+             AUTO.LAND, and the vehicles disarm themselves).
 
 In the phases without the payload controller (takeoff, pickup, slacken, land) each vehicle
 flies a position loop of the station's own (PX4's outer loop, in the station): a PD with
