@@ -509,8 +509,6 @@ class GroundStation:
             wait_note = now + 2.0
             if self._stale_since is not None and self._held_from_us >= 0:
                 self._ref_shift_us += max(t_us - self._held_from_us - self.tick_us, 0)
-                self.flog.ref_shift = self._ref_shift_us * 1e-6 + (
-                    self.op.route_start_s or 0.0 if self.op is not None else 0.0)
             self._control(t_us, now)
             if self._stale_since is not None:  # after the tick's setpoints: PX4 wants a stream
                 self._say("data fresh again: re-engaging OFFBOARD")
@@ -585,18 +583,11 @@ class GroundStation:
     def _envelope(self, t_us: int) -> str | None:
         """Why the flight left the mission's [safety] envelope this tick, or None (an operation's
         payload bounds hold while the payload controller flies; the altitude floor always)."""
-        if self.op is not None and not self.op.flying_payload:
-            s = self.latest
-            floor = self.mission.safety.altitude_floor_m
-            low = int(np.argmin(self._quad_m[:, 2]))
-            if not (s.position[2] >= floor and self._quad_m[low, 2] >= floor):
-                return f"payload or vehicle {low + 1} below the floor {floor:g} m at t = {t_us * 1e-6:.2f} s"
-            return None
         t = t_us * 1e-6
         s = self.latest
         return self._env.breach(t, t - (self.control_start_us or 0) * 1e-6,
                                 float(np.linalg.norm(self.ctrl.tick.error)), s.position, s.quaternion,
-                                self._quad_m)
+                                self._quad_m, self.op is None or self.op.flying_payload)
 
     def _relay_statustexts(self) -> None:
         """The vehicles' own words (failsafes, refusals) go to the user as they come."""
@@ -642,13 +633,14 @@ class GroundStation:
         if self._t_prev_us is not None:
             steps = min(max(int(round((t_act_us - self._t_prev_us) / self.tick_us)), 1), 8)
         self._t_prev_us = t_act_us
-        targets = self.ctrl.update(t - self._ref_shift_us * 1e-6, p_p, v_p, q_p, quad_p, quad_v,
-                                   dt=steps * self._dt)
+        t_mission = t - self._ref_shift_us * 1e-6  # the mission's clock, paused while the fleet held
+        targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
+        route0 = 0.0
         if self.op is not None:
-            self.op.observe_tensions(t - self._ref_shift_us * 1e-6, s.tensions)
-            if self.op.route_start_s is not None:  # the windows and the log on route time
-                self.flog.window_offset = self.op.route_start_s
-                self.flog.ref_shift = self._ref_shift_us * 1e-6 + self.op.route_start_s
+            self.op.observe_tensions(t_mission, s.tensions)
+            route0 = self.op.route_start_s or 0.0
+            self.flog.window_offset = route0  # the windows on route time
+        self.flog.ref_shift = self._ref_shift_us * 1e-6 + route0
         if self.cfg.predict and t_act_us != t_us:
             self._history.add(t, self.ctrl.accelerations(p_p, quad_p))
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
@@ -788,11 +780,7 @@ class GroundStation:
     def _stand_down(self, vehicles) -> None:
         """Disarm (on the ground: a normal disarm) the vehicles an aborted start had armed."""
         if vehicles:
-            pend = self.fleet.start_command(M.MAV_CMD_COMPONENT_ARM_DISARM, (0,), vehicles, self._clock(),
-                                            **self._retry)
-            end = time.perf_counter() + 5.0
-            while not pend.service(self._clock()) and time.perf_counter() < end:
-                self._keep_ticking(0.01)
+            self._final(None, None, M.MAV_CMD_COMPONENT_ARM_DISARM, (0,), vehicles=vehicles)
             self._say(f"disarmed on the ground: vehicle(s) {[i + 1 for i in vehicles]}")
 
     def _keep_ticking(self, timeout: float) -> None:
@@ -809,11 +797,12 @@ class GroundStation:
             idle = np.zeros((self.n, 4))
             self.fleet.send_attitude_targets(self.answered_us // 1000, idle, self.max_thrust)
 
-    def _final(self, main, sub, cmd=M.MAV_CMD_DO_SET_MODE, params=None, wall_s: float = 5.0) -> dict:
-        """One last command to every vehicle, retransmitted; an impaired lockstep simulator is
-        kept ticking (clock answers only) so that delayed answers can arrive. Bounded."""
+    def _final(self, main, sub, cmd=M.MAV_CMD_DO_SET_MODE, params=None, wall_s: float = 5.0,
+               vehicles=None) -> dict:
+        """One last command to every vehicle (or the indices ``vehicles``), retransmitted; a
+        lockstep simulator is kept ticking so that delayed answers can arrive. Bounded."""
         params = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub) if params is None else params
-        pend = self.fleet.start_command(cmd, params, None, self._clock(), **self._retry)
+        pend = self.fleet.start_command(cmd, params, vehicles, self._clock(), **self._retry)
         end = time.perf_counter() + wall_s
         while not pend.service(self._clock()) and time.perf_counter() < end:
             self._keep_ticking(0.01)

@@ -23,18 +23,20 @@ class Envelope:
         self._attach = attach_body
 
     def breach(self, t: float, since: float, error: float, p_p: np.ndarray, q_p: np.ndarray,
-               quad_p: np.ndarray) -> str | None:
+               quad_p: np.ndarray, payload_bounds: bool = True) -> str | None:
         """At sim time ``t``, ``since`` seconds after control began (a station that takes over
         late, after a Hold, starts where the payload is), with the payload ``error`` m from its
-        reference, the payload at ``p_p`` / ``q_p`` and the vehicles at ``quad_p``."""
+        reference, the payload at ``p_p`` / ``q_p`` and the vehicles at ``quad_p``.
+        ``payload_bounds`` false (an operation's phases on the ground, cables slack): only the
+        altitude floor holds, not the payload's error or the cable angles."""
         sf = self.safety
         if self._check_from is None:  # no windows: tight once the payload has been within it
-            self._captured = self._captured or error <= sf.payload_error_m
+            self._captured = self._captured or (payload_bounds and error <= sf.payload_error_m)
             tight = self._captured
         else:
             tight = since >= self._check_from
         bound = sf.payload_error_m if tight else sf.startup_error_m
-        if not error <= bound:
+        if payload_bounds and not error <= bound:
             return f"payload {error:.2f} m from its reference at t = {t:.2f} s (bound {bound:g} m)"
         if not p_p[2] >= sf.altitude_floor_m:
             return (f"payload at z = {p_p[2]:.2f} m below the floor "
@@ -43,7 +45,7 @@ class Envelope:
         if not low_z >= sf.altitude_floor_m:
             return (f"vehicle {low + 1} at z = {low_z:.2f} m below the floor {sf.altitude_floor_m:g} m "
                     f"at t = {t:.2f} s")
-        if not cos >= self._cos_cable:
+        if payload_bounds and not cos >= self._cos_cable:
             ang = math.degrees(math.acos(max(-1.0, min(1.0, cos)))) if math.isfinite(cos) else math.nan
             return (f"cable {steep + 1} at {ang:.1f} deg from vertical at t = {t:.2f} s (bound "
                     f"{sf.max_cable_angle_deg:g} deg)")

@@ -15,7 +15,7 @@ from quadlift.flightlog import FlightLog
 from quadlift.metrics import summarize
 from quadlift.mission import LINK_FAULTS
 from quadlift.progress import show as show_progress
-from quadlift.sim.faults import DEFAULT_MOTOR_EFF, FaultSchedule, motor_scale
+from quadlift.sim.faults import DEFAULT_MOTOR_EFF, INJECTION, FaultSchedule, motor_scale
 from quadlift.sim.fleet import Onboard
 from quadlift.sim.layout import POS, QUAT, ROTORS, VEL, quad_offset
 from quadlift.sim.model import PlantModel
@@ -84,10 +84,10 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             if op.failed or op.finished:
                 reason = reason or (f"operation {op.failed}" if op.failed else None)
                 break
-        if reason is None and (op is None or op.flying_payload):  # the first breach is the
-            e = ctrl.tick.error  # flight's status; it flies on (see run_mission)
+        if reason is None:  # the first breach is the flight's status; it flies on (see run_mission)
+            e = ctrl.tick.error
             reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), p_p, q_p,
-                                     quad_p)
+                                     quad_p, op is None or op.flying_payload)
         onboard.targets[:] = targets
         if log.wants(tick):
             _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx)
@@ -101,7 +101,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
                 plant.cut_cable(f.vehicle - 1)
             else:
                 onboard.motor_scale[f.vehicle - 1, f.motor - 1] = motor_scale(
-                    (1 if f.kind == "motor_off" else 5) if start else 0, DEFAULT_MOTOR_EFF)
+                    INJECTION[f.kind][1] if start else 0, DEFAULT_MOTOR_EFF)
             faults.append({"t_s": plant.t, "vehicle": f.vehicle, "kind": f.kind, "start": start})
         if ground:
             for c in plant.new_crashes(mission.safety.altitude_floor_m):

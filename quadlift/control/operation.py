@@ -44,6 +44,7 @@ _KI = 4.0  # 1/s^3: the vertical integral's rate (a PID is stable for ki < kp kd
 APPROACH_M = 0.1  # m of slack left below which a pickup climb slows (to a tenth at taut)
 TAKEOVER_WATCH_S = 10.0  # s after lift-off over which the take-over's excursion is measured
 LIFTOFF_WATCH_S = 3.0  # s after lift-off that still count toward its peak tension
+PAYLOAD_PHASES = ("climb", "route", "transfer", "setdown")  # the payload controller flies these
 
 
 @dataclass
@@ -51,7 +52,7 @@ class PhaseRecord:
     name: str
     start_s: float
     end_s: float | None = None
-    outcome: str = "running"  # "completed", "timed out", "aborted"
+    outcome: str = "running"  # then "completed" or "timed out"
 
     def as_dict(self) -> dict:
         return {"phase": self.name, "start_s": self.start_s, "end_s": self.end_s,
@@ -97,7 +98,6 @@ class Operation:
         self._landed = np.zeros(n, bool)
         self.touchdown = {"payload_m_s": None, "vehicles_m_s": [None] * n}
         self._payload_down = False
-        self._inner_on = False
         weight = mission.payload.mass_kg * mission.gravity_m_s2
         self.hover_tension_n = float(static_tensions(self.attach, self.dirs.T, np.eye(3), weight)[0].max())
         self.peak_liftoff_n = 0.0
@@ -113,22 +113,15 @@ class Operation:
     @property
     def flying_payload(self) -> bool:
         """Is the payload controller in charge (its error is the payload's from its path)?"""
-        return self._inner_on
+        return self.phase in PAYLOAD_PHASES
 
     def engage(self, thrust_n, quad_q) -> None:
         """The start is on the ground: the payload controller is engaged at lift-off instead."""
 
-    def link_delay(self, delay_s: float) -> None:
-        self.inner.link_delay(delay_s)
-
     def accelerations(self, p_p, quad_p):
-        return self.inner.accelerations(p_p, quad_p) if self._inner_on else np.zeros((self.n + 1, 3))
+        return self.inner.accelerations(p_p, quad_p) if self.flying_payload else np.zeros((self.n + 1, 3))
 
-    @property
-    def qp_fallbacks(self) -> int:
-        return self.inner.qp_fallbacks
-
-    def __getattr__(self, name):  # tick, gains, biases, masses, directions: the payload controller's
+    def __getattr__(self, name):  # tick, gains, biases, masses, link_delay...: the payload controller's
         if name in ("inner", "__setstate__"):
             raise AttributeError(name)
         return getattr(self.inner, name)
@@ -144,7 +137,7 @@ class Operation:
         if ph == "climb" and t - self._liftoff_s <= TAKEOVER_WATCH_S:  # how bumpless the take-over is
             off = float(np.linalg.norm(np.asarray(p_p) - self.path_state(t)[0]))
             self.takeover_max_m = max(self.takeover_max_m, off)
-        if ph in ("climb", "route", "transfer", "setdown"):
+        if ph in PAYLOAD_PHASES:
             out = self.inner.update(t, p_p, v_p, q_p, quad_p, quad_v, dt=dt)
             self.targets[:] = out
             return self.targets
@@ -161,9 +154,9 @@ class Operation:
         return self.targets
 
     # ------------------------------------------------------------------ phases
-    def _enter(self, t: float, name: str, outcome: str = "completed") -> None:
+    def _enter(self, t: float, name: str) -> None:
         rec = self.timeline[-1]
-        rec.end_s, rec.outcome = t, outcome
+        rec.end_s, rec.outcome = t, "completed"
         self.phase = name
         self.timeline.append(PhaseRecord(name, t))
         if name == "done":
@@ -205,10 +198,9 @@ class Operation:
             if p_p[2] > self.rest_z + op.liftoff_height_m:
                 self._enter(t, "climb")
                 self._liftoff_s = t
-                self.inner.engage(self._thrust_newtons(), self._quats())
+                self.inner.engage(self.targets[:, 3].copy(), self._quats())
                 start = np.asarray(reference_state(self.mission.reference, 0.0)[0])
                 self._path = (t, op.climb_s, np.array(p_p, float), start)
-                self._inner_on = True
         elif ph == "climb":
             if since >= op.climb_s:
                 self._enter(t, "route")
@@ -226,7 +218,6 @@ class Operation:
         elif ph == "setdown":
             if self._payload_down and abs(v_p[2]) < 0.05:
                 self._enter(t, "slacken")
-                self._inner_on = False
                 self._sp[:] = quad_p
                 self._sp_v[:] = 0.0
                 self._integral[:] = (self.targets[:, 3] / self.m_q - self.inner.g)  # carry on the thrust held
@@ -319,9 +310,6 @@ class Operation:
             roll, pitch, thrust, _ = thrust_attitude(u[0], u[1], max(u[2], 0.0), self.yaw,
                                                      self.max_tilt)
             self.targets[i] = (roll, pitch, self.yaw, min(thrust, self.max_thrust))
-
-    def _thrust_newtons(self) -> np.ndarray:
-        return self.targets[:, 3].copy()
 
     def _quats(self) -> np.ndarray:
         """The attitudes the vehicles were last commanded (what they hold, near enough)."""
