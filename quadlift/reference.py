@@ -49,6 +49,41 @@ def minimum_jerk(tau):
     return s, ds, dds
 
 
+def eased_start(t: float, duration: float) -> tuple[float, float, float]:
+    """A motion at unit speed that starts from rest, its speed rising along a minimum-jerk
+    ramp of ``duration``: (distance covered, speed, its derivative) at time t (0 before 0)."""
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t >= duration:
+        return t - 0.5 * duration, 1.0, 0.0
+    tau = t / duration
+    s, ds, _ = minimum_jerk(tau)
+    return duration * tau**4 * (2.5 - 3.0 * tau + tau * tau), float(s), float(ds) / duration
+
+
+def quintic_path(p0, v0, a0, p1, duration: float) -> np.ndarray:
+    """(6, 3) coefficients, in tau = t / duration, of the quintic that leaves (p0, v0, a0) and
+    arrives at rest at p1: a minimum-jerk path that starts as the body is already moving, so a
+    loop that takes over on it sees no step in position or velocity (``quintic_state``)."""
+    c = np.zeros((6, 3))
+    c[0], c[1], c[2] = p0, np.asarray(v0, float) * duration, 0.5 * np.asarray(a0, float) * duration**2
+    # the end: p(1) = p1, p'(1) = p''(1) = 0, in c3, c4, c5
+    m = np.array([[1.0, 1.0, 1.0], [3.0, 4.0, 5.0], [6.0, 12.0, 20.0]])
+    rhs = np.stack([np.asarray(p1, float) - c[0] - c[1] - c[2], -c[1] - 2.0 * c[2], -2.0 * c[2]])
+    c[3:] = np.linalg.solve(m, rhs)
+    return c
+
+
+def quintic_state(coeffs: np.ndarray, duration: float, t: float):
+    """(p, v, a) of a ``quintic_path`` at time t from its start (held at its end after it)."""
+    tau = min(max(t / duration, 0.0), 1.0)
+    powers = tau ** np.arange(6)
+    p = powers @ coeffs
+    v = (np.arange(1, 6) * powers[:5]) @ coeffs[1:] / duration
+    a = (np.array([2.0, 6.0, 12.0, 20.0]) * powers[:4]) @ coeffs[2:] / duration**2
+    return p, v, a
+
+
 def reference_state(ref: Reference, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Desired payload position, velocity and acceleration at time ``t`` (s)."""
     t = float(t)

@@ -70,3 +70,20 @@ def test_a_mission_that_cannot_fly_the_operation_is_refused_in_one_line(edit, me
 def test_the_lift_mission_loads_with_its_operation():
     m = load_mission(LIFT)
     assert m.initial.on_ground and m.operation.enabled and m.ground.enabled
+
+
+@pytest.mark.parametrize("mass_error", [0.5, -0.5])
+def test_the_pickup_weighs_the_load_and_the_lift_off_is_bumpless_in_calm_air(mass_error):
+    """Without wind the pickup weighs each vehicle (hovering on slack cables) within 1 % and
+    the payload (as it leaves the ground) within 3 % of their true masses, with nominal
+    masses 50 % off; the payload controller then starts from them, and the payload stays
+    within 0.3 m of its climbing path over the 10 s after lift-off."""
+    from quadlift.overrides import mission_with
+
+    m = mission_with(str(LIFT), {"mass_error": mass_error, "wind.enabled": False})
+    s, _ = run_mission(m)
+    assert s["status"] == "completed", s["reason"]
+    weighed = s["operation"]["weighed"]
+    np.testing.assert_allclose(weighed["vehicles_kg"], m.vehicle.mass_kg, rtol=0.01)
+    assert weighed["payload_kg"] == pytest.approx(m.payload.mass_kg, rel=0.03)
+    assert s["operation"]["liftoff"]["max_error_10s_m"] <= 0.3, s["operation"]["liftoff"]

@@ -96,3 +96,38 @@ def test_reference_from_a_mission():
     m = parse_mission({"reference": {"kind": "hover", "position_m": [0, 0, 5]}}, "x")
     p, v, a = reference_state(m.reference, 12.0)
     assert p.tolist() == [0.0, 0.0, 5.0] and not v.any() and not a.any()
+
+
+def test_a_quintic_path_leaves_a_moving_state_and_arrives_at_rest():
+    """The take-over's path: it starts at the body's position, velocity and acceleration and
+    ends at rest at its goal, with the derivatives it reports being its own."""
+    from quadlift.reference import quintic_path, quintic_state
+
+    p0, v0, a0, p1, dur = np.array([0.0, 0.0, 0.55]), np.array([0.1, 0.0, 0.14]), np.array([0.0, 0.0, 0.3]), \
+        np.array([0.0, 4.2, 15.0]), 15.0
+    c = quintic_path(p0, v0, a0, p1, dur)
+    start, end = quintic_state(c, dur, 0.0), quintic_state(c, dur, dur)
+    np.testing.assert_allclose(np.concatenate(start), np.concatenate([p0, v0, a0]), atol=1e-12)
+    np.testing.assert_allclose(np.concatenate(end), np.concatenate([p1, np.zeros(3), np.zeros(3)]), atol=1e-9)
+    np.testing.assert_allclose(quintic_state(c, dur, 20.0)[0], p1, atol=1e-9)  # held after its end
+    h = 1e-5
+    for t in (1.0, 7.3, 14.0):
+        (pm, vm, _), (p, v, a), (pp, vp, _) = (quintic_state(c, dur, t + d) for d in (-h, 0.0, h))
+        np.testing.assert_allclose(v, (pp - pm) / (2 * h), rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(a, (vp - vm) / (2 * h), rtol=1e-5, atol=1e-7)
+
+
+def test_an_eased_start_reaches_its_speed_smoothly():
+    """From rest to unit speed over the ramp, with distance and acceleration its own, then
+    half the ramp behind a motion that had started at full speed."""
+    from quadlift.reference import eased_start
+
+    assert eased_start(-1.0, 2.0) == (0.0, 0.0, 0.0)
+    assert eased_start(0.0, 2.0) == (0.0, 0.0, 0.0)
+    d, v, a = eased_start(2.0, 2.0)
+    assert (d, v, a) == (1.0, 1.0, 0.0)
+    assert eased_start(5.0, 2.0)[0] == pytest.approx(4.0)
+    h = 1e-6
+    for t in (0.3, 1.0, 1.7):
+        assert eased_start(t, 2.0)[1] == pytest.approx((eased_start(t + h, 2.0)[0] - eased_start(t - h, 2.0)[0]) / (2 * h), rel=1e-6)
+        assert eased_start(t, 2.0)[2] == pytest.approx((eased_start(t + h, 2.0)[1] - eased_start(t - h, 2.0)[1]) / (2 * h), rel=1e-5)

@@ -19,8 +19,8 @@ new controller subclasses it and writes ``update``: ``tick`` (what the logs and 
 envelope record: fill at least ``tick.ref`` and ``tick.error``), the nominal masses, the
 attachment points, the desired cable directions, gain and bias arrays for the logs (empty
 unless the controller adapts), ``accelerations`` for the station's Smith predictor
-(default: none known, the states coast), ``engage`` (what the vehicles carry when control
-begins; default: ignored) and ``link_delay`` (the loop delay the station measures; default:
+(default: none known, the states coast), ``engage`` / ``engage_masses`` (what the vehicles
+carry when control begins; default: ignored) and ``link_delay`` (the loop delay the station measures; default:
 ignored).
 """
 
@@ -99,6 +99,11 @@ class GroundControl:
         each one's collective thrust (N, from its rotor speeds) and attitude quaternion (N, 4;
         w, x, y, z, body -> world), so a controller can start from the load already carried
         instead of its nominal masses. Default: nothing."""
+
+    def engage_masses(self, payload_ratio: float, vehicle_ratios: np.ndarray) -> None:
+        """Called instead of ``engage`` when the load was measured body by body (an
+        [operation]'s pickup, quadlift.control.operation): the payload's and each vehicle's
+        true-over-nominal mass ratio. Default: nothing."""
 
     def link_delay(self, delay_s: float) -> None:
         """Called by a ground station with the loop delay it measures (s of sim time, from a

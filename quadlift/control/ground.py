@@ -178,6 +178,20 @@ class GroundController(GroundControl):
             return  # no trustworthy measurement: the nominal start
         self.bias_p[2] = self.bias_f[:, 2] = self.g * (rho - 1.0)
 
+    def engage_masses(self, payload_ratio: float, vehicle_ratios: np.ndarray) -> None:
+        """Start from true-over-nominal mass ratios rho measured body by body (an [operation]'s
+        pickup): the nominal masses become rho m^ (ASM only, as ``engage``). Masses, not
+        biases as ``engage`` gives (which keeps the paper's runs on their nominal masses): a
+        climb from the ground accelerates, and a bias holds the weight but feeds the climb's
+        acceleration forward on the nominal mass. Measured, missions/lift.toml in process, -50 %,
+        gusts, seeds 1-3, largest error in the 10 s after lift-off: biases 0.96 / 0.80 / 1.39 m,
+        masses 0.37 / 0.47 / 0.36 m."""
+        if self.kind != "asm":
+            return
+        self.m_p_hat *= float(payload_ratio)
+        self.m_q_hat *= np.asarray(vehicle_ratios, float)
+        self._pre = (self.m_p_hat,) + self._pre[1:]
+
     def link_delay(self, delay_s: float) -> None:
         """Keep the slack-cable hold inside its phase margin over a delayed link: omega tau <=
         HOLD_PHASE_RAD (0.5 rad, 29 deg of lag at the hold's own frequency). The hold is a

@@ -30,19 +30,24 @@ weight the nominal mass gets wrong (and, in the pickup, the load), held while la
 """
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from quadlift.control.loops import thrust_attitude
-from quadlift.geometry import euler_to_quat, quat_to_matrix, static_tensions
-from quadlift.reference import minimum_jerk, reference_state
+from quadlift.geometry import quat_to_matrix, static_tensions
+from quadlift.reference import eased_start, quintic_path, quintic_state, reference_state
 
 _OMEGA = 3.0  # rad/s, the vehicles' position loop (critically damped; softer wanders 0.2 m in the gusts)
 _KI = 4.0  # 1/s^3: the vertical integral's rate (a PID is stable for ki < kp kd = 2 omega^3 = 54;
 #   a vehicle whose nominal mass is half its true one sees every gain halved: 2 < 13.5)
 APPROACH_M = 0.1  # m of slack left below which a pickup climb slows (to a tenth at taut)
 TAKEOVER_WATCH_S = 10.0  # s after lift-off over which the take-over's excursion is measured
+HOVER_DWELL_S = 1.0  # s the vehicles hover at their pickup points, weighed, before the pickup
+UNLOAD_M = 0.005  # m the payload has risen from rest when its weight is taken as carried
+SETDOWN_EASE_S = 1.0  # s over which the set-down descent reaches its speed
+RISE_WINDOW_S = 0.02  # s over which the payload's acceleration at that moment is measured
 LIFTOFF_WATCH_S = 3.0  # s after lift-off that still count toward its peak tension
 PAYLOAD_PHASES = ("climb", "route", "transfer", "setdown")  # the payload controller flies these
 
@@ -69,7 +74,7 @@ class Operation:
         self.mission, self.inner = mission, inner
         self.op = mission.operation
         n = self.n = inner.n
-        self.m_q = np.asarray(inner.m_q_hat, float)
+        self.m_q = inner.m_q_hat  # the payload controller's array: re-based on the weighed ones at lift-off
         self.max_tilt = math.radians(mission.controller.max_tilt_deg)
         self.max_thrust = mission.vehicle.max_thrust_n
         self.yaw = float(mission.controller.yaw_rad)
@@ -92,7 +97,7 @@ class Operation:
         self.timeline = [PhaseRecord("takeoff", 0.0)]
         self.failed: str | None = None
         self.route_start_s: float | None = None
-        self._path = None  # (t0, duration, p0, p1) of a minimum-jerk payload path
+        self._path = None  # (t0, duration, coefficients) of a quintic payload path
         self._descent = None  # (t0, z0) of the set-down descent
         self._start = None  # phase start positions
         self._landed = np.zeros(n, bool)
@@ -103,6 +108,13 @@ class Operation:
         self.peak_liftoff_n = 0.0
         self.takeover_max_m = 0.0  # the payload's largest distance from its path after lift-off
         self._liftoff_s: float | None = None
+        # true-over-nominal mass ratios measured in the pickup (``vehicle_ratio``, ``_carried_ratio``)
+        self.vehicle_ratio = np.ones(n)
+        self._weighed = self.m_q.copy()  # kg: the nominal masses until weighed
+        self._nominal_payload_kg = float(inner.m_p_hat)
+        self._rise: deque = deque(maxlen=64)  # (t, payload v_z) in the pickup
+        self._dwell = None  # (start, vertical velocities then, thrust impulses since): the weighing
+        self.payload_ratio: float | None = None
         inner.path = self.path_state  # the payload controller tracks the phase's path
 
     # ------------------------------------------------------------------ protocol
@@ -132,7 +144,7 @@ class Operation:
         if self._start is None:
             self._begin_positions(quad_p)
         self._watch_touchdowns(p_p, v_p, quad_p, quad_v)
-        self._advance(t, p_p, v_p, q_p, quad_p, quad_v)
+        self._advance(t, p_p, v_p, q_p, quad_p, quad_v, dt)
         ph = self.phase
         if ph == "climb" and t - self._liftoff_s <= TAKEOVER_WATCH_S:  # how bumpless the take-over is
             off = float(np.linalg.norm(np.asarray(p_p) - self.path_state(t)[0]))
@@ -177,7 +189,7 @@ class Operation:
         anchor = p_p + self.attach  # the payload rests level
         return anchor + self.dirs * (self.rest - self.op.pickup_slack_m)
 
-    def _advance(self, t, p_p, v_p, q_p, quad_p, quad_v) -> None:
+    def _advance(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float) -> None:
         """Phase exits: conditions on what the station measures, and every phase's timeout."""
         if self.failed is not None or self.phase == "done":
             return
@@ -189,18 +201,35 @@ class Operation:
             return
         if ph == "takeoff":
             goal = self._pickup_points(p_p)
-            # settled, not passing through: the pickup's crawl needs a vehicle that holds its
-            # height (its integral has learned the weight its nominal mass gets wrong)
-            if (np.linalg.norm(quad_p - goal, axis=1).max() < 0.15
-                    and np.linalg.norm(quad_v, axis=1).max() < 0.1):
-                self._enter(t, "pickup")
+            # arrived (within 0.15 m, slower than 0.1 m/s), the vehicles are weighed over the next
+            # HOVER_DWELL_S on their slack cables: the mean of each one's vertical thrust is its
+            # weight plus its mass times its mean acceleration, which is exactly the change of
+            # its vertical velocity over the dwell, m (g + dv/T): exact however it moves (its
+            # integral is still learning what the nominal mass gets wrong; the gusts push it)
+            if self._dwell is None and (np.linalg.norm(quad_p - goal, axis=1).max() < 0.15
+                                        and np.linalg.norm(quad_v, axis=1).max() < 0.1):
+                self._dwell = (t, quad_v[:, 2].copy(), np.zeros(self.n))
+            if self._dwell is not None:
+                t0, v0, impulse = self._dwell
+                impulse += self._lift() * dt
+                span = t - t0
+                if span >= HOVER_DWELL_S:
+                    weight = impulse / span - self.m_q * (quad_v[:, 2] - v0) / span
+                    self.vehicle_ratio = np.clip(weight / (self.m_q * self.inner.g), 0.1, 10.0)
+                    self._weighed = self.vehicle_ratio * self.m_q  # kg (m_q is re-based at lift-off)
+                    self._enter(t, "pickup")
         elif ph == "pickup":
+            self._rise.append((t, float(v_p[2])))
+            if self.payload_ratio is None and p_p[2] > self.rest_z + UNLOAD_M:
+                self.payload_ratio = self._carried_ratio()
             if p_p[2] > self.rest_z + op.liftoff_height_m:
                 self._enter(t, "climb")
                 self._liftoff_s = t
-                self.inner.engage(self.targets[:, 3].copy(), self._quats())
+                self.inner.engage_masses(self.payload_ratio, self.vehicle_ratio)
+                # from the payload's state as it lifts off (it is already rising: the ramp's
+                # tension passes its weight), so the take-over sees no step in velocity
                 start = np.asarray(reference_state(self.mission.reference, 0.0)[0])
-                self._path = (t, op.climb_s, np.array(p_p, float), start)
+                self._path = (t, op.climb_s, quintic_path(p_p, v_p, np.zeros(3), start, op.climb_s))
         elif ph == "climb":
             if since >= op.climb_s:
                 self._enter(t, "route")
@@ -208,19 +237,21 @@ class Operation:
         elif ph == "route":
             if t - self.route_start_s >= op.route_s:
                 self._enter(t, "transfer")
-                end = reference_state(self.mission.reference, op.route_s)[0]
+                end, v_end, a_end = reference_state(self.mission.reference, op.route_s)
                 goal = np.array([op.setdown_m[0], op.setdown_m[1], self.rest_z + op.setdown_height_m])
-                self._path = (t, op.transfer_s, np.array(end, float), goal)
+                self._path = (t, op.transfer_s, quintic_path(end, v_end, a_end, goal, op.transfer_s))
         elif ph == "transfer":
             if since >= op.transfer_s:
                 self._enter(t, "setdown")
-                self._descent = (t, float(self._path[3][2]))
+                _, dur, coeffs = self._path
+                self._descent = (t, float(quintic_state(coeffs, dur, dur)[0][2]))
         elif ph == "setdown":
             if self._payload_down and abs(v_p[2]) < 0.05:
                 self._enter(t, "slacken")
                 self._sp[:] = quad_p
                 self._sp_v[:] = 0.0
-                self._integral[:] = (self.targets[:, 3] / self.m_q - self.inner.g)  # carry on the thrust held
+                # the payload rests: each vehicle carries its own weight, weighed before the pickup
+                self._integral[:] = self.inner.g * (self._weighed / self.m_q - 1.0)
                 self._pull[:] = 0.0
         elif ph == "slacken":
             if (self._cable_lengths(p_p, q_p, quad_p) < self.rest - 0.05).all():
@@ -236,17 +267,19 @@ class Operation:
         if ph == "route":
             return reference_state(self.mission.reference, t - self.route_start_s)
         if ph in ("climb", "transfer"):
-            t0, dur, p0, p1 = self._path
-            s, ds, dds = minimum_jerk((t - t0) / dur)
-            d = p1 - p0
-            return p0 + s * d, ds / dur * d, dds / dur**2 * d
+            t0, dur, coeffs = self._path
+            return quintic_state(coeffs, dur, t - t0)
         if ph == "setdown":
             t0, z0 = self._descent
-            sp = self.op.setdown_speed_m_s
-            z = max(z0 - sp * (t - t0), self.rest_z - 0.05)  # aims a little below rest: presses down
             x, y = self.op.setdown_m
-            return (np.array([x, y, z]), np.array([0.0, 0.0, -sp if z > self.rest_z - 0.05 else 0.0]),
-                    np.zeros(3))
+            # from rest: a speed step makes the payload lag, then overshoot the speed as it
+            # catches up (0.41 m/s at touchdown for 0.3 m/s asked)
+            sp = self.op.setdown_speed_m_s
+            fallen, speed, accel = (sp * x for x in eased_start(t - t0, SETDOWN_EASE_S))
+            z = z0 - fallen
+            if z <= self.rest_z - 0.05:  # aims a little below rest: presses down
+                return np.array([x, y, self.rest_z - 0.05]), np.zeros(3), np.zeros(3)
+            return np.array([x, y, z]), np.array([0.0, 0.0, -speed]), np.array([0.0, 0.0, -accel])
         return np.zeros(3), np.zeros(3), np.zeros(3)
 
     # ------------------------------------------------------------------ the vehicles' own loops
@@ -311,9 +344,23 @@ class Operation:
                                                      self.max_tilt)
             self.targets[i] = (roll, pitch, self.yaw, min(thrust, self.max_thrust))
 
-    def _quats(self) -> np.ndarray:
-        """The attitudes the vehicles were last commanded (what they hold, near enough)."""
-        return np.array([euler_to_quat(r, p, y) for r, p, y, _ in self.targets])
+    def _lift(self) -> np.ndarray:
+        """(N,) the vertical part of each vehicle's last commanded thrust (N)."""
+        roll, pitch, _, thrust = self.targets.T
+        return thrust * np.cos(roll) * np.cos(pitch)
+
+    def _carried_ratio(self) -> float:
+        """The payload's true-over-nominal mass as it leaves the ground: the vertical thrust
+        the vehicles were last commanded beyond their own weights (``vehicle_ratio``) carries
+        its weight and its acceleration, m (g + a) (the ramp has passed the weight by the time
+        the payload has risen ``UNLOAD_M``: 3-5 % of it on the paper's payload, which the loop
+        would otherwise start with as a 0.3 m/s^2 climb), a from its vertical velocity over
+        the last ``RISE_WINDOW_S``."""
+        carried = float(np.sum(self._lift() - self.vehicle_ratio * self.m_q * self.inner.g))
+        t1, v1 = self._rise[-1]
+        t0, v0 = next(((tk, vk) for tk, vk in reversed(self._rise) if t1 - tk >= RISE_WINDOW_S), self._rise[0])
+        accel = (v1 - v0) / (t1 - t0) if t1 > t0 else 0.0
+        return min(max(carried / (self.inner.m_p_hat * (self.inner.g + accel)), 0.1), 10.0)
 
     def _cable_lengths(self, p_p, q_p, quad_p) -> np.ndarray:
         r = quat_to_matrix(np.asarray(q_p, float))
@@ -343,4 +390,7 @@ class Operation:
                 "liftoff": {"peak_tension_n": self.peak_liftoff_n, "hover_tension_n": self.hover_tension_n,
                             "ratio": self.peak_liftoff_n / self.hover_tension_n,
                             "max_error_10s_m": self.takeover_max_m},
-                "touchdown": self.touchdown}
+                "touchdown": self.touchdown,
+                "weighed": {"vehicles_kg": self._weighed.tolist(),
+                            "payload_kg": None if self.payload_ratio is None
+                            else self.payload_ratio * self._nominal_payload_kg}}
