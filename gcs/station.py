@@ -38,6 +38,7 @@ from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
+from quadlift.control.clock import MissionClock
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
@@ -52,6 +53,8 @@ QUAD = M.MAV_TYPE_QUADROTOR
 
 
 CLOCK_RESET_S = 0.1  # s of sim time: a sample this much later than the clock estimate resets it
+RESUME_EASE_S = 3.0  # s of sim time over which the mission clock, resumed after a hold, regains speed
+RESUME_SEARCH_S = (-1.0, 3.0)  # where on the path, from the pause, a resume looks for the payload
 
 
 class GcsError(Exception):
@@ -132,11 +135,12 @@ class GroundStation:
         self._clock_us = -1  # newest clock record (impaired lockstep)
         self._hold = self._offboard = None
         self._stale_since = None  # station clock when the data went stale (it holds the fleet)
-        # The mission's reference pauses while the fleet holds: it resumes where the payload was
-        # left, not where the clock has run to (a 2 s outage on the paper's path would otherwise
-        # leave the payload 1.5-2.6 m behind a reference that moved on)
+        # The mission's clock pauses while the fleet holds and eases back in (control.clock)
         self._held_from_us = -1  # the last tick controlled before the hold (-1: none yet)
-        self._ref_shift_us = 0  # how long the reference has been paused, sim us
+        self.clock = MissionClock(RESUME_EASE_S)
+        self._t_mission = 0.0  # the mission time of the last control tick
+        self._resume = False  # the next control tick is the first after a hold
+        self._shift_s = 0.0  # sim time less mission time at the last control tick
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
         self._hb_checked = -1  # FleetLink.heartbeats when modes were last looked at
@@ -508,7 +512,7 @@ class GroundStation:
             self._last_tick_wall = now
             wait_note = now + 2.0
             if self._stale_since is not None and self._held_from_us >= 0:
-                self._ref_shift_us += max(t_us - self._held_from_us - self.tick_us, 0)
+                self._resume = True
             self._control(t_us, now)
             if self._stale_since is not None:  # after the tick's setpoints: PX4 wants a stream
                 self._say("data fresh again: re-engaging OFFBOARD")
@@ -528,6 +532,19 @@ class GroundStation:
             if cfg.progress and self.counters["ticks"] % 400 == 0:
                 self._progress(t_us * 1e-6)
         return "stopped"
+
+    def _resume_time(self, p_p: np.ndarray) -> float:
+        """The mission time to resume at after a hold: where on its path the payload now is
+        nearest, within RESUME_SEARCH_S of where it paused (the hold carries the payload on:
+        0.6 m on the paper's path at 30 s)."""
+        paused = self._t_mission
+        path = getattr(self.ctrl, "reference", None)  # (t -> p, v, a; GroundController's)
+        if path is None or (self.op is not None and not self.op.flying_payload):
+            return paused
+        times = paused + np.arange(*RESUME_SEARCH_S, 0.02)
+        times = times[times >= 0.0]
+        far = [float(np.linalg.norm(path(tm)[0] - p_p)) for tm in times]
+        return float(times[int(np.argmin(far))]) if far else paused
 
     def _answer_clock(self, t_us: int) -> None:
         """Impaired lockstep: tell the simulator tick t_us is answered (SYSTEM_TIME, which the
@@ -633,14 +650,20 @@ class GroundStation:
         if self._t_prev_us is not None:
             steps = min(max(int(round((t_act_us - self._t_prev_us) / self.tick_us)), 1), 8)
         self._t_prev_us = t_act_us
-        t_mission = t - self._ref_shift_us * 1e-6  # the mission's clock, paused while the fleet held
+        if self._resume:
+            self._resume = False
+            self.clock.resume(t, self._resume_time(p_p))
+        t_mission, rate, rate_dot = self.clock.at(t)
+        self.ctrl.clock_rate(rate, rate_dot)
+        self._t_mission = t_mission
         targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
         route0 = 0.0
         if self.op is not None:
             self.op.observe_tensions(t_mission, s.tensions)
             route0 = self.op.route_start_s or 0.0
             self.flog.window_offset = route0  # the windows on route time
-        self.flog.ref_shift = self._ref_shift_us * 1e-6 + route0
+        self._shift_s = t - t_mission  # how far the mission's clock is behind the sim's
+        self.flog.ref_shift = self._shift_s + route0
         if self.cfg.predict and t_act_us != t_us:
             self._history.add(t, self.ctrl.accelerations(p_p, quad_p))
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
@@ -831,7 +854,7 @@ class GroundStation:
             "status": self.status,
             "reason": self.reason,
             "held_vehicles": self.held,
-            "reference_paused_s": self._ref_shift_us * 1e-6,
+            "reference_paused_s": self._shift_s,
             "link_delay": self._delay_summary(),
             "keeping_up": self._rate_summary(),
             "control_start_s": None if self.control_start_us is None else self.control_start_us * 1e-6,

@@ -164,11 +164,14 @@ def test_the_smith_predictor_flies_a_radio_link_that_diverges_without_it(tmp_pat
     assert r.returncode == 5 and r.stdout.startswith("status: diverged: "), r.stdout + r.stderr
 
 
-def test_an_outage_holds_the_fleet_pauses_the_mission_and_rejoins_it(tmp_path):
-    """2 s with every link cut at t = 9 s: the station holds the fleet, pauses the reference,
-    takes the fleet back (the Hold it was still retrying dropped, or it would land after the
-    OFFBOARD request) and flies on, the payload within 1 m of its paused reference."""
+def test_an_outage_holds_the_fleet_pauses_the_mission_and_eases_it_back_in(tmp_path):
+    """2 s with every link cut at t = 9 s: the station holds the fleet, pauses the mission's
+    clock, takes the fleet back (the Hold it was still retrying dropped, or it would land after
+    the OFFBOARD request), eases the clock back in from where the payload is on its path and
+    flies on, the payload within 1 m of its reference."""
     import numpy as np
+
+    from quadlift.gcs.station import RESUME_EASE_S
 
     from quadlift.mission import load_mission
     from quadlift.reference import reference_track
@@ -177,7 +180,7 @@ def test_an_outage_holds_the_fleet_pauses_the_mission_and_rejoins_it(tmp_path):
     r = fly(mission, tmp_path / "out", "--lockstep", "--link-outage", "9:2", offset=660)
     assert r.returncode == 0 and r.stdout.splitlines()[0] == "status: completed", r.stdout + r.stderr
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert s["stale_events"] == 1 and s["reengaged"] == 1 and 1.0 < s["reference_paused_s"] < 2.0
+    assert s["stale_events"] == 1 and s["reengaged"] == 1 and 0.5 * RESUME_EASE_S < s["reference_paused_s"] < 2.0 + 0.5 * RESUME_EASE_S
     d = np.load(tmp_path / "out" / "flight.npz")
     ok = ~np.isnan(d["fast_t"])
     t, ref_t = d["fast_t"][ok], d["fast_ref_t"][ok]

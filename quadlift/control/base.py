@@ -20,7 +20,8 @@ envelope record: fill at least ``tick.ref`` and ``tick.error``), the nominal mas
 attachment points, the desired cable directions, gain and bias arrays for the logs (empty
 unless the controller adapts), ``accelerations`` for the station's Smith predictor
 (default: none known, the states coast), ``engage`` / ``engage_masses`` (what the vehicles
-carry when control begins; default: ignored) and ``link_delay`` (the loop delay the station measures; default:
+carry when control begins; default: ignored), ``clock_rate`` (the mission clock eases back in
+after a hold; default: ignored) and ``link_delay`` (the loop delay the station measures; default:
 ignored).
 """
 
@@ -104,6 +105,12 @@ class GroundControl:
         """Called instead of ``engage`` when the load was measured body by body (an
         [operation]'s pickup, quadlift.control.operation): the payload's and each vehicle's
         true-over-nominal mass ratio. Default: nothing."""
+
+    def clock_rate(self, rate: float, rate_dot: float) -> None:
+        """Called every tick by a ground station whose mission clock is easing back to sim speed
+        after a hold (quadlift.control.clock): ``rate`` = d(mission time)/d(sim time) and its
+        derivative, by which a controller scales its path's velocity (rate) and acceleration
+        (rate^2, plus the velocity times rate_dot). Default: nothing."""
 
     def link_delay(self, delay_s: float) -> None:
         """Called by a ground station with the loop delay it measures (s of sim time, from a

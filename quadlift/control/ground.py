@@ -58,6 +58,7 @@ class GroundController(GroundControl):
         ref = mission.reference
         self._ref = ref
         self._blend_s = float(ref.takeoff_blend_s)
+        self._clock_rate = (1.0, 0.0)  # d(mission time)/d(sim time) and its derivative (clock_rate)
         self._start_offset = np.asarray(mission.initial.payload_position_m, float) - reference_state(
             ref, 0.0)[0]
         # The formation's feedforward acceleration: r_Pd'' plus ``formation_command_feedforward``
@@ -136,14 +137,21 @@ class GroundController(GroundControl):
         the start is a feasible climb rather than a 16 m step (see docs/DEVIATIONS.md).
         """
         if self.path is not None:
-            return self.path(t)
-        p, v, a = reference_state(self._ref, t)
-        if t < self._blend_s:
-            s, ds, dds = minimum_jerk(t / self._blend_s)
-            p = p + (1.0 - s) * self._start_offset
-            v = v - ds / self._blend_s * self._start_offset
-            a = a - dds / self._blend_s**2 * self._start_offset
+            p, v, a = self.path(t)
+        else:
+            p, v, a = reference_state(self._ref, t)
+            if t < self._blend_s:
+                s, ds, dds = minimum_jerk(t / self._blend_s)
+                p = p + (1.0 - s) * self._start_offset
+                v = v - ds / self._blend_s * self._start_offset
+                a = a - dds / self._blend_s**2 * self._start_offset
+        rate, rate_dot = self._clock_rate
+        if rate != 1.0 or rate_dot != 0.0:
+            v, a = v * rate, a * rate * rate + v * rate_dot
         return p, v, a
+
+    def clock_rate(self, rate: float, rate_dot: float) -> None:
+        self._clock_rate = (float(rate), float(rate_dot))
 
     def update(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float | None = None) -> np.ndarray:
         """Targets (N, 4): roll, pitch, yaw (rad), thrust (N) for each vehicle at time t.

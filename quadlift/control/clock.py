@@ -1,0 +1,37 @@
+"""The mission's clock as a ground station keeps it: sim time less the time the fleet held.
+
+While the vehicles hold on their own (stale data, an outage) the mission's path must wait:
+resumed where the clock had run to, a 2 s outage on the paper's path left the payload
+1.5-2.6 m behind it. Resumed at full speed where it paused, the path runs off at its speed
+(0.7 m/s on the paper's figure-eight) from a payload that the hold has left swinging the
+other way. So the clock resumes at rest and eases back to sim speed
+(``reference.eased_start``); the controller is told the rate (``GroundControl.clock_rate``)
+so that its path's velocity and acceleration are the eased ones. Pure: no I/O.
+"""
+
+from quadlift.reference import eased_start
+
+
+class MissionClock:
+    """``at(t_sim) -> (mission time, rate, rate's derivative)``; ``shift_s`` = sim time less
+    mission time once no easing is under way."""
+
+    def __init__(self, ease_s: float):
+        self.ease_s = float(ease_s)
+        self.shift_s = 0.0
+        self._ease: tuple[float, float] | None = None  # (sim time, mission time) of the resume
+
+    def resume(self, t_sim: float, t_mission: float) -> None:
+        """The fleet flies again at sim time ``t_sim``: restart at ``t_mission``, from rest."""
+        self._ease = (float(t_sim), float(t_mission))
+
+    def at(self, t_sim: float) -> tuple[float, float, float]:
+        if self._ease is None:
+            return t_sim - self.shift_s, 1.0, 0.0
+        t0, m0 = self._ease
+        covered, rate, rate_dot = eased_start(t_sim - t0, self.ease_s)
+        t_mission = m0 + covered
+        if t_sim - t0 >= self.ease_s:
+            self._ease = None
+            self.shift_s = t_sim - t_mission
+        return t_mission, rate, rate_dot
