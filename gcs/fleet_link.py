@@ -59,7 +59,8 @@ class FleetLink:
     """N vehicle links polled with one ``select``; ``extra_fds`` wake the poll too (Zenoh)."""
 
     def __init__(self, n: int, bind: str = "127.0.0.1", local_base: int = 14540,
-                 vehicle_host: str = "127.0.0.1", vehicle_base: int = 14580, on_frame=None):
+                 vehicle_host: str = "127.0.0.1", vehicle_base: int = 14580, on_frame=None,
+                 sign_passphrase: str | None = None):
         self.n = n
         self.links: list[UdpLink] = []
         try:
@@ -70,6 +71,9 @@ class FleetLink:
         except OSError:
             self.close()
             raise
+        if sign_passphrase is not None:
+            for link in self.links:
+                link.enable_signing(sign_passphrase)
         self.vehicles = [VehicleState(i + 1) for i in range(n)]
         self.counters: Counter = Counter()
         self.heartbeats = 0  # HEARTBEATs from every vehicle so far (a cheap "any news?" for modes)

@@ -81,6 +81,7 @@ class GcsConfig:
     predict: bool = True  # carry states forward to the time the command acts (control.align)
     command_timeout_s: float = 0.15  # a request unanswered this long is sent again (> a radio round trip)
     command_tries: int = 25  # sends per request before it counts as unanswered
+    sign_passphrase: str | None = None  # MAVLink 2 signing on every vehicle link (mavlink_bridge.signing)
 
 
 class GroundStation:
@@ -105,7 +106,7 @@ class GroundStation:
         hook = (lambda buf, _out: self.tlog.write(buf)) if self.tlog else None
         try:
             self.fleet = FleetLink(self.n, cfg.bind, cfg.local_base, cfg.vehicle_host, cfg.vehicle_base,
-                                   on_frame=hook)
+                                   on_frame=hook, sign_passphrase=cfg.sign_passphrase)
         except OSError as e:
             self._close_files()
             raise GcsError(f"cannot bind the vehicle links on {cfg.bind}:{cfg.local_base}.."
@@ -196,6 +197,12 @@ class GroundStation:
             if time.perf_counter() > self._deadline or self.stop:
                 missing = [v.sysid for v in fl.vehicles if v.heartbeat is None]
                 ports = ", ".join(str(api_port(cfg.local_base, s - 1)) for s in missing)
+                refused = {s: fl.links[s - 1].stats["unsigned_refused"] + fl.links[s - 1].stats["bad_signature"]
+                           for s in missing}
+                if any(refused.values()):
+                    raise GcsError(f"vehicle(s) {[s for s, k in refused.items() if k]} send MAVLink that is "
+                                   "unsigned or signed with another key; signing is on here: give the "
+                                   "simulator the same key (--sign-key FILE or QUADLIFT_SIGNING_KEY)")
                 raise GcsError(f"no HEARTBEAT from vehicle(s) {missing} on UDP {cfg.bind} ports "
                                f"{ports} within {cfg.connect_timeout_s:g} s")
             self._keep_alive()
@@ -850,6 +857,7 @@ class GroundStation:
                             "formation": self.ctrl.gains_f.tolist(),
                             "attitude": [v.gains.tolist() for v in self.fleet.vehicles]},
             "transport": "mavlink+zenoh",
+            "signed": self.cfg.sign_passphrase is not None,
             "clock": "lockstep" if self.cfg.lockstep else "realtime",
             "status": self.status,
             "reason": self.reason,

@@ -10,7 +10,11 @@ link, so it cannot cut a live ground station off (counted: ``other_peer``).
 
 Every datagram is parsed on its own (UDP frames never span datagrams): garbage, bad
 CRC, truncated and unknown-id frames are counted in ``stats`` and dropped; nothing a
-peer sends can raise out of :meth:`UdpLink.receive`.
+peer sends can raise out of :meth:`UdpLink.receive`. With signing on
+(:meth:`UdpLink.enable_signing`, mavlink_bridge.signing) every frame sent is signed, and a
+frame received must be signed with the key and newer than its stream's last: the rest is
+counted (``unsigned_refused``; ``bad_signature`` for a wrong signature or a replay) and
+dropped, so only a signed HEARTBEAT can move the link.
 """
 
 import errno
@@ -19,7 +23,7 @@ import time
 from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
-from quadlift.mavlink_bridge import hotcodec
+from quadlift.mavlink_bridge import hotcodec, signing
 
 MAX_DATAGRAM = 1400  # bytes of frames per datagram: fits an Ethernet MTU with IP/UDP headers
 PEER_HOLD_S = 1.0  # wall seconds a peer must be silent before another address takes the link
@@ -81,6 +85,13 @@ class UdpLink:
         self.out_hook = None
         self._peer_wall = None  # monotonic time of the current peer's last valid frame
         self.muted = False  # nothing leaves the socket (an injected link failure), counted
+        self.signed = False  # signing on (enable_signing): every frame through pymavlink
+        self._badsig_seen = 0  # the parser's bad-signature count already classified
+
+    def enable_signing(self, passphrase: str, link_id: int = 0) -> None:
+        """Sign every frame sent and accept signed frames only (mavlink_bridge.signing)."""
+        signing.setup(self.mav, self._parser, passphrase, link_id)
+        self.signed = True
 
     # ---- sending
     def begin_batch(self) -> None:
@@ -195,7 +206,7 @@ class UdpLink:
         """The valid messages of one datagram: leading per-tick frames by the hot codec, the
         rest (anything else, malformed or not) by pymavlink, which classifies what is bad."""
         msgs, pos = [], 0
-        while True:
+        while not self.signed:  # the hot codec does not check signatures
             m, pos = hotcodec.parse_hot(data, pos)
             if m is None:
                 break
@@ -206,7 +217,10 @@ class UdpLink:
         for m in msgs:
             t = m.get_type()
             if t == "BAD_DATA":
-                self.stats[classify_bad(getattr(m, "reason", ""))] += 1
+                kind = classify_bad(getattr(m, "reason", ""))
+                if kind == "bad_signature":
+                    kind = self._signature_fault()
+                self.stats[kind] += 1
                 continue
             if t.startswith("UNKNOWN_"):
                 self.stats["unknown_msgid"] += 1
@@ -219,6 +233,13 @@ class UdpLink:
                     pass
             good.append(m)
         return good
+
+    def _signature_fault(self) -> str:
+        """A frame refused by signing: signed wrongly (or replayed), or not signed at all."""
+        if self._parser.signing.badsig_count > self._badsig_seen:
+            self._badsig_seen += 1
+            return "bad_signature"
+        return "unsigned_refused"
 
     def _parse_slow(self, data: bytes) -> list:
         p = self._parser

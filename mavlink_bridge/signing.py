@@ -96,7 +96,10 @@ def verifier(mav):
 def setup(sender, parser, passphrase: str, link_id: int) -> None:
     """Sign what ``sender`` (a pymavlink MAVLink) sends and make ``parser`` accept signed frames only."""
     key = secret(passphrase)
-    sender.setup_signing(key, sign_outgoing=True, link_id=link_id, initial_timestamp=now_timestamp())
-    parser.setup_signing(key, sign_outgoing=False, initial_timestamp=now_timestamp(),
-                         allow_unsigned_callback=lambda _mav, msgid: msgid in UNSIGNED_ACCEPTED)
+    for mav in (sender, parser):
+        mav.signing.secret_key = key
+        mav.signing.timestamp = now_timestamp()
+        mav.signing.link_id = link_id
+    sender.signing.sign_outgoing = True
+    parser.signing.allow_unsigned_callback = lambda _mav, msgid: msgid in UNSIGNED_ACCEPTED
     parser.check_signature = verifier(parser)

@@ -55,6 +55,9 @@ def register(sub) -> None:
                    help="payload publish rate (default: every ground tick)")
     p.add_argument("--status", type=float, default=1.0,
                    help="status line period on stderr, wall seconds (0 = off)")
+    from quadlift.commands.sign_flags import add_sign_key
+
+    add_sign_key(p)
     p.set_defaults(func=_cmd_sitl)
 
 
@@ -154,6 +157,9 @@ def _run(args, CliError) -> int:
         raise CliError(f"--status: got {args.status}; must be >= 0 wall seconds (0 = off)")
     origin = origin_of(args.origin, mission, CliError)
     _ports_ok(args, mission.n, CliError)
+    from quadlift.commands.sign_flags import sign_passphrase
+
+    passphrase = sign_passphrase(args, CliError)
 
     from quadlift.sim.sitl.fleet_process import (
         FleetProcess,
@@ -176,6 +182,7 @@ def _run(args, CliError) -> int:
         lockstep=args.lockstep, start_on_offboard=args.start_on_offboard, log_dir=log_dir, origin=origin,
         zenoh_endpoint=None if args.zenoh == "off" else args.zenoh, fleet=args.fleet,
         payload_hz=args.payload_hz, duration_s=args.duration, status_s=args.status,
+        sign_passphrase=passphrase,
     )
     log = setup_logging(log_dir)
     try:
@@ -190,7 +197,8 @@ def _run(args, CliError) -> int:
         print(f"quadlift sitl: ready: {p.n} vehicles, sysid 1..{p.n}, {clock}; GCS link "
               f"{cfg.gcs_local_base}+i -> {cfg.remote_host}:{cfg.gcs_port}, API link "
               f"{cfg.api_local_base}+i -> {cfg.api_remote_base}+i; payload on Zenoh "
-              f"{p.zpub.key if p.zpub else 'off'}; link {link_note(mission.link)}; pid {os.getpid()}",
+              f"{p.zpub.key if p.zpub else 'off'}; link {link_note(mission.link)}; MAVLink "
+              f"{'signed' if passphrase else 'unsigned'}; pid {os.getpid()}",
               flush=True)
 
     return proc.run(ready_cb=ready)

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 class SitlProc:
     """``base`` shifts every port: GCS 14550 -> base, locals base+100.., API base+200.."""
 
-    def __init__(self, base: int, *args, mission="missions/hover.toml", log_dir=None, n=4):
+    def __init__(self, base: int, *args, mission="missions/hover.toml", log_dir=None, n=4, env=None):
         self.base, self.n = base, n
         self.gcs_port = base
         self.gcs_local = base + 100
@@ -28,7 +28,7 @@ class SitlProc:
         if "--zenoh" not in args:
             cmd += ["--zenoh", "off"]
         cmd += list(args)
-        env = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT))
+        env = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT), **(env or {}))
         self.p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True)
 

@@ -22,6 +22,8 @@ from quadlift.cli import CliError, output_dir
 from quadlift.commands.gcs import EXIT_DIVERGED, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
+from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
+from quadlift.mavlink_bridge.signing import KEY_ENV, fresh_passphrase
 from quadlift.overrides import toml_literal
 
 SITL_READY = "quadlift sitl: ready"
@@ -55,6 +57,11 @@ def register(sub) -> None:
     p.add_argument("--no-pin", action="store_true",
                    help="do not give each process a CPU of its own (default: pinned when there are >= 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    sign = p.add_mutually_exclusive_group()
+    sign.add_argument("--sign", action="store_true",
+                      help="MAVLink 2 signing on every link with a fresh random key, given to both "
+                           f"processes in the environment ({KEY_ENV})")
+    add_sign_key(sign)
     p.set_defaults(func=cmd_fly)
 
 
@@ -74,6 +81,7 @@ def cmd_fly(args) -> int:
         raise CliError(f"--speedup: got {args.speedup}; must be a positive number")
     if not 0 <= args.port_offset <= 40000:
         raise CliError(f"--port-offset: got {args.port_offset}; must be in 0..40000")
+    passphrase = fresh_passphrase() if args.sign else sign_passphrase(args, CliError)
     kind = m.controller.kind
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-fly"))
     for stale in ("summary.json", "sitl_summary.json"):
@@ -103,8 +111,9 @@ def cmd_fly(args) -> int:
     gcs_cmd += ["--no-predict"] if args.no_predict else []
     gcs_cmd += ["--quiet"] if args.quiet else []
     clock = "lockstep" if args.lockstep else f"speedup {args.speedup:g}"
+    signed = "" if passphrase is None else ", signed MAVLink"
     print(f"quadlift fly: {m.name}, controller {kind}, {clock}, seed {m.wind.seed}, mass error "
-          f"{m.nominal.mass_error:+.0%} -> {out}/", file=sys.stderr)
+          f"{m.nominal.mass_error:+.0%}{signed} -> {out}/", file=sys.stderr)
 
     cpus = [] if args.no_pin else _cpus()
     stopping = {"signal": None}
@@ -118,6 +127,8 @@ def cmd_fly(args) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     env = dict(os.environ, MAVLINK20="1")
+    if passphrase is not None:  # to both processes, never on their command lines
+        env[KEY_ENV] = passphrase
     t0 = time.perf_counter()
     try:
         with open(out / "sitl.out", "w") as sitl_out, open(out / "gcs.out", "w") as gcs_out:

@@ -6,6 +6,7 @@ import signal
 import sys
 from pathlib import Path
 
+from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
 from quadlift.cli import CliError, output_dir
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 
@@ -86,6 +87,7 @@ def register(sub) -> None:
     p.add_argument("--command-tries", type=int, default=25,
                    help="sends of a command before it counts as unanswered (default 25)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_sign_key(p)
     p.set_defaults(func=cmd_gcs)
 
 
@@ -120,7 +122,7 @@ def cmd_gcs(args) -> int:
                     connect_timeout_s=args.connect_timeout, stale_s=args.stale,
                     give_up_s=args.give_up, progress=not args.quiet, speedup=args.speedup,
                     predict=not args.no_predict, command_timeout_s=args.command_timeout,
-                    command_tries=args.command_tries)
+                    command_tries=args.command_tries, sign_passphrase=sign_passphrase(args, CliError))
     print(f"quadlift gcs: {m.name} ({m.source}), controller {kind}, mass error "
           f"{m.nominal.mass_error:+.0%}, {'lockstep' if args.lockstep else 'real time'}", file=sys.stderr)
     try:

@@ -81,6 +81,7 @@ class SitlConfig:
     status_s: float = 1.0  # status line period (wall), 0 = none
     gust_horizon_s: float = 3600.0
     lockstep_timeout_s: float = 60.0  # lockstep: give up when the station, once flying, is silent this long
+    sign_passphrase: str | None = None  # MAVLink 2 signing on every link (mavlink_bridge.signing)
 
 
 class Clock:
@@ -142,6 +143,9 @@ class FleetProcess:
                               api_port(cfg.api_remote_base, i), i + 1, name=f"v{i + 1}.api",
                               on_frame=on_frame)
                 pair = [gcs, api]
+                if cfg.sign_passphrase is not None:
+                    for link in pair:
+                        link.enable_signing(cfg.sign_passphrase)
                 self.links.append(pair)
                 v = Vehicle(i, mission, self.arr, pair, cfg.origin, self.log, self.unix_start_us)
                 o = self.offsets[i]
@@ -151,6 +155,7 @@ class FleetProcess:
         except OSError:
             self.close()
             raise
+        self._said_unsigned = [False] * n  # each vehicle says once that it refused unsigned frames
         self._fd_map = {}
         for i, pair in enumerate(self.links):
             for k, link in enumerate(pair):
@@ -240,6 +245,10 @@ class FleetProcess:
             i, k, link = self._fd_map[fd]
             msgs = link.receive(1)  # one datagram per ready socket (UdpLink.receive)
             got += len(msgs)
+            if (link.signed and not self._said_unsigned[i] and link.stats["unsigned_refused"]
+                    and self.vehicles[i].counters["gcs_heartbeats"]):  # said once, to a listener
+                self._said_unsigned[i] = True
+                self.vehicles[i].statustext(M.MAV_SEVERITY_WARNING, "Unsigned MAVLink refused: signing on")
             if self.impair is not None and k == API:
                 # the lockstep handshake, as it arrives: the station's SYSTEM_TIME, sent after
                 # everything else it had for this tick (all of which is then offered at this tick)
@@ -480,7 +489,8 @@ class FleetProcess:
         modes = " ".join(f"{v.sysid}:{px4.mode_name(v.mode)}{'' if v.armed else '(disarmed)'}"
                          for v in self.vehicles)
         bad = {k: lc[k] for k in ("garbage", "bad_crc", "bad_length", "truncated", "unknown_msgid",
-                                  "parser_error", "bad_frame") if lc[k]}
+                                  "parser_error", "bad_frame", "unsigned_refused", "bad_signature")
+               if lc[k]}
         bad.update({k: vc[k] for k in ("bad_setpoint", "bad_command", "bad_param", "bad_message")
                     if vc[k]})
         badtxt = " ".join(f"{k}={n}" for k, n in bad.items()) or "none"
