@@ -197,8 +197,8 @@ class GroundStation:
             if time.perf_counter() > self._deadline or self.stop:
                 missing = [v.sysid for v in fl.vehicles if v.heartbeat is None]
                 ports = ", ".join(str(api_port(cfg.local_base, s - 1)) for s in missing)
-                refused = {s: fl.links[s - 1].stats["unsigned_refused"] + fl.links[s - 1].stats["bad_signature"]
-                           for s in missing}
+                refused = {s: fl.links[s - 1].stats["unsigned_refused"]
+                           + fl.links[s - 1].stats["bad_signature"] for s in missing}
                 if any(refused.values()):
                     raise GcsError(f"vehicle(s) {[s for s, k in refused.items() if k]} send MAVLink that is "
                                    "unsigned or signed with another key; signing is on here: give the "

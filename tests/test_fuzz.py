@@ -13,9 +13,9 @@ import threading
 import time
 
 from pymavlink.dialects.v20 import common as M
-
 from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.signing import secret
+
 from tests.test_gcs import WALL_FIELDS, fly, short_paper
 
 FRAMES = 100_000

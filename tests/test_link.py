@@ -170,7 +170,6 @@ def test_an_outage_holds_the_fleet_pauses_the_mission_and_eases_it_back_in(tmp_p
     the OFFBOARD request), eases the clock back in from where the payload is on its path and
     flies on, the payload within 1 m of its reference."""
     import numpy as np
-
     from quadlift.gcs.station import RESUME_EASE_S
 
     from quadlift.mission import load_mission
@@ -180,7 +179,8 @@ def test_an_outage_holds_the_fleet_pauses_the_mission_and_eases_it_back_in(tmp_p
     r = fly(mission, tmp_path / "out", "--lockstep", "--link-outage", "9:2", offset=660)
     assert r.returncode == 0 and r.stdout.splitlines()[0] == "status: completed", r.stdout + r.stderr
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert s["stale_events"] == 1 and s["reengaged"] == 1 and 0.5 * RESUME_EASE_S < s["reference_paused_s"] < 2.0 + 0.5 * RESUME_EASE_S
+    assert s["stale_events"] == 1 and s["reengaged"] == 1
+    assert 0.5 * RESUME_EASE_S < s["reference_paused_s"] < 2.0 + 0.5 * RESUME_EASE_S
     d = np.load(tmp_path / "out" / "flight.npz")
     ok = ~np.isnan(d["fast_t"])
     t, ref_t = d["fast_t"][ok], d["fast_ref_t"][ok]

@@ -129,5 +129,6 @@ def test_an_eased_start_reaches_its_speed_smoothly():
     assert eased_start(5.0, 2.0)[0] == pytest.approx(4.0)
     h = 1e-6
     for t in (0.3, 1.0, 1.7):
-        assert eased_start(t, 2.0)[1] == pytest.approx((eased_start(t + h, 2.0)[0] - eased_start(t - h, 2.0)[0]) / (2 * h), rel=1e-6)
-        assert eased_start(t, 2.0)[2] == pytest.approx((eased_start(t + h, 2.0)[1] - eased_start(t - h, 2.0)[1]) / (2 * h), rel=1e-5)
+        before, now, after = eased_start(t - h, 2.0), eased_start(t, 2.0), eased_start(t + h, 2.0)
+        assert now[1] == pytest.approx((after[0] - before[0]) / (2 * h), rel=1e-6)
+        assert now[2] == pytest.approx((after[1] - before[1]) / (2 * h), rel=1e-5)

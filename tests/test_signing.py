@@ -14,9 +14,9 @@ import time
 
 import pytest
 from pymavlink.dialects.v20 import common as M
-
 from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.mavlink_bridge.signing import KEY_ENV, secret
+
 from tests.sitl_proc import ROOT
 from tests.test_gcs import ENV, WALL_FIELDS, fly, short_paper
 

@@ -6,9 +6,9 @@ import signal
 import sys
 from pathlib import Path
 
-from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
 from quadlift.cli import CliError, output_dir
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
+from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
 
 #: exit statuses besides 0 (completed) and 2 (bad input)
 EXIT_NONFINITE, EXIT_LOST, EXIT_DIVERGED, EXIT_INTERRUPTED = 1, 3, 5, 130

@@ -358,7 +358,8 @@ class Operation:
         the last ``RISE_WINDOW_S``."""
         carried = float(np.sum(self._lift() - self.vehicle_ratio * self.m_q * self.inner.g))
         t1, v1 = self._rise[-1]
-        t0, v0 = next(((tk, vk) for tk, vk in reversed(self._rise) if t1 - tk >= RISE_WINDOW_S), self._rise[0])
+        t0, v0 = next(((tk, vk) for tk, vk in reversed(self._rise) if t1 - tk >= RISE_WINDOW_S),
+                      self._rise[0])
         accel = (v1 - v0) / (t1 - t0) if t1 > t0 else 0.0
         return min(max(carried / (self.inner.m_p_hat * (self.inner.g + accel)), 0.1), 10.0)
 
