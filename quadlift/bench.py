@@ -176,6 +176,17 @@ def fly_lockstep(args) -> dict:
     OFFBOARD to the last tick); ``fly_lockstep_total_s`` adds start-up (imports, kernels,
     connecting). Median of ``fly_runs`` (default 3) runs.
     """
+    return _fly_lockstep(args, "fly_lockstep", [], 2000)
+
+
+@benchmark("fly_lockstep_signed")
+def fly_lockstep_signed(args) -> dict:
+    """``fly_lockstep`` with MAVLink 2 signing on every link (`quadlift fly --sign`): every
+    frame through pymavlink's encoder and parser, a SHA-256 each way."""
+    return _fly_lockstep(args, "fly_lockstep_signed", ["--sign"], 2100)
+
+
+def _fly_lockstep(args, prefix: str, extra: list, port_base: int) -> dict:
     import json
     import subprocess
     import sys
@@ -187,7 +198,7 @@ def fly_lockstep(args) -> dict:
         for k in range(max(1, getattr(args, "fly_runs", 3))):
             out = os.path.join(tmp, f"run{k}")
             p = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet",
-                                  "--out", out, "--port-offset", str(2000 + 10 * k)],
+                                  *extra, "--out", out, "--port-offset", str(port_base + 10 * k)],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             # undo the bench's own pinning before fly reads its CPUs (it imports for ~0.5 s
             # first); not a preexec_fn: this process may have threads (Zenoh) by now
@@ -198,8 +209,8 @@ def fly_lockstep(args) -> dict:
             s = json.loads(open(os.path.join(out, "summary.json")).read())
             rtf.append(s["realtime_factor"])
             total.append(s["fly_wall_s"])
-    return {**summarize("fly_lockstep_rtf", rtf), **summarize("fly_lockstep_total_s", total),
-            "fly_lockstep_cpus": len(cpus)}
+    return {**summarize(f"{prefix}_rtf", rtf), **summarize(f"{prefix}_total_s", total),
+            f"{prefix}_cpus": len(cpus)}
 
 
 @benchmark("sweep")
