@@ -39,6 +39,7 @@ from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.clock import MissionClock
+from quadlift.control.loss import LossWatch, carry_on_without
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
@@ -163,6 +164,11 @@ class GroundStation:
         self._lags = np.zeros(64)  # how much later than the least delayed one a sample arrived, sim s
         self._flying = False
         self._env = Envelope(mission, self.ctrl.attach_body)
+        # vehicles that stop flying their setpoints (quadlift.control.loss)
+        self.losses = LossWatch(self.n, mission.safety.check_time(mission) or 0.0)
+        self.lost_events: list[dict] = []
+        self._lost_reason = None  # the loss the others cannot fly on without
+        self._releases: list = []  # the lost vehicles' gripper release and termination, retried
         self._phases_said = 0
 
     # ------------------------------------------------------------------ setup
@@ -530,6 +536,9 @@ class GroundStation:
                 self.counters["reengaged"] += 1
                 self._request_offboard(range(self.n))
             self._answer_clock(t_us)
+            if self._lost_reason is not None:
+                self.reason = self._lost_reason
+                return "lost"
             if (why := self._envelope(t_us)) is not None:
                 self.reason = why
                 self._say(f"safety envelope left: {why}")
@@ -566,6 +575,7 @@ class GroundStation:
     def _service_requests(self) -> None:
         """Retransmit what is unanswered; ask vehicles that left OFFBOARD (a failsafe) back."""
         now = self._clock()
+        self._releases = [p for p in self._releases if not p.service(now)]
         if self._hold is not None and self._hold.service(now):
             self._hold = None
         if self._offboard is not None and self._offboard.service(now):
@@ -612,6 +622,26 @@ class GroundStation:
         return self._env.breach(t, t - (self.control_start_us or 0) * 1e-6,
                                 float(np.linalg.norm(self.ctrl.tick.error)), s.position, s.quaternion,
                                 self._quad_m, self.op is None or self.op.flying_payload)
+
+    def _lose(self, i: int, t: float) -> None:
+        """Vehicle i stopped flying its setpoints: when the others can carry the payload without
+        it, release its cable (MAV_CMD_DO_GRIPPER) and terminate it (a forced disarm: with a
+        motor out it cannot fly, and falls clear once its cable is gone) and fly on; otherwise
+        end the flight (the fleet is then held) saying why."""
+        ok, why = carry_on_without(self.mission, self.losses.lost)
+        ok = ok and self.ctrl.drop_vehicle(i)
+        self.lost_events.append({"t_s": t, "vehicle": i + 1, "released": ok, "why": why})
+        if not ok:
+            self._lost_reason = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s; {why}"
+            return
+        self._say(f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s: releasing its cable "
+                  f"and terminating it; {why}")
+        now = self._clock()
+        self._releases += [self.fleet.start_command(M.MAV_CMD_DO_GRIPPER, (1, M.GRIPPER_ACTION_RELEASE),
+                                                    [i], now, **self._retry),
+                           self.fleet.start_command(M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196), [i], now,
+                                                    **self._retry)]
+        self._env.drop(i)
 
     def _relay_statustexts(self) -> None:
         """The vehicles' own words (failsafes, refusals) go to the user as they come."""
@@ -664,6 +694,8 @@ class GroundStation:
         self.ctrl.clock_rate(rate, rate_dot)
         self._t_mission = t_mission
         targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
+        for i in self.losses.update(t_mission, self.ctrl.tick.formation_error):
+            self._lose(i, t_mission)
         route0 = 0.0
         if self.op is not None:
             self.op.observe_tensions(t_mission, s.tensions)
@@ -862,6 +894,7 @@ class GroundStation:
             "status": self.status,
             "reason": self.reason,
             "held_vehicles": self.held,
+            "lost_vehicles": self.lost_events,
             "reference_paused_s": self._shift_s,
             "link_delay": self._delay_summary(),
             "keeping_up": self._rate_summary(),

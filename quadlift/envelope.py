@@ -20,7 +20,14 @@ class Envelope:
         self._check_from = self.safety.check_time(mission)
         self._captured = False
         self._cos_cable = math.cos(math.radians(self.safety.max_cable_angle_deg))
-        self._attach = attach_body
+        self._attach = np.asarray(attach_body, float)
+        self._keep: list[int] | None = None  # the vehicles still bound by it (None: all; drop)
+
+    def drop(self, i: int) -> None:
+        """Vehicle i has left the formation, its cable released (quadlift.control.loss): its
+        height and its cable's angle no longer bound the flight."""
+        self._keep = [j for j in (self._keep if self._keep is not None else range(len(self._attach)))
+                      if j != i]
 
     def breach(self, t: float, since: float, error: float, p_p: np.ndarray, q_p: np.ndarray,
                quad_p: np.ndarray, payload_bounds: bool = True) -> str | None:
@@ -41,7 +48,13 @@ class Envelope:
         if not p_p[2] >= sf.altitude_floor_m:
             return (f"payload at z = {p_p[2]:.2f} m below the floor "
                     f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
-        low, low_z, steep, cos = lowest_and_steepest(quad_p, p_p, q_p, self._attach)
+        keep = self._keep
+        if keep is None:
+            low, low_z, steep, cos = lowest_and_steepest(quad_p, p_p, q_p, self._attach)
+        else:
+            low, low_z, steep, cos = lowest_and_steepest(np.ascontiguousarray(quad_p[keep]), p_p, q_p,
+                                                         np.ascontiguousarray(self._attach[keep]))
+            low, steep = keep[low], keep[steep]
         if not low_z >= sf.altitude_floor_m:
             return (f"vehicle {low + 1} at z = {low_z:.2f} m below the floor {sf.altitude_floor_m:g} m "
                     f"at t = {t:.2f} s")

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from quadlift.control.loss import LossWatch, carry_on_without
 from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
@@ -71,12 +72,27 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     ground = mission.ground.enabled  # (without one, the envelope's altitude floor says a fall)
     crashes = []
     schedule, faults = FaultSchedule(mission.faults), []
+    losses = LossWatch(n, mission.safety.check_time(mission) or 0.0)  # (control.loss)
+    lost_events, dropped = [], np.zeros(n, bool)
+    lost_reason = None
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
         quad_p = x[pos_idx]
         quad_v = x[vel_idx]
         targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
+        for i in losses.update(t, ctrl.tick.formation_error):  # a vehicle stopped flying its setpoints
+            ok, why = carry_on_without(mission, losses.lost)
+            ok = ok and ctrl.drop_vehicle(i)
+            lost_events.append({"t_s": t, "vehicle": i + 1, "released": ok, "why": why})
+            if ok:  # its cable released (the plant's cut), left to fall; the others fly on
+                plant.cut_cable(i)
+                envelope.drop(i)
+                dropped[i] = True
+            else:
+                lost_reason = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s; {why}"
+        if lost_reason is not None:
+            break
         if op is not None:
             op.observe_tensions(t, plant.tension)
             if op.route_start_s is not None:
@@ -89,6 +105,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), p_p, q_p,
                                      quad_p, op is None or op.flying_payload)
         onboard.targets[:] = targets
+        onboard.targets[dropped, 3] = 0.0
         if log.wants(tick):
             _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx)
         else:
@@ -130,6 +147,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         "tilt_or_thrust_limited_s": limited_ticks / mission.rates.ground_hz,
         "crashes": crashes,
         "faults": faults,
+        "lost_vehicles": lost_events,
         "final_gains": {
             "payload": ctrl.gains_p.tolist(),
             "formation": ctrl.gains_f.tolist(),
@@ -144,8 +162,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         if not op.finished and reason is None:
             reason = f"operation: still in phase {op.phase} at the end of the mission's duration_s"
     summary = summarize(mission, kind, log, wall, finite, counters)
-    summary["status"] = "diverged" if reason or not finite else "completed"
-    summary["reason"] = reason if reason or finite else "the state went non-finite"
+    summary["status"] = "lost" if lost_reason else "diverged" if reason or not finite else "completed"
+    summary["reason"] = lost_reason or (reason if reason or finite else "the state went non-finite")
     return summary, log
 
 

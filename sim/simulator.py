@@ -93,7 +93,9 @@ class Plant:
             self._crashed[j] = True
             out.append({"body": "payload" if j == 0 else f"vehicle {j}", "index": j, "t_s": self.t,
                         "z_m": float(self.x[self._z_index[j]]),
-                        "speed_m_s": float(self.contact_impact[j]) if on else None})
+                        "speed_m_s": float(self.contact_impact[j]) if on else None,
+                        # a vehicle whose cable was let go (released by its station, or cut)
+                        "released": bool(j > 0 and np.isinf(m.cables[j - 1, 5]))})
         return out
 
     def contact_wrench(self) -> np.ndarray:

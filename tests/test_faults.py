@@ -51,10 +51,37 @@ def test_a_degraded_motor_flies_on_within_twice_the_nominal_rms():
         assert w["rms_m"]["norm"] <= 2.0 * w0["rms_m"]["norm"], (w, w0)
 
 
-def test_a_motor_off_brings_its_vehicle_down_and_the_flight_is_not_a_success():
+def test_four_vehicles_losing_one_end_the_flight_lost_saying_why():
+    """missions/paper.toml: 3 cables cannot hold the paper's payload still (its centre lies on
+    the diagonal of the three attachments left), so the flight ends lost, not a success."""
     s, log = run_mission(mission_with("missions/paper.toml", {"faults": [
         {"t_s": 20.0, "vehicle": 3, "kind": "motor_off", "motor": 2}]}))
-    assert s["status"] == "diverged" and s["reason"], s["reason"]
+    assert s["status"] == "lost", s
+    assert s["reason"].startswith("vehicle 3 stopped flying its setpoints at t = 20.3"), s["reason"]
+    assert "the 3 cables left cannot hold the payload still" in s["reason"]
+    assert [e["released"] for e in s["lost_vehicles"]] == [False]
+
+
+@pytest.mark.parametrize("mass_error", [0.5, -0.5])
+def test_six_vehicles_release_a_failed_one_and_the_other_five_fly_on(mass_error):
+    """missions/hexa.toml, one motor of vehicle 2 off at 30 s: detected within 0.4 s, its cable
+    released, and the five others keep the payload within 1 m of its reference, the 20 s after
+    the release within 20 % of the same flight's RMS without the failure."""
+    fault = {"faults": [{"t_s": 30.0, "vehicle": 2, "kind": "motor_off"}], "mass_error": mass_error}
+    s, log = run_mission(mission_with("missions/hexa.toml", fault))
+    nominal, nlog = run_mission(mission_with("missions/hexa.toml", {"mass_error": mass_error}))
+    assert s["status"] == "completed", s["reason"]
+    (lost,) = s["lost_vehicles"]
+    assert lost["vehicle"] == 2 and lost["released"] and 30.0 < lost["t_s"] < 30.4, lost
+
+    def after(lg):
+        a = lg.arrays()
+        t, e = a["t"], np.linalg.norm(a["payload_pos"] - a["payload_ref"], axis=1)
+        k = (t >= lost["t_s"]) & (t < lost["t_s"] + 20.0)
+        return float(np.sqrt(np.mean(e[k] ** 2))), float(e[t >= 30.0].max())
+
+    (rms, worst), (rms0, _) = after(log), after(nlog)
+    assert worst < 1.0 and rms <= 1.2 * rms0, (rms, worst, rms0)
 
 
 def test_a_cut_cable_pulls_no_more():
@@ -91,3 +118,25 @@ def test_scheduled_faults_through_mavlink_are_said_and_recorded(tmp_path):
     faults = json.loads((tmp_path / "out" / "sitl_summary.json").read_text())["faults"]
     assert [(f["vehicle"], f["unit"], f["type"], round(f["t_s"], 3)) for f in faults] == [
         (1, "motor", "degraded", 4.0), (2, "position", "stuck", 6.0), (2, "position", "ok", 6.3)]
+
+
+def test_through_mavlink_the_station_releases_a_failed_vehicle_or_holds_the_fleet(tmp_path):
+    """`quadlift fly --lockstep`: on missions/hexa.toml the station sends vehicle 2 the gripper
+    release (the simulator cuts its cable) and a forced disarm, and the flight completes with
+    its numbers as in process; on missions/paper.toml it holds the fleet: lost, exit 3."""
+    motor_off = "faults=[{t_s = 30.0, kind = \"motor_off\", vehicle = 2}]"
+    r = fly("missions/hexa.toml", tmp_path / "hexa", "--lockstep", "--set", motor_off, offset=730)
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == "status: completed", r.stdout + r.stderr
+    assert "vehicle 2 says: Gripper released: cable let go" in r.stderr, r.stderr[-2000:]
+    s = json.loads((tmp_path / "hexa" / "summary.json").read_text())
+    (lost,) = s["lost_vehicles"]
+    assert lost["released"] and 30.0 < lost["t_s"] < 30.4
+    crashes = s["sim"]["crashes"]
+    assert crashes and all(c["released"] and c["body"] == "vehicle 2" for c in crashes), crashes
+    inproc, _ = run_mission(mission_with("missions/hexa.toml", {"faults": [
+        {"t_s": 30.0, "vehicle": 2, "kind": "motor_off"}]}))
+    assert abs(s["windows"][0]["rms_m"]["norm"] - inproc["windows"][0]["rms_m"]["norm"]) < 0.005
+    r = fly("missions/paper.toml", tmp_path / "paper", "--lockstep", "--set", motor_off, offset=740)
+    assert r.returncode == 3, r.stdout + r.stderr
+    first = r.stdout.splitlines()[0]
+    assert first.startswith("status: lost: vehicle 2 stopped flying its setpoints"), r.stdout

@@ -281,8 +281,9 @@ def _merge(out: Path, wall: float) -> dict | None:
         s["sim"] = sim
         s["saturation_s"] = sim["saturation_s"]
         s["finite"] = bool(s["finite"] and sim["finite"])
-        if sim.get("crashes") and s.get("status") == "completed":
-            c = sim["crashes"][0]
+        crashes = [c for c in sim.get("crashes", []) if not c.get("released")]  # (a vehicle let go)
+        if crashes and s.get("status") == "completed":
+            c = crashes[0]
             s["status"] = "diverged"
             how = (f"hit the ground at {c['speed_m_s']:.2f} m/s" if c.get("speed_m_s") is not None
                    else f"crash (z = {c['z_m']:.2f} m)")

@@ -112,6 +112,11 @@ class GroundControl:
         derivative, by which a controller scales its path's velocity (rate) and acceleration
         (rate^2, plus the velocity times rate_dot). Default: nothing."""
 
+    def drop_vehicle(self, i: int) -> bool:
+        """Fly on without vehicle i, whose cable was released (quadlift.control.loss); False
+        when this controller cannot (the runner then holds the fleet). Default: False."""
+        return False
+
     def link_delay(self, delay_s: float) -> None:
         """Called by a ground station with the loop delay it measures (s of sim time, from a
         state's sample to when the command computed from it acts; median over the last second),

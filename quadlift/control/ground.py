@@ -116,6 +116,7 @@ class GroundController(GroundControl):
         self._nd_ddot = np.zeros((n, 3))
         self._u_bal = np.zeros(3)
         self.tick.tension_d[:] = np.clip(0.0, cab.tension_min_n, cab.tension_max_n)  # held until a solve
+        self._active = np.ones(n, dtype=np.bool_)  # False: the vehicle was dropped (drop_vehicle)
         # The tick runs as one compiled call (``_tick``); its state and parameters, in its order.
         k = self.tick
         self._pre = (self.m_p_hat, self.g, self.par_p, self.gains_p, self.bias_p, self._bias_prev,
@@ -127,7 +128,8 @@ class GroundController(GroundControl):
                      self._tilt_dist_gain, self._tilt_dist_tau, self._tilt_dist_gated, self._d_body,
                      *self.allocator.kernel_args, k.tension_d, k.residual, self.m_q_hat, self.yaw,
                      self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, k.targets,
-                     k.formation_error, k.thrust_vector, k.limited, self._rest_length, self._hold_w)
+                     k.formation_error, k.thrust_vector, k.limited, self._active, self._rest_length,
+                     self._hold_w)
 
     def reference(self, t: float):
         """(p, v, a) the payload loop tracks: the mission's reference, blended in from the start.
@@ -249,6 +251,17 @@ class GroundController(GroundControl):
         out[1:] *= np.clip(self.g / np.maximum(self.g + self.bias_f[:, 2], 1e-9), 0.1, 10.0)[:, None]
         return out
 
+    def drop_vehicle(self, i: int) -> bool:
+        """Fly on without vehicle i (its cable released, quadlift.control.loss): its cable's
+        tension bounds become 0, so the distribution spreads u_P over the others at their
+        desired directions, and its saturation no longer freezes the payload loop's gains.
+        The formation keeps its slots (no re-layout), and the tension distribution balances
+        forces, not moments: the payload tilts until the cables left balance it."""
+        lo, hi = self.allocator.kernel_args[4:6]
+        lo[i] = hi[i] = 0.0
+        self._active[i] = False
+        return True
+
     @property
     def hold_omega(self) -> float:
         """The slack-cable hold's frequency now (rad/s; link_delay may have lowered it)."""
@@ -266,7 +279,7 @@ def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
           tilt_state, tilt_omega, tilt_max, lvl_dot, lvl_ddot, nd_dot, nd_ddot, tilt_rot, u_bal, v_meas,
           dist_gain, dist_tau, dist_gated, d_body, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid,
           tension_d, residual, m_q_hat, yaw, max_tilt, max_thrust, par_f, gains_f, bias_f, targets,
-          formation_error, thrust_vector, limited, rest_length, hold_w):
+          formation_error, thrust_vector, limited, active, rest_length, hold_w):
     """One ground tick of ``GroundController`` in one compiled call (the per-tick cost of
     several kernel calls and their Python glue was a third of the in-process loop). Returns
     the tension distribution's outcome code."""
@@ -314,5 +327,5 @@ def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
     # Anti-windup of the payload loop: its force reaches the payload through the tensions and,
     # for what bounded tensions cannot carry, through the residual thrust; it is saturated only
     # when the vehicles are (tilt or thrust limit).
-    flags[0] = not limited.any()
+    flags[0] = not (limited & active).any()
     return code

@@ -155,6 +155,7 @@ class FleetProcess:
         except OSError:
             self.close()
             raise
+        self._cut = [False] * n  # cables released by their vehicles' grippers
         self._said_unsigned = [False] * n  # each vehicle says once that it refused unsigned frames
         self._fd_map = {}
         for i, pair in enumerate(self.links):
@@ -347,7 +348,13 @@ class FleetProcess:
         self._refresh()
 
     def _apply_faults(self) -> None:
-        """The mission's [[faults]] due by now, through each vehicle's failure injection."""
+        """The mission's [[faults]] due by now, through each vehicle's failure injection; and
+        the cables whose hooks a vehicle released (MAV_CMD_DO_GRIPPER)."""
+        for i, v in enumerate(self.vehicles):
+            if v.cable_released and not self._cut[i]:
+                self._cut[i] = True
+                self.plant.cut_cable(i)
+                self.log.warning("vehicle %d released its cable at t = %.3f s", v.sysid, self.t)
         for start, f in self._faults.due(self.now_us):
             v = self.vehicles[f.vehicle - 1]
             if f.kind == "cable_cut":

@@ -105,6 +105,7 @@ class Vehicle:
         self.params = self._make_params(mission)
         self.schedules = [tm.Schedule(self.params) for _ in links]
         self.failures = Failures(index, arrays.motor_scale, links)
+        self.cable_released = False  # MAV_CMD_DO_GRIPPER released the cable's hook
         self.hold = PositionHold(mission.nominal_vehicle()[0], self.params["QL_MAX_THRUST"],
                                  self.params["QL_HOLD_KP"], self.params["QL_HOLD_KD"],
                                  self.params["QL_HOLD_KI"], math.radians(self.params["QL_HOLD_TILT"]))
@@ -487,6 +488,8 @@ class Vehicle:
             return self._land()
         if cmd == M.MAV_CMD_INJECT_FAILURE:
             return self._inject_failure(p)
+        if cmd == M.MAV_CMD_DO_GRIPPER:
+            return self._gripper(p)
         if cmd == M.MAV_CMD_DO_SET_MODE:
             base = _int(p[0])
             if not base & px4.CUSTOM_MODE_ENABLED:
@@ -494,6 +497,22 @@ class Vehicle:
             return self.set_mode(_int(p[1]), _int(p[2]))
         self.counters["unsupported_command"] += 1
         return M.MAV_RESULT_UNSUPPORTED
+
+    def _gripper(self, p) -> int:
+        """MAV_CMD_DO_GRIPPER on the cable's hook (instance 1 or 0 = all): release lets the
+        cable go (the fleet process cuts it in the plant); a released hook cannot grab again
+        in flight."""
+        if _int(p[0]) not in (0, 1):
+            return M.MAV_RESULT_DENIED
+        action = _int(p[1])
+        if action == M.GRIPPER_ACTION_RELEASE:
+            if not self.cable_released:
+                self.cable_released = True
+                self.statustext(M.MAV_SEVERITY_WARNING, "Gripper released: cable let go")
+            return M.MAV_RESULT_ACCEPTED
+        if action == M.GRIPPER_ACTION_GRAB:
+            return M.MAV_RESULT_ACCEPTED if not self.cable_released else M.MAV_RESULT_DENIED
+        return M.MAV_RESULT_DENIED
 
     def _inject_failure(self, p) -> int:
         """MAV_CMD_INJECT_FAILURE (sim/sitl/failures.py); refused unless SYS_FAILURE_EN = 1, as PX4."""

@@ -1,0 +1,59 @@
+"""A vehicle that stops flying its setpoints, and whether the others can carry on without it.
+
+Ours, beyond the paper. A vehicle is lost when its position leaves its formation slot (the
+formation loop's error, ``GroundTick.formation_error``) by more than ``LOSS_DISTANCE_M`` for
+``LOSS_HOLD_S``: flying its setpoints, a vehicle stays within 0.03 m (+50 %) to 0.09 m
+(-50 %) of its slot under the paper's gusts; with a motor off it is 1.3 m away 0.5 s later
+(missions/paper.toml and hexa.toml, in process), and its cable reaches the envelope's 60 deg
+0.5 s after the failure. Not watched before ``safety.check_from_s`` (the start-up).
+
+The others carry on when the remaining cables, at their desired directions, hold the
+payload still: force and moment balanced within ``geometry.BALANCE_TOL`` of its weight by
+tensions that are non-negative and within the cables' bound, the balance ``quadlift check``
+asks of a mission's start. Pure: no I/O.
+"""
+
+import numpy as np
+
+from quadlift.geometry import BALANCE_TOL, static_tensions
+
+LOSS_DISTANCE_M = 0.5
+LOSS_HOLD_S = 0.05
+
+
+class LossWatch:
+    """``update(t, formation_error) -> [indices newly lost]``; ``lost`` holds every one so far."""
+
+    def __init__(self, n: int, check_from_s: float):
+        self.check_from_s = float(check_from_s)
+        self.lost: list[int] = []
+        self._since = np.full(n, np.nan)  # when each vehicle left its slot (NaN: it is in it)
+
+    def update(self, t: float, formation_error: np.ndarray) -> list[int]:
+        if t < self.check_from_s:
+            return []
+        away = np.linalg.norm(formation_error, axis=1) > LOSS_DISTANCE_M
+        self._since[~away] = np.nan
+        self._since[away & np.isnan(self._since)] = t
+        new = [int(i) for i in np.flatnonzero(away & (t - self._since >= LOSS_HOLD_S))
+               if i not in self.lost]
+        self.lost += new
+        return new
+
+
+def carry_on_without(mission, lost) -> tuple[bool, str]:
+    """Can the cables of the vehicles not in ``lost`` hold the payload still? (yes/no, why)"""
+    keep = [i for i in range(mission.vehicle_count) if i not in set(lost)]
+    if len(keep) < 3:
+        return False, f"{len(keep)} cable(s) left; at least 3 are needed"
+    dirs = np.asarray(mission.formation.desired_directions(), float)[keep].T
+    attach = np.asarray(mission.payload.attachments_m, float)[keep]
+    weight = mission.payload.mass_kg * mission.nominal.factor("payload") * mission.gravity_m_s2
+    t, resid = static_tensions(attach, dirs, np.eye(3), weight)
+    if resid > BALANCE_TOL * weight or (t < 0.0).any():
+        return False, (f"the {len(keep)} cables left cannot hold the payload still (balance missed "
+                       f"by {resid:.3g} N of its {weight:.3g} N weight)")
+    if t.max() > mission.cables.tension_max_n:
+        return False, (f"the {len(keep)} cables left would need {t.max():.0f} N, above the "
+                       f"{mission.cables.tension_max_n:g} N bound")
+    return True, f"the {len(keep)} cables left hold the payload ({t.min():.0f}-{t.max():.0f} N at hover)"
