@@ -116,7 +116,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         for start, f in schedule.due(int(round(plant.t * 1e6))):  # motors and cables (no link here)
             if f.kind == "cable_cut":
                 plant.cut_cable(f.vehicle - 1)
-            else:
+            elif f.kind != "gust":  # (a gust is in the plant's gust field: sim/wind.py)
                 onboard.motor_scale[f.vehicle - 1, f.motor - 1] = motor_scale(
                     INJECTION[f.kind][1] if start else 0, DEFAULT_MOTOR_EFF)
             faults.append({"t_s": plant.t, "vehicle": f.vehicle, "kind": f.kind, "start": start})

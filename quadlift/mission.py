@@ -340,7 +340,8 @@ class Event:
     payload_inertia_kgm2: Vec3
 
 
-FAULT_KINDS = ("motor_off", "motor_degraded", "position_off", "position_stuck", "link_off", "cable_cut")
+FAULT_KINDS = ("motor_off", "motor_degraded", "position_off", "position_stuck", "link_off", "cable_cut",
+               "gust")
 #: the faults only a vehicle on MAVLink has (in process there is no telemetry and no link)
 LINK_FAULTS = ("position_off", "position_stuck", "link_off")
 
@@ -350,13 +351,17 @@ class Fault:
     """At ``t_s`` (sim time) vehicle ``vehicle`` (1..N) suffers ``kind`` (FAULT_KINDS): a motor
     (``motor`` 1-4) off or degraded (to ``QL_FAIL_MOT_EFF``, 0.5, of its thrust), its position
     stream off or stuck, its MAVLink link off, or its cable cut; for ``duration_s`` (None: to the
-    end; a cut cable stays cut). The same failures as MAV_CMD_INJECT_FAILURE (docs/SITL.md)."""
+    end; a cut cable stays cut). The same failures as MAV_CMD_INJECT_FAILURE (docs/SITL.md).
+    ``"gust"``: a 1 - cos gust of peak ``force_n`` (N, world axes, any size: beyond the
+    [wind] bounds if asked) on body ``vehicle`` (0: the payload) lasting ``duration_s``, in
+    place of the random gusts it overlaps (sim/wind.py, ``gusts_for``)."""
 
     t_s: float
     vehicle: int
     kind: str
     motor: int = 1
     duration_s: float | None = None
+    force_n: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -1739,16 +1744,25 @@ class _Parser:
             ts = self.nonneg(t["t_s"], p + ".t_s")
             if ts > duration:
                 self.bad(p + ".t_s", ts, f"must be within [0, duration_s = {duration:g}]")
-            vehicle = self.integer(t["vehicle"], p + ".vehicle", lo=1, hi=count,
-                                   what=f"must be a vehicle, 1..{count}")
             kind = self.choice(t["kind"], p + ".kind", FAULT_KINDS)
+            gust = kind == "gust"
+            vehicle = self.integer(t["vehicle"], p + ".vehicle", lo=0 if gust else 1, hi=count,
+                                   what=(f"must be a body, 0 (the payload) or a vehicle 1..{count}" if gust
+                                         else f"must be a vehicle, 1..{count}"))
             motor = self.integer(t.get("motor", 1), p + ".motor", lo=1, hi=4, what="must be a motor, 1..4")
             dur = t.get("duration_s")
             if dur is not None:
                 dur = self.positive(dur, p + ".duration_s")
                 if kind == "cable_cut":
                     self.fail(p + ".duration_s", "a cut cable stays cut: leave duration_s out")
-            out.append(Fault(ts, vehicle, kind, motor, dur))
+            force = None
+            if gust:
+                if dur is None or "force_n" not in t:
+                    self.fail(p, "a gust needs force_n (N, [x, y, z]) and duration_s")
+                force = self.vector(t["force_n"], p + ".force_n", 3)
+            elif "force_n" in t:
+                self.fail(p + ".force_n", "only a gust has a force; leave it out")
+            out.append(Fault(ts, vehicle, kind, motor, dur, force))
         return tuple(sorted(out, key=lambda f: f.t_s))
 
     def check_operation(self, m: Mission) -> None:

@@ -83,9 +83,10 @@ def build_gusts(
 
 
 def gusts_for(mission, duration_s: float | None = None) -> GustField:
-    """The mission's gust field (its [wind] table), over its duration unless told otherwise."""
+    """The mission's gust field (its [wind] table), over its duration unless told otherwise,
+    with the gusts its [[faults]] schedule (``with_gusts``)."""
     w = mission.wind
-    return build_gusts(
+    field = build_gusts(
         mission.vehicle_count,
         mission.duration_s if duration_s is None else duration_s,
         w.seed,
@@ -97,3 +98,28 @@ def gusts_for(mission, duration_s: float | None = None) -> GustField:
         tuple(w.gust_gap_s),
         enabled=w.enabled,
     )
+    gusts = [(f.vehicle, f.t_s, f.duration_s, f.force_n) for f in mission.faults if f.kind == "gust"]
+    return with_gusts(field, gusts) if gusts else field
+
+
+def with_gusts(field: GustField, gusts) -> GustField:
+    """``field`` with scheduled gusts: (body 0 = the payload or i = vehicle i, start s, duration
+    s, peak force (3,) N), each a 1 - cos pulse on the body's three force channels that takes
+    the place of the random gusts it overlaps (a channel carries one gust at a time)."""
+    trains = [[(s, d, a) for s, d, a in zip(field.start[c, :n], field.duration[c, :n], field.amplitude[c, :n],
+                                           strict=True)]
+              for c, n in enumerate(field.count)]
+    for body, t0, dur, force in gusts:
+        for axis in range(3):
+            c = 6 * body + axis
+            keep = [g for g in trains[c] if g[0] + g[1] <= t0 or g[0] >= t0 + dur]
+            trains[c] = sorted(keep + [(t0, dur, float(force[axis]))])
+    k = max(1, max(len(tr) for tr in trains))
+    start = np.full((len(trains), k), np.inf)
+    duration = np.ones((len(trains), k))
+    amplitude = np.zeros((len(trains), k))
+    for c, train in enumerate(trains):
+        for j, (s, d, a) in enumerate(train):
+            start[c, j], duration[c, j], amplitude[c, j] = s, d, a
+    return GustField(start, duration, amplitude, np.array([len(tr) for tr in trains], dtype=np.int64),
+                     field.bounds)

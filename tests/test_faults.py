@@ -140,3 +140,32 @@ def test_through_mavlink_the_station_releases_a_failed_vehicle_or_holds_the_flee
     assert r.returncode == 3, r.stdout + r.stderr
     first = r.stdout.splitlines()[0]
     assert first.startswith("status: lost: vehicle 2 stopped flying its setpoints"), r.stdout
+
+
+def test_a_scheduled_gust_beyond_the_bounds_blows_and_the_payload_recovers():
+    """A 1 - cos gust of 80 N (8x the paper's 10 N bound) on the payload for 2 s from 30 s: the
+    gust field peaks at 80 N in its middle, carries no random gust on those channels meanwhile,
+    and the payload, pushed 1-2 m off its reference, is back within 0.15 m 8 s after it ends."""
+    from quadlift.sim.wind import gusts_for
+
+    gust = {"t_s": 30.0, "vehicle": 0, "kind": "gust", "force_n": [80.0, 0.0, 0.0], "duration_s": 2.0}
+    m = mission_with("missions/paper.toml", {"faults": [gust]})
+    f = gusts_for(m).sample(np.array([30.5, 31.0, 31.9]))
+    late = 80.0 * 0.5 * (1 - np.cos(2 * np.pi * 0.95))
+    np.testing.assert_allclose(f[:, :3], [[40.0, 0, 0], [80.0, 0, 0], [late, 0, 0]], atol=1e-9)
+    s, log = run_mission(m)
+    assert s["status"] == "completed", s["reason"]
+    assert [(e["kind"], e["start"]) for e in s["faults"]] == [("gust", True), ("gust", False)]
+    a = log.arrays()
+    t, e = a["t"], np.linalg.norm(a["payload_pos"] - a["payload_ref"], axis=1)
+    assert 1.0 < e[(t >= 30.0) & (t < 40.0)].max() < 2.0
+    assert e[(t >= 40.0) & (t < 45.0)].max() < 0.15
+
+
+def test_a_gust_needs_its_force_and_duration():
+    with pytest.raises(MissionError) as e:
+        parse_mission({"faults": [{"t_s": 1.0, "vehicle": 0, "kind": "gust", "duration_s": 1.0}]}, "t")
+    assert str(e.value) == "t: faults[0]: a gust needs force_n (N, [x, y, z]) and duration_s"
+    with pytest.raises(MissionError) as e:
+        parse_mission({"faults": [{"t_s": 1.0, "vehicle": 0, "kind": "motor_off"}]}, "t")
+    assert str(e.value).startswith("t: faults[0].vehicle: got 0; must be a vehicle, 1..4")

@@ -18,6 +18,8 @@ Anything else is MAV_RESULT_UNSUPPORTED. Every accepted injection is recorded (t
 type, instance) for sitl_summary.json and said in a STATUSTEXT.
 """
 
+import math
+
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 from quadlift.sim.faults import INJECTION, motor_scale
@@ -81,6 +83,14 @@ class Failures:
         self.log.append({"t_s": now_us * 1e-6, "vehicle": self.index + 1, "unit": "cable", "type": "cut",
                          "instance": 0})
         return "Failure injected: cable cut"
+
+    def gust(self, fault, now_us: int) -> str:
+        """A scheduled gust (the plant's gust field carries it): recorded and said like a failure."""
+        body = "payload" if fault.vehicle == 0 else f"vehicle {fault.vehicle}"
+        self.log.append({"t_s": now_us * 1e-6, "vehicle": fault.vehicle, "unit": "gust", "type": body,
+                         "force_n": list(fault.force_n), "duration_s": fault.duration_s})
+        peak = math.sqrt(sum(x * x for x in fault.force_n))
+        return f"Gust on the {body}: {peak:.0f} N for {fault.duration_s:g} s"
 
     def telemetry(self, names, snapshot):
         """The streams due (names) and the snapshot each is built from, after the position failure."""

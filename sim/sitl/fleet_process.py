@@ -356,8 +356,12 @@ class FleetProcess:
                 self.plant.cut_cable(i)
                 self.log.warning("vehicle %d released its cable at t = %.3f s", v.sysid, self.t)
         for start, f in self._faults.due(self.now_us):
-            v = self.vehicles[f.vehicle - 1]
-            if f.kind == "cable_cut":
+            v = self.vehicles[max(f.vehicle, 1) - 1]  # a gust on the payload: vehicle 1 says it
+            if f.kind == "gust":  # (in the plant's gust field already: sim/wind.py)
+                if not start:
+                    continue
+                text = v.failures.gust(f, self.now_us)
+            elif f.kind == "cable_cut":
                 self.plant.cut_cable(f.vehicle - 1)
                 text = v.failures.cut(self.now_us)
             else:
