@@ -168,6 +168,7 @@ class GroundStation:
         self.losses = LossWatch(self.n, mission.safety.check_time(mission) or 0.0)
         self.lost_events: list[dict] = []
         self._lost_reason = None  # the loss the others cannot fly on without
+        self._set_down = False  # ... after which the payload is being set down where it was
         self._releases: list = []  # the lost vehicles' gripper release and termination, retried
         self._phases_said = 0
 
@@ -536,7 +537,7 @@ class GroundStation:
                 self.counters["reengaged"] += 1
                 self._request_offboard(range(self.n))
             self._answer_clock(t_us)
-            if self._lost_reason is not None:
+            if self._lost_reason is not None and not self._set_down:
                 self.reason = self._lost_reason
                 return "lost"
             if (why := self._envelope(t_us)) is not None:
@@ -612,6 +613,9 @@ class GroundStation:
             self.reason = f"operation {op.failed}"
             self._say(self.reason)
             return "diverged"
+        if op.finished and self._lost_reason is not None:  # set down early, landed: still a loss
+            self.reason = self._lost_reason
+            return "lost"
         return "completed" if op.finished else None
 
     def _envelope(self, t_us: int) -> str | None:
@@ -629,13 +633,19 @@ class GroundStation:
         motor out it cannot fly, and falls clear once its cable is gone) and fly on; otherwise
         end the flight (the fleet is then held) saying why."""
         ok, why = carry_on_without(self.mission, self.losses.lost)
-        ok = ok and self.ctrl.drop_vehicle(i)
-        self.lost_events.append({"t_s": t, "vehicle": i + 1, "released": ok, "why": why})
+        s = self.latest
+        down = (not ok and self.mission.ground.enabled and self.op is not None
+                and self.op.set_down_now(t, s.position, s.velocity))
+        released = (ok or down) and self.ctrl.drop_vehicle(i)
+        self.lost_events.append({"t_s": t, "vehicle": i + 1, "released": released, "why": why})
+        what = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s"
         if not ok:
-            self._lost_reason = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s; {why}"
+            self._lost_reason = f"{what}; {why}" + ("; the payload set down where it was" if released else "")
+            self._set_down = released  # the flight goes on to land, then ends lost
+        if not released:
             return
-        self._say(f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s: releasing its cable "
-                  f"and terminating it; {why}")
+        self._say(f"{what}: releasing its cable and terminating it; {why}"
+                  + ("; setting the payload down where it is" if not ok else ""))
         now = self._clock()
         self._releases += [self.fleet.start_command(M.MAV_CMD_DO_GRIPPER, (1, M.GRIPPER_ACTION_RELEASE),
                                                     [i], now, **self._retry),
@@ -694,8 +704,9 @@ class GroundStation:
         self.ctrl.clock_rate(rate, rate_dot)
         self._t_mission = t_mission
         targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
-        for i in self.losses.update(t_mission, self.ctrl.tick.formation_error):
-            self._lose(i, t_mission)
+        if self.op is None or self.op.flying_payload:
+            for i in self.losses.update(t_mission, self.ctrl.tick.formation_error):
+                self._lose(i, t_mission)
         route0 = 0.0
         if self.op is not None:
             self.op.observe_tensions(t_mission, s.tensions)

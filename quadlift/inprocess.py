@@ -74,24 +74,28 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     schedule, faults = FaultSchedule(mission.faults), []
     losses = LossWatch(n, mission.safety.check_time(mission) or 0.0)  # (control.loss)
     lost_events, dropped = [], np.zeros(n, bool)
-    lost_reason = None
+    lost_reason, stop = None, False
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
         quad_p = x[pos_idx]
         quad_v = x[vel_idx]
         targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
-        for i in losses.update(t, ctrl.tick.formation_error):  # a vehicle stopped flying its setpoints
+        watched = losses.update(t, ctrl.tick.formation_error) if op is None or op.flying_payload else []
+        for i in watched:  # a vehicle stopped flying its setpoints (control.loss)
             ok, why = carry_on_without(mission, losses.lost)
-            ok = ok and ctrl.drop_vehicle(i)
-            lost_events.append({"t_s": t, "vehicle": i + 1, "released": ok, "why": why})
-            if ok:  # its cable released (the plant's cut), left to fall; the others fly on
+            down = not ok and ground and op is not None and op.set_down_now(t, p_p, v_p)
+            released = (ok or down) and ctrl.drop_vehicle(i)
+            lost_events.append({"t_s": t, "vehicle": i + 1, "released": released, "why": why})
+            if released:  # its cable released (the plant's cut), left to fall
                 plant.cut_cable(i)
                 envelope.drop(i)
                 dropped[i] = True
-            else:
-                lost_reason = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s; {why}"
-        if lost_reason is not None:
+            if not ok:
+                lost_reason = (f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s; {why}"
+                               + ("; the payload set down where it was" if released else ""))
+                stop = not released
+        if stop:
             break
         if op is not None:
             op.observe_tensions(t, plant.tension)
@@ -123,6 +127,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         if ground:
             for c in plant.new_crashes(mission.safety.altitude_floor_m):
                 crashes.append(c)
+                if c["released"]:  # a vehicle let go (control.loss): its fall is not the flight's
+                    continue
                 reason = reason or (f"{c['body']} hit the ground at {c['speed_m_s']:.2f} m/s at t = "
                                     f"{c['t_s']:.2f} s (crash speed {mission.ground.crash_speed_m_s:g} m/s)")
         limited_ticks += int(ctrl.tick.limited.any())

@@ -169,3 +169,26 @@ def test_a_gust_needs_its_force_and_duration():
     with pytest.raises(MissionError) as e:
         parse_mission({"faults": [{"t_s": 1.0, "vehicle": 0, "kind": "motor_off"}]}, "t")
     assert str(e.value).startswith("t: faults[0].vehicle: got 0; must be a vehicle, 1..4")
+
+
+def test_a_lift_that_loses_a_vehicle_sets_the_payload_down_where_it_is_and_ends_lost():
+    """missions/lift.toml (four vehicles, a ground): vehicle 2's motor off 50 s into the flight,
+    on the route. Three cables cannot fly the route on, but they can lower the payload: its
+    cable released, the route aborted, the payload set down below where it was, the others
+    land, and the flight ends lost, saying so first."""
+    s, log = run_mission(mission_with("missions/lift.toml", {"faults": [
+        {"t_s": 50.0, "vehicle": 2, "kind": "motor_off"}]}))
+    assert s["status"] == "lost", s
+    assert s["reason"].endswith("; the payload set down where it was"), s["reason"]
+    op = s["operation"]
+    assert [(p["phase"], p["outcome"]) for p in op["phases"]][3:] == [
+        ("route", "aborted"), ("transfer", "completed"), ("setdown", "completed"),
+        ("slacken", "completed"), ("land", "completed"), ("done", "completed")]
+    assert 0.0 < op["touchdown"]["payload_m_s"] <= 0.5
+    a = log.arrays()
+    where = a["payload_pos"][np.searchsorted(a["t"], s["lost_vehicles"][0]["t_s"])]
+    end = a["payload_pos"][-1]
+    assert np.hypot(*(end[:2] - where[:2])) < 1.5 and abs(end[2] - 0.5) < 0.01, (where, end)
+    others = [0, 2, 3]
+    assert np.all(a["quad_pos"][-1][others, 2] < 0.25)  # on their feet
+    assert [c["released"] for c in s["crashes"]] == [True]  # vehicle 2's fall, let go

@@ -57,7 +57,7 @@ class PhaseRecord:
     name: str
     start_s: float
     end_s: float | None = None
-    outcome: str = "running"  # then "completed" or "timed out"
+    outcome: str = "running"  # then "completed", "timed out" or "aborted" (set_down_now)
 
     def as_dict(self) -> dict:
         return {"phase": self.name, "start_s": self.start_s, "end_s": self.end_s,
@@ -101,6 +101,8 @@ class Operation:
         self._descent = None  # (t0, z0) of the set-down descent
         self._start = None  # phase start positions
         self._landed = np.zeros(n, bool)
+        self._dropped = np.zeros(n, bool)  # vehicles lost and released (drop_vehicle)
+        self._setdown_xy = tuple(self.op.setdown_m)  # where the payload is set down
         self.touchdown = {"payload_m_s": None, "vehicles_m_s": [None] * n}
         self._payload_down = False
         weight = mission.payload.mass_kg * mission.gravity_m_s2
@@ -132,6 +134,32 @@ class Operation:
 
     def accelerations(self, p_p, quad_p):
         return self.inner.accelerations(p_p, quad_p) if self.flying_payload else np.zeros((self.n + 1, 3))
+
+    def drop_vehicle(self, i: int) -> bool:
+        """Vehicle i was lost and its cable released: the payload controller flies on without it
+        and the later phases wait for it no more."""
+        if not self.inner.drop_vehicle(i):
+            return False
+        self._dropped[i] = True
+        return True
+
+    def set_down_now(self, t: float, p_p, v_p) -> bool:
+        """A vehicle was lost and the others cannot fly the route without it: set the payload down
+        below where it is now (a transfer from its state to above that point, then the
+        set-down, slackening and landing as planned; the interrupted phase's outcome says
+        ``aborted``). False outside the phases the payload controller flies."""
+        if self.phase == "setdown":
+            return True
+        if self.phase not in ("climb", "route", "transfer"):
+            return False
+        op = self.op
+        self._setdown_xy = (float(p_p[0]), float(p_p[1]))
+        goal = np.array([*self._setdown_xy, self.rest_z + op.setdown_height_m])
+        self._enter(t, "transfer")
+        self.timeline[-2].outcome = "aborted"
+        self._path = (t, op.transfer_s, quintic_path(np.asarray(p_p, float), np.asarray(v_p, float),
+                                                     np.zeros(3), goal, op.transfer_s))
+        return True
 
     def __getattr__(self, name):  # tick, gains, biases, masses, link_delay...: the payload controller's
         if name in ("inner", "__setstate__"):
@@ -238,7 +266,7 @@ class Operation:
             if t - self.route_start_s >= op.route_s:
                 self._enter(t, "transfer")
                 end, v_end, a_end = reference_state(self.mission.reference, op.route_s)
-                goal = np.array([op.setdown_m[0], op.setdown_m[1], self.rest_z + op.setdown_height_m])
+                goal = np.array([*self._setdown_xy, self.rest_z + op.setdown_height_m])
                 self._path = (t, op.transfer_s, quintic_path(end, v_end, a_end, goal, op.transfer_s))
         elif ph == "transfer":
             if since >= op.transfer_s:
@@ -254,11 +282,11 @@ class Operation:
                 self._integral[:] = self.inner.g * (self._weighed / self.m_q - 1.0)
                 self._pull[:] = 0.0
         elif ph == "slacken":
-            if (self._cable_lengths(p_p, q_p, quad_p) < self.rest - 0.05).all():
+            if (self._cable_lengths(p_p, q_p, quad_p) < self.rest - 0.05)[~self._dropped].all():
                 self._enter(t, "land")
                 self._start = np.array(quad_p, float)
         elif ph == "land":
-            if self._landed.all():
+            if (self._landed | self._dropped).all():
                 self._enter(t, "done")
 
     def path_state(self, t: float):
@@ -271,7 +299,7 @@ class Operation:
             return quintic_state(coeffs, dur, t - t0)
         if ph == "setdown":
             t0, z0 = self._descent
-            x, y = self.op.setdown_m
+            x, y = self._setdown_xy
             # from rest: a speed step makes the payload lag, then overshoot the speed as it
             # catches up (0.41 m/s at touchdown for 0.3 m/s asked)
             sp = self.op.setdown_speed_m_s
@@ -291,7 +319,7 @@ class Operation:
             self._sp_v[:] = (0.0, 0.0, -op.slacken_speed_m_s)
             self._sp += self._sp_v * dt
         elif ph == "land":
-            out = self._start - np.array([op.setdown_m[0], op.setdown_m[1], 0.0])
+            out = self._start - np.array([*self._setdown_xy, 0.0])
             out[:, 2] = 0.0
             out /= np.maximum(np.linalg.norm(out, axis=1), 1e-9)[:, None]
             goal = self._start + out * op.land_offset_m
