@@ -629,9 +629,10 @@ class GroundStation:
 
     def _lose(self, i: int, t: float) -> None:
         """Vehicle i stopped flying its setpoints: when the others can carry the payload without
-        it, release its cable (MAV_CMD_DO_GRIPPER) and terminate it (a forced disarm: with a
-        motor out it cannot fly, and falls clear once its cable is gone) and fly on; otherwise
-        end the flight (the fleet is then held) saying why."""
+        it (or, in an operation over a ground, lower it), release its cable (MAV_CMD_DO_GRIPPER)
+        and terminate it (a forced disarm: with a motor out it cannot fly, and falls clear once
+        its cable is gone) and fly on, or set the payload down where it is; otherwise end the
+        flight (the fleet is then held) saying why."""
         ok, why = carry_on_without(self.mission, self.losses.lost)
         s = self.latest
         down = (not ok and self.mission.ground.enabled and self.op is not None

@@ -5,7 +5,9 @@ formation loop's error, ``GroundTick.formation_error``) by more than ``LOSS_DIST
 ``LOSS_HOLD_S``: flying its setpoints, a vehicle stays within 0.03 m (+50 %) to 0.09 m
 (-50 %) of its slot under the paper's gusts; with a motor off it is 1.3 m away 0.5 s later
 (missions/paper.toml and hexa.toml, in process), and its cable reaches the envelope's 60 deg
-0.5 s after the failure. Not watched before ``safety.check_from_s`` (the start-up).
+0.5 s after the failure. A vehicle is watched once it has been in its slot (the start-up's
+are not), from ``safety.check_from_s`` on, and lost only while every other vehicle still
+flying is in its slot: a formation thrown off as a whole (a gust, a fall) has lost no vehicle.
 
 The others carry on when the remaining cables, at their desired directions, hold the
 payload still: force and moment balanced within ``geometry.BALANCE_TOL`` of its weight by
@@ -28,17 +30,25 @@ class LossWatch:
         self.check_from_s = float(check_from_s)
         self.lost: list[int] = []
         self._since = np.full(n, np.nan)  # when each vehicle left its slot (NaN: it is in it)
+        self._was_in = np.zeros(n, bool)  # has it been in its slot since the watch began?
+        self._flying = np.ones(n, bool)  # not lost yet
 
     def update(self, t: float, formation_error: np.ndarray) -> list[int]:
         if t < self.check_from_s:
             return []
         away = np.linalg.norm(formation_error, axis=1) > LOSS_DISTANCE_M
+        self._was_in |= ~away
         self._since[~away] = np.nan
         self._since[away & np.isnan(self._since)] = t
-        new = [int(i) for i in np.flatnonzero(away & (t - self._since >= LOSS_HOLD_S))
-               if i not in self.lost]
-        self.lost += new
-        return new
+        (out,) = np.nonzero(away & self._flying)
+        if out.size != 1:  # none, or the formation as a whole
+            return []
+        i = int(out[0])
+        if not self._was_in[i] or t - self._since[i] < LOSS_HOLD_S:
+            return []
+        self._flying[i] = False
+        self.lost.append(i)
+        return [i]
 
 
 def carry_on_without(mission, lost) -> tuple[bool, str]:

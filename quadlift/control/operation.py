@@ -239,7 +239,7 @@ class Operation:
                 self._dwell = (t, quad_v[:, 2].copy(), np.zeros(self.n))
             if self._dwell is not None:
                 t0, v0, impulse = self._dwell
-                impulse += self._lift() * dt
+                impulse += self._lift() * dt  # (from t0's: the rotors realise a command a tick or two late)
                 span = t - t0
                 if span >= HOVER_DWELL_S:
                     weight = impulse / span - self.m_q * (quad_v[:, 2] - v0) / span

@@ -1,0 +1,42 @@
+"""The lost-vehicle watch and the carry-on test (quadlift.control.loss): pure, no flight."""
+
+import numpy as np
+
+from quadlift.control.loss import LOSS_DISTANCE_M, LOSS_HOLD_S, LossWatch, carry_on_without
+from quadlift.mission import load_mission
+
+
+def _err(n, away=(), far=2.0 * LOSS_DISTANCE_M):
+    e = np.full((n, 3), 0.01)
+    for i in away:
+        e[i] = (far, 0.0, 0.0)
+    return e
+
+
+def test_one_vehicle_out_of_its_slot_for_the_hold_is_lost_once():
+    w = LossWatch(4, check_from_s=10.0)
+    assert w.update(5.0, _err(4, [1])) == []  # before the watch begins
+    assert w.update(10.0, _err(4)) == []
+    assert w.update(10.01, _err(4, [1])) == []
+    assert w.update(10.01 + 0.5 * LOSS_HOLD_S, _err(4, [1])) == []
+    assert w.update(10.01 + LOSS_HOLD_S, _err(4, [1])) == [1]
+    assert w.update(10.5, _err(4, [1])) == [] and w.lost == [1]
+
+
+def test_a_formation_thrown_off_as_a_whole_or_never_in_its_slots_loses_nothing():
+    w = LossWatch(4, check_from_s=0.0)
+    for t in np.arange(0.0, 1.0, 0.01):
+        assert w.update(t, _err(4, [0, 1, 2, 3])) == []  # never in its slots
+    w.update(1.0, _err(4))
+    for t in np.arange(1.01, 2.0, 0.01):
+        assert w.update(t, _err(4, [0, 2])) == []  # two at once: not one vehicle's failure
+    assert w.lost == []
+
+
+def test_who_can_carry_on():
+    ok, why = carry_on_without(load_mission("missions/hexa.toml"), [1])
+    assert ok and why.startswith("the 5 cables left hold the payload"), why
+    ok, why = carry_on_without(load_mission("missions/paper.toml"), [1])
+    assert not ok and why.startswith("the 3 cables left cannot hold the payload still"), why
+    ok, why = carry_on_without(load_mission("missions/hexa.toml"), [0, 1, 2, 3])
+    assert not ok and why == "2 cable(s) left; at least 3 are needed"
