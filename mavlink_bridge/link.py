@@ -41,7 +41,7 @@ class _Sink:
 
 def is_gcs_heartbeat(msg) -> bool:
     """A ground station's HEARTBEAT (MAV_TYPE_GCS): what may take a vehicle's link."""
-    return msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT and msg.type == mavlink.MAV_TYPE_GCS
+    return msg.get_type() == "HEARTBEAT" and msg.type == mavlink.MAV_TYPE_GCS
 
 
 def classify_bad(reason: str) -> str:
@@ -153,10 +153,11 @@ class UdpLink:
         fraction of the time); the link's one sequence counter numbers both kinds."""
         mav = self.mav
         codec = hotcodec.HOT.get(msg.id)
-        if codec is None or mav.signing.sign_outgoing:
+        if codec is None:
             mav.send(msg)
             return
-        self._emit(codec.pack(msg, mav.seq, mav.srcSystem, mav.srcComponent))
+        self._emit(codec.pack(msg, mav.seq, mav.srcSystem, mav.srcComponent,
+                              mav.signing if mav.signing.sign_outgoing else None))
         mav.seq = (mav.seq + 1) % 256
 
     def send_direct(self, msg) -> None:
@@ -206,8 +207,9 @@ class UdpLink:
         """The valid messages of one datagram: leading per-tick frames by the hot codec, the
         rest (anything else, malformed or not) by pymavlink, which classifies what is bad."""
         msgs, pos = [], 0
-        while not self.signed:  # the hot codec does not check signatures
-            m, pos = hotcodec.parse_hot(data, pos)
+        verify = self._parser.check_signature if self.signed else None
+        while True:
+            m, pos = hotcodec.parse_hot(data, pos, verify)
             if m is None:
                 break
             msgs.append(m)

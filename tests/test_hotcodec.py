@@ -3,6 +3,7 @@
 import time
 
 import numpy as np
+import pytest
 import quadlift.mavlink_bridge  # noqa: F401
 from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge import hotcodec
@@ -137,3 +138,26 @@ def test_mutated_frames_decode_as_pymavlink_does():
         for (_, _, a), (_, _, b) in zip(got, want, strict=True):
             np.testing.assert_array_equal(np.array(a, dtype=object), np.array(b, dtype=object))
     link.close()
+
+
+def test_signed_hot_frames_are_pymavlinks_bytes_and_are_checked_on_the_way_in():
+    """With signing, the hot codec packs the frame pymavlink packs (signature block and clock
+    step included) and parses a signed frame only when the link's verifier accepts it."""
+    from quadlift.mavlink_bridge.signing import secret, verifier
+
+    msg = M.MAVLink_set_attitude_target_message(1000, 1, 1, 0, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0.9)
+    ref, ours = (M.MAVLink(None, srcSystem=255, srcComponent=190) for _ in range(2))
+    for mav in (ref, ours):
+        mav.signing.secret_key, mav.signing.sign_outgoing = secret("k"), True
+        mav.signing.timestamp, mav.signing.link_id = 10**9, 3
+    frame = hotcodec.HOT[msg.id].pack(msg, 0, 255, 190, ours.signing)
+    assert frame == msg.pack(ref) and ours.signing.timestamp == ref.signing.timestamp
+    rx = M.MAVLink(None)
+    rx.signing.secret_key, rx.signing.timestamp = secret("k"), 10**9
+    check = verifier(rx)
+    m, end = hotcodec.parse_hot(frame, 0, check)
+    assert m.get_type() == "SET_ATTITUDE_TARGET" and end == len(frame) and m.thrust == pytest.approx(0.9)
+    assert hotcodec.parse_hot(frame, 0, check) == (None, 0)  # the same frame again: a replay
+    assert hotcodec.parse_hot(frame, 0) == (None, 0)  # a signed frame on a link without a key: pymavlink's
+    unsigned = hotcodec.HOT[msg.id].pack(msg, 0, 255, 190)
+    assert hotcodec.parse_hot(unsigned, 0, check) == (None, 0)  # unsigned on a signed link: refused there

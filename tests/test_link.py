@@ -231,9 +231,14 @@ def test_a_vehicle_link_moves_only_to_a_ground_station_heartbeat():
         time.sleep(PEER_HOLD_S + 0.1)
         heartbeat(stray, M.MAV_TYPE_QUADROTOR, 200)  # QGC quiet: still only a GCS may take it
         assert link.remote == qgc.getsockname()
+        setpoint = M.MAVLink_set_attitude_target_message(0, 1, 1, 0, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0.5)
+        stray.sendto(setpoint.pack(M.MAVLink(None, srcSystem=200, srcComponent=1)), here)  # a hot frame
+        time.sleep(0.05)
+        assert [m.get_type() for m in link.receive()] == ["SET_ATTITUDE_TARGET"]  # no raise, no move
+        assert link.remote == qgc.getsockname()
         heartbeat(station, M.MAV_TYPE_GCS, 255)
         assert link.remote == station.getsockname() and answered(station)
-        assert link.stats["peer_changes"] == 2 and link.stats["other_peer"] == 3
+        assert link.stats["peer_changes"] == 2 and link.stats["other_peer"] == 4
     finally:
         link.close()
         for s in (stray, qgc, station):
