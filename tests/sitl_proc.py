@@ -1,9 +1,11 @@
 """Start/stop a ``quadlift sitl`` subprocess on its own ports for the SITL tests."""
 
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -54,3 +56,42 @@ class SitlProc:
                 os.kill(self.p.pid, signal.SIGKILL)
                 self.p.wait()
         return self.p.returncode
+
+
+def run_mavproxy(tmp_path, gcs_port, cmds, until, seconds=15.0) -> str:
+    """Headless MAVProxy on a fleet's GCS port with ``cmds`` (its own HOME and state folder,
+    ``tmp_path``); its output until ``until(text)`` is true or ``seconds`` pass, then stopped
+    (SIGINT: fatal for MAVProxy in non-interactive mode; SIGKILL after 10 s)."""
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    mp = subprocess.Popen(
+        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{gcs_port}",
+         "--non-interactive", "--state-basedir", str(tmp_path), "--cmd", cmds],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path, env=dict(os.environ, MAVLINK20="1", HOME=str(tmp_path)))
+    q: queue.Queue = queue.Queue()
+
+    def read():
+        for line in mp.stdout:
+            q.put(line)
+        q.put(None)
+
+    threading.Thread(target=read, daemon=True).start()
+    text, end = "", time.monotonic() + seconds
+    try:
+        while time.monotonic() < end and not until(text):
+            try:
+                line = q.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if line is None:
+                break
+            text += line
+    finally:
+        if mp.poll() is None:
+            os.kill(mp.pid, signal.SIGINT)
+            try:
+                mp.wait(10)
+            except subprocess.TimeoutExpired:
+                os.kill(mp.pid, signal.SIGKILL)
+                mp.wait()
+    return text

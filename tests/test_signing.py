@@ -3,9 +3,6 @@ and MAVProxy with and without the key. Real sockets and processes throughout."""
 
 import importlib.util
 import json
-import os
-import queue
-import signal
 import socket
 import subprocess
 import sys
@@ -17,7 +14,7 @@ from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.mavlink_bridge.signing import KEY_ENV, secret
 
-from tests.sitl_proc import ROOT
+from tests.sitl_proc import ROOT, run_mavproxy
 from tests.test_gcs import ENV, WALL_FIELDS, fly, short_paper
 
 GCS_HB = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
@@ -149,43 +146,6 @@ def test_a_signed_flight_ignores_forced_disarms_and_flies_unchanged(tmp_path):
     assert "says: Unsigned MAVLink refused: signing on" in r.stderr, r.stderr[-2000:]  # the station relays it
 
 
-def _mavproxy(tmp_path, gcs_port, cmds, until, seconds=15.0):
-    """MAVProxy on the GCS port with ``cmds``; its output lines until ``until(text)`` or timeout."""
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    mp = subprocess.Popen(
-        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{gcs_port}",
-         "--non-interactive", "--state-basedir", str(tmp_path), "--cmd", cmds],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path, env=dict(os.environ, MAVLINK20="1", HOME=str(tmp_path)))
-    q: queue.Queue = queue.Queue()
-
-    def read():
-        for line in mp.stdout:
-            q.put(line)
-        q.put(None)
-
-    threading.Thread(target=read, daemon=True).start()
-    text, end = "", time.monotonic() + seconds
-    try:
-        while time.monotonic() < end and not until(text):
-            try:
-                line = q.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            if line is None:
-                break
-            text += line
-    finally:
-        if mp.poll() is None:
-            os.kill(mp.pid, signal.SIGINT)
-            try:
-                mp.wait(10)
-            except subprocess.TimeoutExpired:
-                os.kill(mp.pid, signal.SIGKILL)
-                mp.wait()
-    return text
-
-
 def test_mavproxy_with_the_key_reads_parameters_and_without_it_is_refused(tmp_path):
     """A signed fleet (`quadlift sitl` with the key in QUADLIFT_SIGNING_KEY): MAVProxy given the
     same passphrase (`signing key PASSPHRASE`) downloads vehicle 4's parameters; without it its
@@ -201,9 +161,9 @@ def test_mavproxy_with_the_key_reads_parameters_and_without_it_is_refused(tmp_pa
     try:
         s.wait_ready()
         got = f"Received {n_params} parameters"
-        keyed = _mavproxy(tmp_path / "keyed", s.gcs_port, f"signing key {phrase}; vehicle 4",
+        keyed = run_mavproxy(tmp_path / "keyed", s.gcs_port, f"signing key {phrase}; vehicle 4",
                           lambda t: got in t, seconds=40.0)
-        bare = _mavproxy(tmp_path / "bare", s.gcs_port, "vehicle 4", lambda t: False, seconds=8.0)
+        bare = run_mavproxy(tmp_path / "bare", s.gcs_port, "vehicle 4", lambda t: False, seconds=8.0)
     finally:
         s.stop()
     status = json.loads((tmp_path / "sitl" / "sitl_summary.json").read_text())["link_counters"]
