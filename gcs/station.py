@@ -39,7 +39,7 @@ from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.clock import MissionClock
-from quadlift.control.loss import LossWatch, carry_on_without
+from quadlift.control.loss import LossWatch, respond
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
@@ -633,20 +633,16 @@ class GroundStation:
         and terminate it (a forced disarm: with a motor out it cannot fly, and falls clear once
         its cable is gone) and fly on, or set the payload down where it is; otherwise end the
         flight (the fleet is then held) saying why."""
-        ok, why = carry_on_without(self.mission, self.losses.lost)
         s = self.latest
-        down = (not ok and self.mission.ground.enabled and self.op is not None
-                and self.op.set_down_now(t, s.position, s.velocity))
-        released = (ok or down) and self.ctrl.drop_vehicle(i)
-        self.lost_events.append({"t_s": t, "vehicle": i + 1, "released": released, "why": why})
-        what = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s"
-        if not ok:
-            self._lost_reason = f"{what}; {why}" + ("; the payload set down where it was" if released else "")
-            self._set_down = released  # the flight goes on to land, then ends lost
-        if not released:
+        r = respond(self.mission, self.losses.lost, i, t, self.ctrl, self.op, s.position, s.velocity)
+        self.lost_events.append({"t_s": t, "vehicle": i + 1, **r.event})
+        if r.reason is not None:
+            self._lost_reason = r.reason
+            self._set_down = r.released  # the flight goes on to land, then ends lost
+        if not r.released:
             return
-        self._say(f"{what}: releasing its cable and terminating it; {why}"
-                  + ("; setting the payload down where it is" if not ok else ""))
+        self._say(f"{r.what}: releasing its cable and terminating it; {r.why}"
+                  + ("" if r.carry_on else "; setting the payload down where it is"))
         now = self._clock()
         self._releases += [self.fleet.start_command(M.MAV_CMD_DO_GRIPPER, (1, M.GRIPPER_ACTION_RELEASE),
                                                     [i], now, **self._retry),

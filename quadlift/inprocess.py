@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from quadlift.control.loss import LossWatch, carry_on_without
+from quadlift.control.loss import LossWatch, respond
 from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
@@ -83,18 +83,14 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
         watched = losses.update(t, ctrl.tick.formation_error) if op is None or op.flying_payload else []
         for i in watched:  # a vehicle stopped flying its setpoints (control.loss)
-            ok, why = carry_on_without(mission, losses.lost)
-            down = not ok and ground and op is not None and op.set_down_now(t, p_p, v_p)
-            released = (ok or down) and ctrl.drop_vehicle(i)
-            lost_events.append({"t_s": t, "vehicle": i + 1, "released": released, "why": why})
-            if released:  # its cable released (the plant's cut), left to fall
+            r = respond(mission, losses.lost, i, t, ctrl, op, p_p, v_p)
+            lost_events.append({"t_s": t, "vehicle": i + 1, **r.event})
+            if r.released:  # its cable released (the plant's cut), left to fall
                 plant.cut_cable(i)
                 envelope.drop(i)
                 dropped[i] = True
-            if not ok:
-                lost_reason = (f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s; {why}"
-                               + ("; the payload set down where it was" if released else ""))
-                stop = not released
+            if r.reason is not None:
+                lost_reason, stop = r.reason, not r.released
         if stop:
             break
         if op is not None:

@@ -15,6 +15,8 @@ tensions that are non-negative and within the cables' bound, the balance ``quadl
 asks of a mission's start. Pure: no I/O.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from quadlift.geometry import BALANCE_TOL, static_tensions
@@ -67,3 +69,33 @@ def carry_on_without(mission, lost) -> tuple[bool, str]:
         return False, (f"the {len(keep)} cables left would need {t.max():.0f} N, above the "
                        f"{mission.cables.tension_max_n:g} N bound")
     return True, f"the {len(keep)} cables left hold the payload ({t.min():.0f}-{t.max():.0f} N at hover)"
+
+
+@dataclass
+class Response:
+    """What a runner does about a lost vehicle (``respond``)."""
+
+    released: bool  # let its cable go (and the vehicle fall): the others fly on or set the payload down
+    carry_on: bool  # the others can fly the mission on without it
+    what: str  # "vehicle i stopped flying its setpoints at t = ... s"
+    why: str  # carry_on_without's reason
+    reason: str | None  # why the flight is a loss (None: it is not)
+
+    @property
+    def event(self) -> dict:
+        """summary.json's ``lost_vehicles`` row (``t_s`` and ``vehicle`` added by the runner)."""
+        return {"released": self.released, "why": self.why}
+
+
+def respond(mission, lost, i: int, t: float, ctrl, op, p_p, v_p) -> Response:
+    """Vehicle i was lost at t (``lost``: every one so far): the others fly on without it when
+    they can carry the payload; otherwise, in an [operation] over a ground, they set it down
+    where it is (``Operation.set_down_now``); otherwise the flight ends. ``ctrl`` drops the
+    vehicle's cable (``GroundControl.drop_vehicle``) whenever it is released. The same for
+    every runner; what releasing means (a plant's cut, a gripper command) is the runner's."""
+    ok, why = carry_on_without(mission, lost)
+    down = not ok and mission.ground.enabled and op is not None and op.set_down_now(t, p_p, v_p)
+    released = (ok or down) and ctrl.drop_vehicle(i)
+    what = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s"
+    reason = None if ok else f"{what}; {why}" + ("; the payload set down where it was" if released else "")
+    return Response(released, ok, what, why, reason)
