@@ -1,9 +1,10 @@
 """MAVLink 2 message signing on quadlift's links: the key, and who may send what.
 
-The key is a passphrase, as MAVProxy (``signing setup PASSPHRASE``) and QGroundControl take
-it: the 32-byte secret is its SHA-256. It comes from a file (``--sign-key FILE``: the first
-line) or from the environment (``QUADLIFT_SIGNING_KEY``), never from the command line, where
-every user of the machine can read it.
+The key is a passphrase, as MAVProxy (``signing key PASSPHRASE``) and Mission Planner take
+it: the 32-byte secret is its SHA-256 (QGroundControl's rule is not verified here). It comes
+from a file (``--sign-key FILE``: the first line) or from the environment
+(``QUADLIFT_SIGNING_KEY``), never from the command line, where every user of the machine can
+read it.
 
 With a key, a link signs every frame it sends and accepts a frame only when it is signed with
 the key and its timestamp is newer than the last one of its stream (link id, system,
@@ -33,7 +34,7 @@ class SigningError(Exception):
 
 
 def secret(passphrase: str) -> bytes:
-    """The 32-byte signing secret of a passphrase (MAVProxy's and QGroundControl's rule)."""
+    """The 32-byte signing secret of a passphrase (MAVProxy's rule)."""
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
