@@ -73,7 +73,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     crashes = []
     schedule, faults = FaultSchedule(mission.faults), []
     losses = LossWatch(n, mission.safety.check_time(mission) or 0.0)  # (control.loss)
-    lost_events, dropped = [], np.zeros(n, bool)
+    lost_events, dropped = [], []  # (dropped: the vehicles released, left to fall)
     lost_reason, stop = None, False
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
@@ -88,7 +88,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             if r.released:  # its cable released (the plant's cut), left to fall
                 plant.cut_cable(i)
                 envelope.drop(i)
-                dropped[i] = True
+                dropped.append(i)
             if r.reason is not None:
                 lost_reason, stop = r.reason, not r.released
         if stop:
@@ -105,7 +105,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             reason = envelope.breach(t, t, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), p_p, q_p,
                                      quad_p, op is None or op.flying_payload)
         onboard.targets[:] = targets
-        onboard.targets[dropped, 3] = 0.0
+        for i in dropped:
+            onboard.targets[i, 3] = 0.0
         if log.wants(tick):
             _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx)
         else:

@@ -26,29 +26,35 @@ LOSS_HOLD_S = 0.05
 
 
 class LossWatch:
-    """``update(t, formation_error) -> [indices newly lost]``; ``lost`` holds every one so far."""
+    """``update(t, formation_error) -> [indices newly lost]``; ``lost`` holds every one so far.
+    Called every ground tick of both runners: plain Python over the few vehicles (numpy's
+    per-call cost was 7 us a tick, a sixth of the in-process loop)."""
+
+    _FAR2 = LOSS_DISTANCE_M * LOSS_DISTANCE_M
 
     def __init__(self, n: int, check_from_s: float):
         self.check_from_s = float(check_from_s)
         self.lost: list[int] = []
-        self._since = np.full(n, np.nan)  # when each vehicle left its slot (NaN: it is in it)
-        self._was_in = np.zeros(n, bool)  # has it been in its slot since the watch began?
-        self._flying = np.ones(n, bool)  # not lost yet
+        self._since: list[float | None] = [None] * n  # when each vehicle left its slot (None: in it)
+        self._was_in = [False] * n  # has it been in its slot since the watch began?
 
     def update(self, t: float, formation_error: np.ndarray) -> list[int]:
         if t < self.check_from_s:
             return []
-        away = np.linalg.norm(formation_error, axis=1) > LOSS_DISTANCE_M
-        self._was_in |= ~away
-        self._since[~away] = np.nan
-        self._since[away & np.isnan(self._since)] = t
-        (out,) = np.nonzero(away & self._flying)
-        if out.size != 1:  # none, or the formation as a whole
+        out = []
+        for i, (x, y, z) in enumerate(formation_error.tolist()):
+            if x * x + y * y + z * z <= self._FAR2:
+                self._was_in[i], self._since[i] = True, None
+            else:
+                if self._since[i] is None:
+                    self._since[i] = t
+                if i not in self.lost:
+                    out.append(i)
+        if len(out) != 1:  # none, or the formation as a whole
             return []
-        i = int(out[0])
+        i = out[0]
         if not self._was_in[i] or t - self._since[i] < LOSS_HOLD_S:
             return []
-        self._flying[i] = False
         self.lost.append(i)
         return [i]
 
