@@ -103,46 +103,9 @@ class FleetLink:
         if msg.get_srcSystem() != v.sysid or msg.get_srcComponent() != 1:
             self.counters["other_system"] += 1
             return
-        t = msg.get_type()
-        if t == "LOCAL_POSITION_NED":
-            p = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-            if not all(math.isfinite(c) for c in p):
-                self.counters["bad_state"] += 1
-                return
-            if msg.time_boot_ms < v.boot_ms:  # reordered or replayed: keep the newest
-                self.counters["stale_state"] += 1
-                return
-            v.boot_ms = msg.time_boot_ms
-            v.pos[:] = (p[1], p[0], -p[2])
-            v.vel[:] = (p[4], p[3], -p[5])
-            v.pos_wall = time.perf_counter()
-        elif t == "HEARTBEAT":
-            v.heartbeat = msg
-            v.hb_count += 1
+        update_state(v, msg, self.counters)
+        if msg.get_type() == "HEARTBEAT":
             self.heartbeats += 1
-        elif t == "COMMAND_ACK":
-            v.acks[msg.command] = msg.result
-        elif t == "PARAM_VALUE":
-            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
-            v.params[name] = px4_param_value(msg)
-        elif t == "ACTUATOR_OUTPUT_STATUS":
-            v.rotor_speeds[:] = msg.actuator[:4]
-        elif t == "ATTITUDE_QUATERNION":
-            q = (msg.q1, msg.q2, msg.q3, msg.q4)
-            if all(math.isfinite(c) for c in q) and abs(sum(c * c for c in q) - 1.0) < 1e-3:
-                v.q[:] = frames.quat_ned_frd_to_enu_flu(q)
-            else:
-                self.counters["bad_state"] += 1
-        elif t == "DEBUG_FLOAT_ARRAY":
-            if _text(msg.name) == ASM_GAINS_NAME:
-                v.gains[:] = np.asarray(msg.data[:6]).reshape(2, 3)
-        elif t == "STATUSTEXT":
-            v.statustexts.append(_text(msg.text))
-        elif t == "SYSTEM_TIME":
-            v.clock_ms = msg.time_boot_ms
-        elif t == "TIMESYNC":
-            if msg.tc1 != 0:
-                v.timesync.append((int(msg.ts1), int(msg.tc1), time.perf_counter()))
 
     # ------------------------------------------------------------------ sending
     def send(self, i: int, msg) -> None:
@@ -204,6 +167,50 @@ class FleetLink:
     def close(self) -> None:
         for link in self.links:
             link.close()
+
+
+
+def update_state(v: VehicleState, msg, counters: Counter) -> None:
+    """Fold one message from vehicle ``v`` into what is known of it; bad values are counted."""
+    t = msg.get_type()
+    if t == "LOCAL_POSITION_NED":
+        p = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if not all(math.isfinite(c) for c in p):
+            counters["bad_state"] += 1
+            return
+        if msg.time_boot_ms < v.boot_ms:  # reordered or replayed: keep the newest
+            counters["stale_state"] += 1
+            return
+        v.boot_ms = msg.time_boot_ms
+        v.pos[:] = (p[1], p[0], -p[2])
+        v.vel[:] = (p[4], p[3], -p[5])
+        v.pos_wall = time.perf_counter()
+    elif t == "HEARTBEAT":
+        v.heartbeat = msg
+        v.hb_count += 1
+    elif t == "COMMAND_ACK":
+        v.acks[msg.command] = msg.result
+    elif t == "PARAM_VALUE":
+        name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else msg.param_id
+        v.params[name] = px4_param_value(msg)
+    elif t == "ACTUATOR_OUTPUT_STATUS":
+        v.rotor_speeds[:] = msg.actuator[:4]
+    elif t == "ATTITUDE_QUATERNION":
+        q = (msg.q1, msg.q2, msg.q3, msg.q4)
+        if all(math.isfinite(c) for c in q) and abs(sum(c * c for c in q) - 1.0) < 1e-3:
+            v.q[:] = frames.quat_ned_frd_to_enu_flu(q)
+        else:
+            counters["bad_state"] += 1
+    elif t == "DEBUG_FLOAT_ARRAY":
+        if _text(msg.name) == ASM_GAINS_NAME:
+            v.gains[:] = np.asarray(msg.data[:6]).reshape(2, 3)
+    elif t == "STATUSTEXT":
+        v.statustexts.append(_text(msg.text))
+    elif t == "SYSTEM_TIME":
+        v.clock_ms = msg.time_boot_ms
+    elif t == "TIMESYNC":
+        if msg.tc1 != 0:
+            v.timesync.append((int(msg.ts1), int(msg.tc1), time.perf_counter()))
 
 
 class Resends:

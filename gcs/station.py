@@ -33,6 +33,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 from quadlift.gcs.fleet_link import FleetLink
 from quadlift.gcs.payload_sub import PayloadSubscriber
+from quadlift.gcs.row_pub import RowPublisher
 from quadlift.mavlink_bridge import px4
 from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
@@ -112,7 +113,7 @@ class GroundStation:
             self._close_files()
             raise GcsError(f"cannot bind the vehicle links on {cfg.bind}:{cfg.local_base}.."
                            f"{api_port(cfg.local_base, self.n - 1)}: {e.strerror}") from None
-        self.payload = None
+        self.payload = self._rows = None
         self.max_thrust = np.full(self.n, np.nan)
         self.latest = None  # newest payload sample
         self.latest_wall = None
@@ -246,8 +247,10 @@ class GroundStation:
                 raise GcsError(f"SET_MESSAGE_INTERVAL {mid} at {hz:g} Hz refused or unanswered: {bad}")
         try:
             self.payload = PayloadSubscriber(cfg.fleet or self.mission.name, cfg.zenoh_endpoint)
+            self._rows = RowPublisher(self.payload.session, cfg.fleet or self.mission.name)
         except Exception as e:  # noqa: BLE001  zenoh raises its own error types
             raise GcsError(f"cannot open a Zenoh session to {cfg.zenoh_endpoint}: {e}") from None
+        self.flog.on_row = self._publish_row
         while self.latest is None:
             if time.perf_counter() > self._deadline or self.stop:
                 raise GcsError(f"no payload state on Zenoh key {self.payload.key} via "
@@ -795,8 +798,16 @@ class GroundStation:
         fl = self.fleet
         rotors = np.array([np.mean(v.rotor_speeds) for v in fl.vehicles])
         gains = np.array([v.gains for v in fl.vehicles])
-        self.flog.record(tick, t_us * 1e-6, s.position, s.quaternion, quad_p, s.tensions, rotors,
+        quats = np.array([v.q for v in fl.vehicles])
+        self.flog.record(tick, t_us * 1e-6, s.position, s.quaternion, quad_p, quats, s.tensions, rotors,
                          self.ctrl, gains)
+
+    def _publish_row(self, r: int) -> None:
+        """The log row just recorded, for viewers (``quadlift view``), with the phase and which
+        vehicles still carry their cables."""
+        lost = self.losses.lost
+        self._rows.put(self.flog.row(r), self.op.phase if self.op is not None else None,
+                       [0.0 if i in lost else 1.0 for i in range(self.n)])
 
     def _transient_s(self) -> float:
         w = self.mission.windows
@@ -951,6 +962,8 @@ class GroundStation:
             self.tlog.close()
 
     def close(self) -> None:
+        if self._rows is not None:
+            self._rows.close()
         if self.payload is not None:
             self.payload.close()
         self.fleet.close()

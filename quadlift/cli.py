@@ -69,6 +69,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.fly:register",  # quadlift fly MISSION    sitl + gcs, one command
     "quadlift.commands.sweep:register",  # quadlift sweep CAMPAIGN  many flights; quadlift report DIR
     "quadlift.commands.telemetry:register",  # quadlift telemetry   the payload stream, live
+    "quadlift.commands.view:register",  # quadlift view [DIR]     the formation in 3-D, live or replayed
     "quadlift.commands.health:register",  # quadlift health DIR...  slack, tension spread, cable angles
     "quadlift.commands.demand:register",  # quadlift demand MISSION what the gusts demand of the cables
 ]

@@ -10,6 +10,7 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
     payload_err       (K, 3)    m, mission reference minus position
     payload_euler     (K, 3)    rad, roll pitch yaw
     quad_pos          (K, N, 3) m
+    quad_quat         (K, N, 4) attitude quaternion of each vehicle, w, x, y, z (FLU -> ENU)
     cable_roll        (K, N)    rad, phi_C of the measured cable direction (payload-yaw frame)
     cable_pitch       (K, N)    rad, theta_C
     desired_dir       (K, N, 3) unit desired cable directions the controller commanded this tick
@@ -30,7 +31,10 @@ Schema (N vehicles, K log rows); every array is float64 unless noted:
                                 against: the sim time, less what a ground station paused the
                                 reference while it held the fleet (``ref_shift``)
     desired_roll, desired_pitch (N,) rad: the formation's desired cable angles
+    mission_json      ()        str, the mission flown (Mission.to_dict), in the file only
 """
+
+import json
 
 import numpy as np
 
@@ -60,13 +64,14 @@ class FlightLog:
         self.fast_rows = 0
         f = mission.formation
         self.reference = mission.reference
+        self.mission_dict = mission.to_dict()
         self.static = {
             "desired_roll": np.asarray(f.desired_roll_rad, float),
             "desired_pitch": np.asarray(f.desired_pitch_rad, float),
         }
         shapes = {
             "t": (), "ref_t": (), "payload_pos": (3,), "payload_ref": (3,), "payload_quat": (4,),
-            "quad_pos": (n, 3), "desired_dir": (n, 3),
+            "quad_pos": (n, 3), "quad_quat": (n, 4), "desired_dir": (n, 3),
             "tension": (n,),
             "tension_d": (n,), "rotor_mean": (n,), "force_cmd": (3,), "gains_payload": (2, 3),
             "gains_formation": (n, 2, 3), "gains_attitude": (n, 2, 3),
@@ -78,6 +83,7 @@ class FlightLog:
         self.ref_shift = 0.0  # s the reference was paused for so far (a station's Hold)
         self.window_offset = 0.0  # s of sim time where the windows' time starts (an operation's route)
         self._attach_body = mission.payload.attachments()  # b_i, for the measured cable angles
+        self.on_row = None  # called with the row's index after each full row (a live view's feed)
 
     def wants(self, tick: int) -> bool:
         """Whether ``record`` stores the full row at this tick (else only the fast columns)."""
@@ -89,7 +95,7 @@ class FlightLog:
         self.fast_pos[tick] = payload_pos
         self.fast_rows = tick + 1
 
-    def record(self, tick, t, payload_pos, payload_quat, quad_pos, tension, rotor_mean, ctrl,
+    def record(self, tick, t, payload_pos, payload_quat, quad_pos, quad_quat, tension, rotor_mean, ctrl,
                attitude_gains):
         """One ground tick: always the fast columns, every ``every`` ticks the rest.
 
@@ -108,6 +114,7 @@ class FlightLog:
         a["payload_ref"][r] = ctrl.tick.ref
         a["payload_quat"][r] = payload_quat
         a["quad_pos"][r] = quad_pos
+        a["quad_quat"][r] = quad_quat
         a["desired_dir"][r] = ctrl.desired_directions
         a["tension"][r] = tension
         a["tension_d"][r] = ctrl.tick.tension_d
@@ -117,6 +124,12 @@ class FlightLog:
         a["gains_formation"][r] = ctrl.gains_f
         a["gains_attitude"][r] = attitude_gains
         self.rows = r + 1
+        if self.on_row is not None:
+            self.on_row(r)
+
+    def row(self, r: int) -> dict:
+        """Row ``r``'s recorded columns (views into the log)."""
+        return {name: v[r] for name, v in self.a.items()}
 
     def arrays(self) -> dict:
         """Every column, trimmed to what was recorded, with the derived ones."""
@@ -144,4 +157,5 @@ class FlightLog:
         return t, reference_track(self.reference, k)[0] - self.fast_pos[: self.fast_rows]
 
     def save(self, path) -> None:
-        np.savez_compressed(path, **self.arrays())
+        """The arrays, and the mission flown as JSON (``mission_json``: what a replay draws)."""
+        np.savez_compressed(path, **self.arrays(), mission_json=np.array(json.dumps(self.mission_dict)))

@@ -37,8 +37,12 @@ class InProcessError(ValueError):
                           f"with quadlift fly")
 
 
-def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False):
+def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress: bool = False,
+                on_row=None):
     """Fly the mission in process; returns (summary dict, FlightLog).
+
+    ``on_row(row, phase)``, if given, is called with every full log row (``FlightLog.row``) and
+    the operation's phase (None without one): a live view's feed.
 
     The mission's [safety] envelope is checked every tick as the ground station checks it: the
     first breach makes the status ``diverged`` with the station's one-line reason. Unlike the
@@ -60,6 +64,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     qo = np.array([quad_offset(i) for i in range(n)])
     pos_idx, vel_idx = qo[:, None] + POS + np.arange(3), qo[:, None] + VEL + np.arange(3)
     rotor_idx = qo[:, None] + ROTORS + np.arange(4)
+    quat_idx = qo[:, None] + QUAT + np.arange(4)
     x = plant.x
     p_p, v_p, q_p = x[POS:POS + 3], x[VEL:VEL + 3], x[QUAT:QUAT + 4]  # views: the plant steps x in place
     finite = True
@@ -68,6 +73,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     limited_ticks = 0
     envelope = Envelope(mission, ctrl.attach_body)
     op = ctrl if mission.operation.enabled else None  # the phase machine (control.operation)
+    if on_row is not None:
+        log.on_row = lambda r: on_row(log.row(r), op.phase if op is not None else None)
     reason = None
     ground = mission.ground.enabled  # (without one, the envelope's altitude floor says a fall)
     crashes = []
@@ -108,7 +115,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         for i in dropped:
             onboard.targets[i, 3] = 0.0
         if log.wants(tick):
-            _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx)
+            _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx, quat_idx)
         else:
             log.record_fast(tick, t, p_p)
         if slack_mark is None and t >= transient_s:
@@ -170,7 +177,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     return summary, log
 
 
-def _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx):
+def _record(log, tick, t, x, plant, ctrl, onboard, quad_p, rotor_idx, quat_idx):
     """Hand the log what a ground station would measure, plus the simulated tensions."""
-    log.record(tick, t, x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p, plant.tension,
+    log.record(tick, t, x[POS:POS + 3], x[QUAT:QUAT + 4], quad_p, x[quat_idx], plant.tension,
                x[rotor_idx].mean(axis=1), ctrl, onboard.gains)
