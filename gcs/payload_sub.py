@@ -80,10 +80,10 @@ class PayloadSubscriber:
         return out, clocks
 
     def close(self) -> None:
-        try:
-            self.sub.undeclare()
-            self.session.close()
-        except Exception:  # noqa: BLE001  closing a broken session must not hide the run's result
-            pass
+        for end in (self.sub.undeclare, self.session.close):
+            try:
+                end()
+            except Exception:  # noqa: BLE001  closing a broken session must not hide the run's result
+                pass
         self._rx.close()
         self._tx.close()

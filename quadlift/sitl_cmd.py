@@ -1,6 +1,7 @@
 """``quadlift sitl MISSION``: the plant plus N emulated PX4-style MAVLink vehicles (docs/SITL.md)."""
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -58,6 +59,9 @@ def register(sub) -> None:
     from quadlift.commands.sign_flags import add_sign_key
 
     add_sign_key(p)
+    from quadlift.commands.view_flags import add_view_flags
+
+    add_view_flags(p)
     p.set_defaults(func=_cmd_sitl)
 
 
@@ -160,6 +164,11 @@ def _run(args, CliError) -> int:
     from quadlift.commands.sign_flags import sign_passphrase
 
     passphrase = sign_passphrase(args, CliError)
+    from quadlift.commands.view_flags import check_view, mission_args, start_viewer, stop_viewer
+
+    check_view(args)
+    if args.zenoh == "off" and (args.view or args.record or args.web):
+        raise CliError("--view/--record: the view reads the payload over Zenoh; not with --zenoh off")
 
     from quadlift.sim.sitl.fleet_process import (
         FleetProcess,
@@ -170,8 +179,6 @@ def _run(args, CliError) -> int:
 
     log_dir = None if args.no_tlog else args.log_dir
     if log_dir:
-        from pathlib import Path
-
         from quadlift.cli import output_dir
 
         output_dir("--log-dir", Path(log_dir))
@@ -200,8 +207,17 @@ def _run(args, CliError) -> int:
               f"{p.zpub.key if p.zpub else 'off'}; link {link_note(mission.link)}; MAVLink "
               f"{'signed' if passphrase else 'unsigned'}; pid {os.getpid()}",
               flush=True)
+        if cfg.zenoh_endpoint:
+            viewer.append(start_viewer(args, mission_args(args, mission, "--mission"),
+                                       cfg.fleet or mission.name,
+                                       cfg.zenoh_endpoint, cfg.gcs_port, view_log))
 
-    return proc.run(ready_cb=ready)
+    viewer, view_log = [], Path(log_dir or os.devnull) / ("view.out" if log_dir else "")
+    try:
+        return proc.run(ready_cb=ready)
+    finally:
+        for v in viewer:
+            stop_viewer(v, view_log)
 
 
 def link_note(link) -> str:

@@ -23,6 +23,13 @@ from quadlift.commands.gcs import EXIT_DIVERGED, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
+from quadlift.commands.view_flags import (
+    add_view_flags,
+    check_view,
+    mission_args,
+    start_viewer,
+    stop_viewer,
+)
 from quadlift.mavlink_bridge.signing import KEY_ENV, fresh_passphrase
 from quadlift.overrides import toml_literal
 
@@ -57,6 +64,7 @@ def register(sub) -> None:
     p.add_argument("--no-pin", action="store_true",
                    help="do not give each process a CPU of its own (default: pinned when there are >= 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_view_flags(p)
     sign = p.add_mutually_exclusive_group()
     sign.add_argument("--sign", action="store_true",
                       help="MAVLink 2 signing on every link with a fresh random key, given to both "
@@ -82,6 +90,7 @@ def cmd_fly(args) -> int:
     if not 0 <= args.port_offset <= 40000:
         raise CliError(f"--port-offset: got {args.port_offset}; must be in 0..40000")
     passphrase = fresh_passphrase() if args.sign else sign_passphrase(args, CliError)
+    check_view(args)
     kind = m.controller.kind
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-fly"))
     for stale in ("summary.json", "sitl_summary.json"):
@@ -92,9 +101,7 @@ def cmd_fly(args) -> int:
     clash = port_clash(m.vehicle_count, pt["gcs"], pt["gcs_local"], pt["api"], pt["vehicle"])
     if clash:
         raise CliError(clash)
-    common = ([args.mission] if args.mission else []) + (
-        ["--seed", str(m.wind.seed), "--mass-error", repr(m.nominal.mass_error)]) + [
-        a for s in args.sets for a in ("--set", s)]
+    common = mission_args(args, m)
     sitl_cmd = _py("quadlift.sitl_cmd", *common, "--log-dir", str(out), "--status", "0",
                    "--gcs-port", str(pt["gcs"]), "--gcs-local-base", str(pt["gcs_local"]),
                    "--api-remote-base", str(pt["api"]), "--api-local-base", str(pt["vehicle"]),
@@ -148,10 +155,14 @@ def cmd_fly(args) -> int:
             _pin_helper_threads(sitl, cpus, 1)
             drain = threading.Thread(target=_drain, args=(sitl.stdout, sitl_out), daemon=True)
             drain.start()
+            viewer = start_viewer(args, mission_args(args, m, "--mission"), m.name, pt["zenoh"], 0,
+                                  out / "view.out")
+            procs += [viewer] if viewer is not None else []
             gcs = subprocess.Popen(gcs_cmd, stdout=gcs_out, stderr=None, env=env)
             procs.append(gcs)
             _pin(gcs, cpus, 1)
             code = _wait(gcs)
+            stop_viewer(viewer, out / "view.out")
             if sitl.poll() is None:
                 sitl.send_signal(signal.SIGTERM)
             sitl_code = _wait(sitl, 15.0)

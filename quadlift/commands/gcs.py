@@ -9,6 +9,7 @@ from pathlib import Path
 from quadlift.cli import CliError, output_dir
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
+from quadlift.commands.view_flags import add_view_flags, check_view, mission_args, start_viewer, stop_viewer
 
 #: exit statuses besides 0 (completed) and 2 (bad input)
 EXIT_NONFINITE, EXIT_LOST, EXIT_DIVERGED, EXIT_INTERRUPTED = 1, 3, 5, 130
@@ -88,6 +89,7 @@ def register(sub) -> None:
                    help="sends of a command before it counts as unanswered (default 25)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_sign_key(p)
+    add_view_flags(p)
     p.set_defaults(func=cmd_gcs)
 
 
@@ -112,6 +114,7 @@ def cmd_gcs(args) -> int:
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
     kind = m.controller.kind
+    check_view(args)
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-gcs"))
 
     from quadlift.gcs.station import GcsConfig, GcsError, GroundStation
@@ -136,6 +139,8 @@ def cmd_gcs(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     status = "failed"
+    viewer = start_viewer(args, mission_args(args, m, "--mission"), args.fleet or m.name, args.zenoh, 0,
+                          out / "view.out")
     try:
         st.connect()
         st.engage()
@@ -154,6 +159,7 @@ def cmd_gcs(args) -> int:
             st.flog.save(out / "flight.npz")
         finally:
             st.close()
+            stop_viewer(viewer, out / "view.out")
     print(status_line(summary))
     print(format_flight(summary) or "quadlift gcs: no control tick was flown")
     print(f"wrote {out / 'summary.json'}, {out / 'flight.npz'} and {out / 'gcs.tlog'}")

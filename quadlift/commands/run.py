@@ -64,6 +64,9 @@ def register(sub) -> None:
     p.add_argument("--out", default=None, help="output folder (default: runs/<mission>-<controller>)")
     p.add_argument("--log-hz", type=float, default=50.0, help="time-series log rate (default 50)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from quadlift.commands.view_flags import add_view_flags  # (it imports this module)
+
+    add_view_flags(p)
     p.set_defaults(func=cmd_run)
 
     t = sub.add_parser("table1", help="run ASM, SM and FL and print Table 1 beside the paper's")
@@ -91,13 +94,33 @@ def cmd_run(args) -> int:
           f"{m.nominal.mass_error:+.0%}, gust seed {m.wind.seed}", file=sys.stderr)
     from quadlift.commands.gcs import exit_status, status_line
 
-    summary, log = run_mission(m, kind, log_hz=args.log_hz, progress=not args.quiet)
+    view = _open_view(args, m)
+    try:
+        summary, log = run_mission(m, kind, log_hz=args.log_hz, progress=not args.quiet,
+                                   on_row=None if view is None else view.on_row)
+    finally:
+        if view is not None:
+            view.close()
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     log.save(out / "flight.npz")
     print(status_line(summary))
     print(format_summary(summary))
     print(f"wrote {out / 'summary.json'} and {out / 'flight.npz'}")
     return exit_status(summary["status"], summary["finite"])
+
+
+def _open_view(args, m):
+    """``--view``/``--record``: the flight's rows to Rerun as they are flown (in this process:
+    the in-process run has no link for a viewer to read), or None."""
+    from quadlift.commands.view_flags import check_view, wants_view
+
+    if not wants_view(args):
+        return None
+    check_view(args)
+    from quadlift.commands.view import output_for
+    from quadlift.view.feed import InProcessView
+
+    return InProcessView(m, output_for(args, window=args.view))
 
 
 def format_summary(s: dict) -> str:

@@ -63,6 +63,8 @@ def output_for(args, window: bool):
     for flag, port in (("--viewer-port", args.viewer_port), ("--web-port", args.web_port)):
         if not 1 <= port <= 65535:
             raise CliError(f"{flag}: got {port}; must be a port, 1..65535")
+    if not (window or args.web or args.record):
+        raise CliError("nothing to show or record: give a window, --web or --record FILE")
     return Output(window=window and not args.web, web=args.web, record=args.record,
                   port=args.viewer_port, web_port=args.web_port)
 
@@ -154,9 +156,11 @@ def _live(args, out) -> int:
     try:
         why = view.run(args.until_silent)
     finally:
+        view.flush()
         view.close()
         sinks.close_stream(rec)
-    print(f"view ended ({why}): {view.frames} frames", file=sys.stderr)
+    print(f"view ended ({why}): {view.frames} frames, {view.missed_rows()} station rows missed",
+          file=sys.stderr)
     return 0
 
 

@@ -20,6 +20,7 @@ from quadlift.gcs.fleet_link import VehicleState, update_state
 from quadlift.gcs.payload_sub import PayloadSubscriber
 from quadlift.mavlink_bridge import station_wire
 from quadlift.mavlink_bridge.link import UdpLink
+from quadlift.view.feed import Feed
 
 #: sim seconds between rows made without a station (the flight log's 50 Hz)
 FLEET_ROW_S = 0.02
@@ -128,7 +129,8 @@ class LiveView:
                                    f"({e.strerror}): is QGroundControl there? give --mavlink PORT, or 0 "
                                    f"for none") from None
         self.stop = False
-        self.frames = 0
+        self.feed = Feed(scene)
+        self._station_t: list[float] = []
         self._station_wall = None
         self._last_t = -np.inf
 
@@ -150,16 +152,20 @@ class LiveView:
             rows = self.rows.take()
             samples, _ = self.payload.take()
             if rows:
+                if self._station_wall is None:
+                    self._leave_payload_stream()
                 heard = self._station_wall = now
                 for row, phase in rows:
-                    self._show(row, phase, row["active"], "ground station rows (Zenoh)")
+                    self._station_t.append(float(row["t"]))
+                    self._add(row, phase, row["active"], "ground station rows (Zenoh)")
             elif samples:
                 heard = now
                 if self._station_wall is None or now - self._station_wall > STATION_SILENT_S:
                     s = samples[-1]
                     if s.t - self._last_t >= FLEET_ROW_S - 1e-9:
-                        self._show(fleet_row(s, self.telemetry.vehicles if self.telemetry else [], self.n),
-                                   None, None, "simulator stream + vehicle MAVLink (no ground station)")
+                        self._add(fleet_row(s, self.telemetry.vehicles if self.telemetry else [], self.n),
+                                  None, None, "simulator stream + vehicle MAVLink (no ground station)")
+            self.feed.send_due(now)
             silent = now - heard
             if silent > 2.0 and said != int(silent):
                 said = int(silent)
@@ -168,10 +174,34 @@ class LiveView:
                 return f"nothing heard for {timeout_s:g} s"
         return "stopped"
 
-    def _show(self, row, phase, active, link) -> None:
+    @property
+    def frames(self) -> int:
+        return self.feed.frames
+
+    def flush(self) -> None:
+        self.feed.flush()
+
+    def missed_rows(self) -> int:
+        """Station rows that never arrived between the first and the last that did (Zenoh drops
+        what a viewer that fell behind cannot take: the flight is never held back for it): gaps
+        in their times, in their own period (the smallest step between two)."""
+        t = np.unique(np.round(self._station_t, 6))
+        if t.size < 3:
+            return 0
+        step = np.diff(t)
+        return int(np.round(step / step.min()).sum() - step.size)
+
+    def _leave_payload_stream(self) -> None:
+        """The station's rows hold the payload: stop taking the simulator's stream, which a
+        lockstep simulator sends reliably (a subscriber that fell behind would hold it back)."""
+        try:
+            self.payload.sub.undeclare()
+        except Exception:  # noqa: BLE001  already gone: nothing to leave
+            pass
+
+    def _add(self, row, phase, active, link) -> None:
         self._last_t = float(row["t"])
-        self.scene.frame(row, phase, active, link)
-        self.frames += 1
+        self.feed.add(row, phase, active, link)
 
     def close(self) -> None:
         for part in (getattr(self, "telemetry", None), self.rows, self.payload):

@@ -6,6 +6,7 @@ The phase of each row comes from summary.json's operation timeline.
 """
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,8 @@ def load_flight(folder) -> tuple:
     npz = folder / "flight.npz"
     if not npz.is_file():
         raise ReplayError(f"{folder}: no flight.npz (a run folder of quadlift run, fly or gcs)")
+    if not zipfile.is_zipfile(npz):
+        raise ReplayError(f"{npz}: not a flight log (not an .npz archive)")
     try:
         with np.load(npz, allow_pickle=False) as f:
             arrays = {k: f[k] for k in f.files}

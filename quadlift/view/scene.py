@@ -28,6 +28,7 @@ TOP_HOVER = 3.0
 TRAIL_S = 10.0
 #: gust arrows: metres drawn per newton
 GUST_M_PER_N = 0.05
+TRAIL_RGB, GHOST_RGBA, GUST_RGB = (255, 140, 0), (90, 140, 255, 110), (0, 200, 220)
 #: phases the running RMS is taken over: where the payload flies its reference
 RMS_PHASES = ("flying", "route")
 _G = 9.81
@@ -145,19 +146,28 @@ class Scene:
             radii=np.full(len(strips), 0.025)).partition(carried.sum(axis=1)))
         d = np.array([r["desired_dir"] for r in rows], float)
         ghost = carried & np.isfinite(d).all(axis=2)
+        k = int(ghost.sum())
         send("world/ghosts", times, rr.Points3D.columns(
-            positions=(ends + self.length * d)[ghost]).partition(ghost.sum(axis=1)))
+            positions=(ends + self.length * d)[ghost], radii=np.full(k, 0.2),
+            colors=np.tile(GHOST_RGBA, (k, 1))).partition(ghost.sum(axis=1)))
         ref = np.array([r["payload_ref"] for r in rows], float)
+        has = np.isfinite(ref).all(axis=1)
+        if has.any():
+            send("world/reference_now", [rr.TimeColumn(TIMELINE, duration=t[has])], rr.Points3D.columns(
+                positions=ref[has], radii=np.full(int(has.sum()), 0.12)))
         self._error_plot(t, p, ref, [b[1] for b in batch])
         prev = np.vstack([p[:1] if self._prev is None else self._prev[None], p[:-1]])
         self._prev = p[-1].copy()
-        send("world/trail", times, rr.LineStrips3D.columns(strips=np.stack([prev, p], axis=1)))
+        send("world/trail", times, rr.LineStrips3D.columns(
+            strips=np.stack([prev, p], axis=1), colors=np.tile(TRAIL_RGB, (len(t), 1)),
+            radii=np.full(len(t), 0.02)))
         if self.gusts is not None:
             f = self.gusts.sample(t).reshape(len(t), -1, 6)[:, :, :3]  # force xyz of payload, then vehicles
             at = np.concatenate([p[:, None, :], quad_p], axis=1)
             on = np.isfinite(at).all(axis=2) & (np.abs(f).sum(axis=2) > 0)
             send("world/gusts", times, rr.Arrows3D.columns(
-                origins=at[on], vectors=f[on] * GUST_M_PER_N).partition(on.sum(axis=1)))
+                origins=at[on], vectors=f[on] * GUST_M_PER_N,
+                colors=np.tile(GUST_RGB, (int(on.sum()), 1))).partition(on.sum(axis=1)))
         send("plots/tension", times,
              rr.Scalars.columns(scalars=np.nan_to_num(tension).ravel()).partition([n] * len(t)))
         gains = np.array([np.ravel(r["gains_payload"]) for r in rows], float)
