@@ -538,6 +538,7 @@ class GroundStation:
                 self._hold = None
                 self._stale_since = None
                 self.counters["reengaged"] += 1
+                self.losses.rearm()
                 self._request_offboard(range(self.n))
             self._answer_clock(t_us)
             if self._lost_reason is not None and not self._set_down:
@@ -597,6 +598,7 @@ class GroundStation:
             elif out:
                 self._say(f"vehicle(s) {[i + 1 for i in out]} left OFFBOARD: asking them back")
                 self.counters["reengaged"] += 1
+                self.losses.rearm()
                 self._request_offboard(out)
 
     def _request_offboard(self, vehicles) -> None:

@@ -186,6 +186,14 @@ def fly_lockstep_signed(args) -> dict:
     return _fly_lockstep(args, "fly_lockstep_signed", ["--sign"], 2100)
 
 
+@benchmark("fly_lockstep_view")
+def fly_lockstep_view(args) -> dict:
+    """``fly_lockstep`` with a view recording it (`quadlift fly --record`): the station's rows on
+    Zenoh, the niced view process turning them into Rerun columns and a file. Compare its rtf
+    with ``fly_lockstep_rtf`` of the same run (the view's cost on the flight)."""
+    return _fly_lockstep(args, "fly_lockstep_view", ["--record", "{out}.rrd"], 2200)
+
+
 def _fly_lockstep(args, prefix: str, extra: list, port_base: int) -> dict:
     import json
     import subprocess
@@ -197,8 +205,9 @@ def _fly_lockstep(args, prefix: str, extra: list, port_base: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(max(1, getattr(args, "fly_runs", 3))):
             out = os.path.join(tmp, f"run{k}")
+            opts = [a.format(out=out) for a in extra]
             p = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet",
-                                  *extra, "--out", out, "--port-offset", str(port_base + 10 * k)],
+                                  *opts, "--out", out, "--port-offset", str(port_base + 10 * k)],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             # undo the bench's own pinning before fly reads its CPUs (it imports for ~0.5 s
             # first); not a preexec_fn: this process may have threads (Zenoh) by now

@@ -63,7 +63,7 @@ def test_registry_is_the_extension_point(monkeypatch, tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["--only", "nope"],
      "--only: unknown benchmark 'nope'; known: plant, closed_loop, sitl, fly_lockstep, "
-     "fly_lockstep_signed, sweep"),
+     "fly_lockstep_signed, fly_lockstep_view, sweep"),
     (["--repeat", "0"], "--repeat: got 0; must be an integer >= 1"),
     (["--steps", "-1"], "--steps: got -1; must be an integer >= 1"),
 ])

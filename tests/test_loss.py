@@ -23,6 +23,16 @@ def test_one_vehicle_out_of_its_slot_for_the_hold_is_lost_once():
     assert w.update(10.5, _err(4, [1])) == [] and w.lost == [1]
 
 
+def test_after_a_hold_a_vehicle_is_watched_again_only_once_back_in_its_slot():
+    w = LossWatch(4, check_from_s=0.0)
+    w.update(0.0, _err(4))
+    w.rearm()  # the station re-engaged after holding the fleet
+    for t in np.arange(0.01, 1.0, 0.01):  # vehicle 2 on its way back from where Hold left it
+        assert w.update(t, _err(4, [2])) == []
+    w.update(1.0, _err(4))  # back in its slot: watched again
+    assert w.update(1.01, _err(4, [2])) == [] and w.update(1.01 + LOSS_HOLD_S, _err(4, [2])) == [2]
+
+
 def test_a_formation_thrown_off_as_a_whole_or_never_in_its_slots_loses_nothing():
     w = LossWatch(4, check_from_s=0.0)
     for t in np.arange(0.0, 1.0, 0.01):

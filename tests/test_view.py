@@ -113,11 +113,14 @@ def test_a_recorded_lift_reads_back_frame_for_frame(tmp_path):
 
 
 def test_a_replay_draws_every_logged_row_of_the_mission_flown(tmp_path):
+    """`quadlift view RUN_DIR` replays a flight.npz; `quadlift run --record` drew the same frames
+    as it flew."""
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "quadlift.cli", "run", "missions/hover.toml", "--out",
-                        str(out), "--quiet"], cwd=ROOT,
+                        str(out), "--quiet", "--record", str(tmp_path / "run.rrd")], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("status: completed")
     rec = tmp_path / "replay.rrd"
     r = subprocess.run([sys.executable, "-m", "quadlift.cli", "view", str(out), "--no-window", "--record",
                         str(rec)], cwd=ROOT, capture_output=True, text=True, timeout=120)
@@ -128,6 +131,9 @@ def test_a_replay_draws_every_logged_row_of_the_mission_flown(tmp_path):
     with np.load(out / "flight.npz") as f:
         quad_pos = f["quad_pos"]
     np.testing.assert_allclose(np.array(strips[100])[:, 1], quad_pos[100], atol=1e-5)  # ends at the vehicles
+    t_run, strips_run = column(chunks_of(tmp_path / "run.rrd")["/world/cables"], "LineStrips3D:strips")
+    np.testing.assert_array_equal(t_run, t)
+    np.testing.assert_allclose(np.array(strips_run, float), np.array(strips, float), atol=1e-6)
 
 
 def test_bad_view_input_is_one_line(tmp_path):

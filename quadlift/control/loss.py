@@ -38,6 +38,13 @@ class LossWatch:
         self._since: list[float | None] = [None] * n  # when each vehicle left its slot (None: in it)
         self._was_in = [False] * n  # has it been in its slot since the watch began?
 
+    def rearm(self) -> None:
+        """Watch each vehicle again only once it is back in its slot: after the station held the
+        fleet (an outage), the vehicles return from where Hold left them, and one still on its
+        way is not lost (measured: vehicle 3 called lost 1 s after a frozen simulator resumed)."""
+        self._was_in = [False] * len(self._was_in)
+        self._since = [None] * len(self._since)
+
     def update(self, t: float, formation_error: np.ndarray) -> list[int]:
         if t < self.check_from_s:
             return []
