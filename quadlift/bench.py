@@ -22,6 +22,7 @@ restored afterwards, so the functions can also be called from tests.
 """
 
 import argparse
+import contextlib
 import gc
 import json
 import math
@@ -188,26 +189,48 @@ def fly_lockstep_signed(args) -> dict:
 
 @benchmark("fly_lockstep_view")
 def fly_lockstep_view(args) -> dict:
-    """``fly_lockstep`` with a view recording it (`quadlift fly --record`): the station's rows on
-    Zenoh, the niced view process turning them into Rerun columns and a file. Compare its rtf
-    with ``fly_lockstep_rtf`` of the same run (the view's cost on the flight)."""
-    return _fly_lockstep(args, "fly_lockstep_view", ["--record", "{out}.rrd"], 2200)
+    """The view's cost on the flight: ``fly_runs`` pairs of the ``fly_lockstep`` flight without
+    and with a view recording it (`quadlift fly --record`: the station's rows on Zenoh, the
+    niced view process turning them into Rerun columns and a file), each pair flown back to
+    back so both see the same machine. ``fly_lockstep_view_ratio`` is the median over the
+    pairs of rtf with the view / rtf without (1.0: no cost)."""
+    pairs = []
+    with _flights(args) as fly:
+        for k in range(max(1, getattr(args, "fly_runs", 3))):
+            pairs.append((fly([], 2200 + 20 * k), fly(["--record", "{out}.rrd"], 2210 + 20 * k)))
+    ratios = [v[0] / b[0] for b, v in pairs]
+    return {**summarize("fly_lockstep_view_base_rtf", [b[0] for b, _ in pairs]),
+            **summarize("fly_lockstep_view_rtf", [v[0] for _, v in pairs]),
+            **summarize("fly_lockstep_view_ratio", ratios)}
 
 
 def _fly_lockstep(args, prefix: str, extra: list, port_base: int) -> dict:
+    with _flights(args) as fly:
+        runs = [fly(extra, port_base + 10 * k) for k in range(max(1, getattr(args, "fly_runs", 3)))]
+    return {**summarize(f"{prefix}_rtf", [r[0] for r in runs]),
+            **summarize(f"{prefix}_total_s", [r[1] for r in runs]),
+            f"{prefix}_cpus": len(getattr(args, "all_cpus", None) or os.sched_getaffinity(0))}
+
+
+@contextlib.contextmanager
+def _flights(args):
+    """``fly(extra_args, port_offset) -> (rtf, fly_wall_s)``: one `quadlift fly --lockstep` of
+    the paper's mission on every CPU (``{out}`` in an argument is the run's folder)."""
     import json
     import subprocess
     import sys
     import tempfile
 
     cpus = getattr(args, "all_cpus", None) or os.sched_getaffinity(0)
-    rtf, total = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for k in range(max(1, getattr(args, "fly_runs", 3))):
-            out = os.path.join(tmp, f"run{k}")
+        count = [0]
+
+        def fly(extra: list, port: int) -> tuple:
+            out = os.path.join(tmp, f"run{count[0]}")
+            count[0] += 1
             opts = [a.format(out=out) for a in extra]
             p = subprocess.Popen([sys.executable, "-m", "quadlift.cli", "fly", "--lockstep", "--quiet",
-                                  *opts, "--out", out, "--port-offset", str(port_base + 10 * k)],
+                                  *opts, "--out", out, "--port-offset", str(port)],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             # undo the bench's own pinning before fly reads its CPUs (it imports for ~0.5 s
             # first); not a preexec_fn: this process may have threads (Zenoh) by now
@@ -216,10 +239,9 @@ def _fly_lockstep(args, prefix: str, extra: list, port_base: int) -> dict:
             if p.returncode != 0:
                 raise RuntimeError(f"quadlift fly failed ({p.returncode}): {err[-2000:]}")
             s = json.loads(open(os.path.join(out, "summary.json")).read())
-            rtf.append(s["realtime_factor"])
-            total.append(s["fly_wall_s"])
-    return {**summarize(f"{prefix}_rtf", rtf), **summarize(f"{prefix}_total_s", total),
-            f"{prefix}_cpus": len(cpus)}
+            return s["realtime_factor"], s["fly_wall_s"]
+
+        yield fly
 
 
 @benchmark("sweep")

@@ -33,14 +33,19 @@ class GustField:
         return np.zeros(self.count.shape[0], dtype=np.int64)
 
     def sample(self, t: np.ndarray) -> np.ndarray:
-        """Values of every channel at times t (vectorised, for tests and plots): (len(t), channels)."""
-        t = np.asarray(t, dtype=float)[:, None, None]
-        phase = (t - self.start[None]) / self.duration[None]
-        active = (phase >= 0.0) & (phase < 1.0)
-        used = np.arange(self.start.shape[1])[None, None, :] < self.count[None, :, None]
+        """Values of every channel at times t (vectorised, for tests, plots and views):
+        (len(t), channels). Only the gust slots that overlap [min t, max t] are evaluated (a
+        live view samples an hour-long field 0.1 s at a time: 32 ms a call without this)."""
+        t = np.asarray(t, dtype=float)
+        used = np.arange(self.start.shape[1])[None, :] < self.count[:, None]
+        near = used & (self.start <= t.max()) & (self.start + self.duration > t.min()) if t.size else used
+        cols = np.flatnonzero(near.any(axis=0))
+        start, duration, amplitude = self.start[:, cols], self.duration[:, cols], self.amplitude[:, cols]
+        phase = (t[:, None, None] - start[None]) / duration[None]
+        active = (phase >= 0.0) & (phase < 1.0) & near[:, cols][None]
         with np.errstate(invalid="ignore"):  # unused slots start at +inf: their phase is -inf
-            shape = 0.5 * self.amplitude[None] * (1.0 - np.cos(2.0 * np.pi * phase))
-        return np.where(active & used, shape, 0.0).sum(axis=2)
+            shape = 0.5 * amplitude[None] * (1.0 - np.cos(2.0 * np.pi * phase))
+        return np.where(active, shape, 0.0).sum(axis=2)
 
 
 def build_gusts(

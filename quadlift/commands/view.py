@@ -2,6 +2,7 @@
 
 import signal
 import sys
+import time
 from pathlib import Path
 
 from quadlift.cli import CliError
@@ -159,14 +160,12 @@ def _live(args, out) -> int:
         view.flush()
         view.close()
         sinks.close_stream(rec)
-    print(f"view ended ({why}): {view.frames} frames, {view.missed_rows()} station rows missed",
-          file=sys.stderr)
+    print(f"view ended ({why}): {view.frames} frames, {view.missed_rows()} station rows missed; "
+          f"{time.process_time():.1f} s CPU", file=sys.stderr)
     return 0
 
 
 def _wait_for_ctrl_c() -> None:
-    import time
-
     print("Ctrl-C ends the web viewer", flush=True)
     try:
         while True:

@@ -1,5 +1,5 @@
 """``--view`` and ``--record`` on the flying commands: a ``quadlift view`` process beside the
-flight (``fly``, ``gcs``, ``sitl``), niced, so a slow viewer never slows the flight; ``run``
+flight (``fly``, ``gcs``, ``sitl``) at idle priority, so a slow viewer never slows the flight; ``run``
 feeds its view in process instead (quadlift.commands.run)."""
 
 import os
@@ -11,9 +11,6 @@ from pathlib import Path
 
 from quadlift.cli import CliError
 from quadlift.commands.view import INSTALL_HINT, add_output_flags
-
-#: the viewer process's niceness: the flight's processes win every contended CPU
-NICE = 10
 
 
 def add_view_flags(p) -> None:
@@ -64,12 +61,21 @@ def start_viewer(args, mission_args: list, fleet: str, zenoh: str, mavlink_port:
     cmd += ["--web"] if args.web else []
     cmd += [] if (args.view or args.web) else ["--no-window"]
     with open(log_path, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(NICE))
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=_idle_priority)
     _await_subscribed(proc, log_path)
     where = " (web viewer: see " + str(log_path) + ")" if args.web else ""
     print(f"view: process {proc.pid}{where}" + (f", recording {args.record}" if args.record else ""),
           file=sys.stderr)
     return proc
+
+
+def _idle_priority() -> None:
+    """The view (and the viewer window it opens) runs only on CPU time the flight leaves:
+    SCHED_IDLE, so a woken flight process preempts it at once (Linux; elsewhere nice 19)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(19)
 
 
 def _await_subscribed(proc, log_path: Path, timeout_s: float = 60.0) -> None:
