@@ -38,7 +38,7 @@ COMMANDS = _subcommands()
 #: folder (flight.npz, summary.json), a sweep's results folder, or no input file.
 INPUTS = {"check": "mission", "sitl": "mission", "run": "mission", "table1": "mission", "gcs": "mission",
           "fly": "mission", "demand": "mission", "sweep": "campaign", "plot": "run", "health": "run",
-          "report": "results", "bench": None, "telemetry": None}
+          "report": "results", "bench": None, "telemetry": None, "view": "run"}
 
 SHORT = ["--set", "duration_s=0.5", "--set", "events=[]", "--set", "windows=[]"]
 

@@ -19,6 +19,7 @@ from quadlift.view.scene import SLACK_RGB, hover_tension, tension_rgb
 from tests.sitl_proc import ROOT, SitlProc
 from tests.test_gcs import ENV, fly
 from tests.test_gcs_operation import short_lift
+from tests.test_plot import write_run
 
 
 def chunks_of(path):
@@ -141,18 +142,17 @@ def test_bad_view_input_is_one_line(tmp_path):
         return subprocess.run([sys.executable, "-m", "quadlift.cli", "view", *args], cwd=ROOT,
                               capture_output=True, text=True, timeout=60)
 
-    r = view(str(tmp_path / "none"), "--no-window", "--record", str(tmp_path / "x.rrd"))
-    assert r.returncode == 2
-    assert r.stderr == (f"error: {tmp_path / 'none'}: no flight.npz (a run folder of quadlift run, fly "
-                        "or gcs)\n")
-    (tmp_path / "bad").mkdir()
-    (tmp_path / "bad" / "flight.npz").write_bytes(b"not a zip")
-    r = view(str(tmp_path / "bad"), "--no-window", "--record", str(tmp_path / "x.rrd"))
-    assert r.returncode == 2 and r.stderr == (f"error: {tmp_path / 'bad' / 'flight.npz'}: not a flight log "
-                                              "(not an .npz archive)\n")
-    r = view(str(tmp_path / "bad"), "--no-window")
+    # (bad run folders: tests/test_cli_bad_input.py, as for `quadlift plot`)
+    write_run(tmp_path / "old")  # a log `quadlift plot` draws, without the columns a view needs
+    r = view(str(tmp_path / "old"), "--no-window", "--record", str(tmp_path / "x.rrd"))
+    assert r.returncode == 2 and r.stderr == (f"error: {tmp_path / 'old' / 'flight.npz'}: missing arrays "
+                                              "payload_quat, desired_dir (a log older than quadlift view?)\n")
+    r = view(str(tmp_path / "old"), "--no-window")
     assert r.returncode == 2 and r.stderr == ("error: nothing to show or record: give a window, --web or "
                                               "--record FILE\n")
+    r = view("--until-silent", "-1")
+    assert r.returncode == 2
+    assert r.stderr == "error: --until-silent: got -1.0; must be >= 0 seconds (0: until Ctrl-C)\n"
     r = view("--no-window", "--record", str(tmp_path / "no" / "such" / "dir.rrd"))
     assert r.returncode == 2 and r.stderr == (f"error: --record {tmp_path / 'no' / 'such' / 'dir.rrd'}: "
                                               "cannot write (No such file or directory)\n")

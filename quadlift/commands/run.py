@@ -88,6 +88,9 @@ def cmd_run(args) -> int:
         InProcessError.check(m)
     except InProcessError as e:
         raise CliError(str(e)) from None
+    from quadlift.commands.view_flags import check_view
+
+    check_view(args)
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-{kind}"))
 
     print(f"quadlift run: {m.name} ({m.source}), controller {kind}, mass error "
@@ -110,13 +113,12 @@ def cmd_run(args) -> int:
 
 
 def _open_view(args, m):
-    """``--view``/``--record``: the flight's rows to Rerun as they are flown (in this process:
-    the in-process run has no link for a viewer to read), or None."""
-    from quadlift.commands.view_flags import check_view, wants_view
+    """``--view``/``--record`` (checked by check_view): the flight's rows to Rerun as they are
+    flown (in this process: the in-process run has no link for a viewer to read), or None."""
+    from quadlift.commands.view_flags import wants_view
 
     if not wants_view(args):
         return None
-    check_view(args)
     from quadlift.commands.view import output_for
     from quadlift.view.feed import InProcessView
 

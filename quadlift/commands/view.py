@@ -1,5 +1,6 @@
 """``quadlift view``: the formation in 3-D, live or replayed, in Rerun's viewer (docs/VIEW.md)."""
 
+import math
 import signal
 import sys
 import time
@@ -58,12 +59,16 @@ def _rerun():
         raise CliError(f"quadlift view needs the Rerun viewer: {INSTALL_HINT}") from None
 
 
-def output_for(args, window: bool):
-    from quadlift.view.sinks import Output
-
+def check_ports(args) -> None:
     for flag, port in (("--viewer-port", args.viewer_port), ("--web-port", args.web_port)):
         if not 1 <= port <= 65535:
             raise CliError(f"{flag}: got {port}; must be a port, 1..65535")
+
+
+def output_for(args, window: bool):
+    from quadlift.view.sinks import Output
+
+    check_ports(args)
     if not (window or args.web or args.record):
         raise CliError("nothing to show or record: give a window, --web or --record FILE")
     return Output(window=window and not args.web, web=args.web, record=args.record,
@@ -71,6 +76,8 @@ def output_for(args, window: bool):
 
 
 def cmd_view(args) -> int:
+    if not (math.isfinite(args.until_silent) and args.until_silent >= 0):
+        raise CliError(f"--until-silent: got {args.until_silent}; must be >= 0 seconds (0: until Ctrl-C)")
     _rerun()
     from quadlift.view import sinks
 

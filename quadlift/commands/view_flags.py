@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from quadlift.cli import CliError
-from quadlift.commands.view import INSTALL_HINT, add_output_flags
+from quadlift.commands.view import INSTALL_HINT, add_output_flags, check_ports
 
 
 def add_view_flags(p) -> None:
@@ -25,15 +25,13 @@ def wants_view(args) -> bool:
 
 def check_view(args) -> None:
     """Refuse up front, before anything flies, what the view could not do."""
+    check_ports(args)
     if not wants_view(args):
         return
     try:
         import rerun  # noqa: F401
     except ImportError:
         raise CliError(f"--view/--record need the Rerun viewer: {INSTALL_HINT}") from None
-    for flag, port in (("--viewer-port", args.viewer_port), ("--web-port", args.web_port)):
-        if not 1 <= port <= 65535:
-            raise CliError(f"{flag}: got {port}; must be a port, 1..65535")
     if args.record:
         rec = Path(args.record)
         if not rec.parent.is_dir():

@@ -6,12 +6,12 @@ The phase of each row comes from summary.json's operation timeline.
 """
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from quadlift.mission import MissionError, load_mission, parse_mission
+from quadlift.plots import PlotError, load_run
 
 #: the flight-log columns a row needs (quadlift.flightlog); quad_quat is optional (older logs)
 ROW_COLUMNS = ("t", "payload_pos", "payload_quat", "payload_ref", "quad_pos", "tension", "desired_dir",
@@ -23,27 +23,16 @@ class ReplayError(Exception):
 
 
 def load_flight(folder) -> tuple:
-    """(mission, arrays, summary or {}) of a run folder."""
-    folder = Path(folder)
-    npz = folder / "flight.npz"
-    if not npz.is_file():
-        raise ReplayError(f"{folder}: no flight.npz (a run folder of quadlift run, fly or gcs)")
-    if not zipfile.is_zipfile(npz):
-        raise ReplayError(f"{npz}: not a flight log (not an .npz archive)")
+    """(mission, arrays, summary or {}) of a run folder, checked as `quadlift plot` checks it
+    (quadlift.plots.load_run: the same one-line errors), with the columns a view draws."""
     try:
-        with np.load(npz, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as e:
-        raise ReplayError(f"{npz}: not a readable flight log ({e})") from None
+        run = load_run(folder)
+    except PlotError as e:
+        raise ReplayError(str(e)) from None
+    arrays, npz = run.data, Path(folder) / "flight.npz"
     if missing := [c for c in ROW_COLUMNS if c not in arrays]:
-        raise ReplayError(f"{npz}: not a flight log of quadlift: no {', '.join(missing)}")
-    summary = {}
-    if (sj := folder / "summary.json").is_file():
-        try:
-            summary = json.loads(sj.read_text())
-        except ValueError as e:
-            raise ReplayError(f"{sj}: not JSON ({e})") from None
-    return _mission(npz, arrays, summary), arrays, summary
+        raise ReplayError(f"{npz}: missing arrays {', '.join(missing)} (a log older than quadlift view?)")
+    return _mission(npz, arrays, run.summary), arrays, run.summary
 
 
 def _mission(npz: Path, arrays: dict, summary: dict):
