@@ -187,6 +187,19 @@ def _free_display() -> int:
     raise RuntimeError("no free X display number")
 
 
+def _connect(port: int, timeout_s: float = 60.0):
+    """The viewer at ``port``, once it listens (it starts in 1-5 s, longer on a loaded machine)."""
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=1.0):
+                return rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
+        except (OSError, ConnectionError):
+            if time.monotonic() > end:
+                raise
+            time.sleep(0.5)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -207,8 +220,7 @@ def test_the_viewer_shows_a_live_lockstep_flight(tmp_path):
         time.sleep(1.0)
         procs.append(subprocess.Popen(["rerun", "--port", str(port), "--window-size", "1600x900"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        viewer = rr.Viewer.connect(f"rerun+http://127.0.0.1:{port}/proxy")
-        time.sleep(3.0)
+        viewer = _connect(port)
         cmd = [sys.executable, "-m", "quadlift.cli", "fly", "missions/paper.toml", "--lockstep", "--quiet",
                "--out", str(tmp_path / "fly"), "--port-offset", "2100", "--view", "--viewer-port", str(port)]
         procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
