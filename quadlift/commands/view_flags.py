@@ -81,7 +81,8 @@ def _await_subscribed(proc, log_path: Path, timeout_s: float = 60.0) -> None:
     first row; a view that cannot start stops the flight before it flies."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        if log_path.read_text().startswith("viewing"):
+        # (a viewer window the view started writes its own log lines here too)
+        if any(line.startswith("viewing") for line in log_path.read_text().splitlines()):
             return
         if proc.poll() is not None:
             raise CliError(f"the view could not start (exit {proc.returncode}): "
