@@ -200,6 +200,19 @@ def _connect(port: int, timeout_s: float = 60.0):
             time.sleep(0.5)
 
 
+def _pids_of(arg: str) -> list[int]:
+    """Processes of a Rerun viewer whose command line holds ``arg``."""
+    pids = []
+    for d in os.listdir("/proc"):
+        try:
+            cmd = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
+        except (OSError, ValueError):
+            continue
+        if d.isdigit() and arg.encode() in cmd and any(c.endswith(b"rerun") for c in cmd[:1]):
+            pids.append(int(d))
+    return pids
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -210,17 +223,14 @@ def _free_port() -> int:
                     reason="needs a virtual screen and a software Vulkan driver (Debian: xvfb, "
                            "mesa-vulkan-drivers; .ci/run installs them)")
 def test_the_viewer_shows_a_live_lockstep_flight(tmp_path):
-    """Rerun's native viewer on Xvfb, fed by `quadlift fly --lockstep --view`: mid-flight, the
-    viewer's own screenshot shows the payload box, the vehicles and the plots."""
+    """`quadlift fly --lockstep --view` on Xvfb opens Rerun's native viewer and feeds it:
+    mid-flight, the viewer's own screenshot shows the payload box and the vehicles."""
     display, port = _free_display(), _free_port()
     env = dict(ENV, DISPLAY=f":{display}", XDG_RUNTIME_DIR=str(tmp_path))
     procs = [subprocess.Popen(["Xvfb", f":{display}", "-screen", "0", "1600x900x24"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         time.sleep(1.0)
-        procs.append(subprocess.Popen(["rerun", "--port", str(port), "--window-size", "1600x900"], env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        viewer = _connect(port)
         cmd = [sys.executable, "-m", "quadlift.cli", "fly", "missions/paper.toml", "--lockstep", "--quiet",
                "--out", str(tmp_path / "fly"), "--port-offset", "2100", "--view", "--viewer-port", str(port)]
         procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -229,6 +239,7 @@ def test_the_viewer_shows_a_live_lockstep_flight(tmp_path):
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not (view_out.is_file() and "viewing" in view_out.read_text()):
             time.sleep(0.5)
+        viewer = _connect(port)  # the window the view opened (as for a user: none was open)
         time.sleep(20.0)  # the station flies from a few seconds on: well into the figure-eight
         shot = tmp_path / "live.png"
         viewer.save_screenshot(str(shot))
@@ -237,6 +248,8 @@ def test_the_viewer_shows_a_live_lockstep_flight(tmp_path):
         assert out.startswith("status: completed")
         assert "view ended (stopped)" in view_out.read_text()
     finally:
+        for pid in _pids_of(f"--port={port}"):  # the viewer window outlives the flight, by design
+            os.kill(pid, signal.SIGTERM)
         for p in reversed(procs):
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
