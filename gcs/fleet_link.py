@@ -169,7 +169,6 @@ class FleetLink:
             link.close()
 
 
-
 def update_state(v: VehicleState, msg, counters: Counter) -> None:
     """Fold one message from vehicle ``v`` into what is known of it; bad values are counted."""
     t = msg.get_type()

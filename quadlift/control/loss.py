@@ -40,8 +40,9 @@ class LossWatch:
 
     def rearm(self) -> None:
         """Watch each vehicle again only once it is back in its slot: after the station held the
-        fleet (an outage), the vehicles return from where Hold left them, and one still on its
-        way is not lost (measured: vehicle 3 called lost 1 s after a frozen simulator resumed)."""
+        fleet (an outage) or asked vehicles back into OFFBOARD, they return from where Hold left
+        them, and one still on its way is not lost (measured: vehicle 3 called lost 1 s after a
+        frozen simulator resumed)."""
         self._was_in = [False] * len(self._was_in)
         self._since = [None] * len(self._since)
 
