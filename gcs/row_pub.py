@@ -12,11 +12,9 @@ class RowPublisher:
         # DROP: a slow or absent viewer never holds the station back
         self.pub = session.declare_publisher(self.key, congestion_control=zenoh.CongestionControl.DROP,
                                              reliability=zenoh.Reliability.BEST_EFFORT)
-        self.sent = 0
 
     def put(self, row: dict, phase, active) -> None:
         self.pub.put(station_wire.encode_row(row, phase, active))
-        self.sent += 1
 
     def close(self) -> None:
         try:

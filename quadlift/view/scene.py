@@ -113,9 +113,6 @@ class Scene:
         log("plots/gains", rr.SeriesLines(names=[f"{g}{a}" for g in ("q^", "k^") for a in "xyz"]),
             static=True)
 
-    def frame(self, row: dict, phase: str | None, active=None, link: str | None = None) -> None:
-        self.frames([(row, phase, active, link)])
-
     def frames(self, batch: list) -> None:
         """Rows ``(row, phase, active, link)``, oldest first: ``active`` says which vehicles still
         carry a cable (all if None), ``link`` what the view hears (shown with the phase)."""
