@@ -1,7 +1,8 @@
 """The 3-D scene and the time plots of one flight, logged to a Rerun recording stream.
 
-One ``Scene.frame`` per flight-log row (``quadlift.flightlog`` columns, as the in-process run,
-a station's Zenoh rows and a finished flight's flight.npz all give them): the payload box and
+One frame per flight-log row (``quadlift.flightlog`` columns, as the in-process run, a
+station's Zenoh rows and a finished flight's flight.npz all give them; ``Scene.frames`` takes
+them in batches): the payload box and
 each vehicle as transforms of static shapes (so a frame sends poses, not meshes), every cable
 coloured by its tension (grey when slack), the formation's desired vehicle positions as
 ghosts, the reference now and the payload's trail, the mission's gusts as arrows, and plots of
