@@ -57,7 +57,9 @@ def _replayed_frames(tlog) -> list[bytes]:
 
 
 def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
-    mission = short_paper(tmp_path, duration=60.0)
+    # 90 s of sim: the fuzzer needs ~13 s wall, and a 60 s lockstep flight took as little as
+    # 12 s on a quiet machine (the flight ended with 99,300 of the 100,000 sent)
+    mission = short_paper(tmp_path, duration=90.0)
     key = tmp_path / "key"
     key.write_text(PASSPHRASE + "\n")
     off = 720
