@@ -192,6 +192,31 @@ def test_an_outage_holds_the_fleet_pauses_the_mission_and_eases_it_back_in(tmp_p
     assert log.count("-> OFFBOARD") == 8  # engaged once, taken back once: never held twice
 
 
+def test_re_engaging_after_an_outage_with_half_the_true_masses_is_bumpless(tmp_path):
+    """Issue 14's bound: 2 s with every link cut at 30 s, on the paper's path (0.75 m/s, curving),
+    nominal masses 50 % low, no wind: in the 10 s after the station takes the fleet back, the
+    payload stays within 0.3 m of its reference (measured 0.16 m; 0.47 m while a vehicle's
+    failsafe flew back to where its setpoints had stopped and set the payload swinging)."""
+    import numpy as np
+
+    from quadlift.mission import load_mission
+    from quadlift.reference import reference_track
+
+    mission = short_paper(tmp_path, duration=42.0)
+    r = fly(mission, tmp_path / "out", "--lockstep", "--mass-error", "-0.5", "--set", "wind.enabled=false",
+            "--link-outage", "30:2", offset=670)
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == "status: completed", r.stdout + r.stderr
+    d = np.load(tmp_path / "out" / "flight.npz")
+    ok = ~np.isnan(d["fast_t"])
+    t, ref_t = d["fast_t"][ok], d["fast_ref_t"][ok]
+    back = t[t > 30.0].min()  # the first sample the station had again
+    assert 31.9 < back < 32.5, back
+    ref = reference_track(load_mission(mission).reference, ref_t)[0]
+    err = np.linalg.norm(ref - d["fast_payload_pos"][ok], axis=1)
+    window = (t >= back) & (t < back + 10.0)
+    assert err[window].max() < 0.3, err[window].max()
+
+
 def test_a_vehicle_link_moves_only_to_a_ground_station_heartbeat():
     """Whom a vehicle's link answers (mavlink_bridge/link.py): a stray quadrotor's HEARTBEAT from
     elsewhere never takes it; a GCS HEARTBEAT does, but not while the current peer talks."""

@@ -93,7 +93,6 @@ class Vehicle:
         self.sp_thrust = 0.0  # normalised
         self.sp_rates = np.zeros(3)
         self.sp_type_mask = 0
-        self.sp_pos = None  # own position (ENU) when the newest valid setpoint arrived
         self.last_sp_boot_ms = -1  # time_boot_ms of the last valid setpoint (lockstep)
         self.landed = bool(mission.initial.on_ground)  # the land detector's verdict
         if mission.initial.on_ground:  # PX4 starts on the ground, disarmed
@@ -179,9 +178,10 @@ class Vehicle:
         if self.mode == px4.OFFBOARD_MODE:
             if not self.sp_times or (now_us - self.sp_times[-1]) > self.params["COM_OF_LOSS_T"] * 1e6:
                 self.counters["offboard_loss"] += 1
-                # hold where the ground station last had control, not where the coast ended
-                at = pos if self.sp_pos is None else self.sp_pos
-                self.start_hold(at, q, "Failsafe: offboard lost, holding position")
+                # hold where the coast ended, as PX4 does: the last setpoint's tilt carried the
+                # formation on along its path's curve; flying back to where the setpoints stopped
+                # reversed the vehicles and set the payload swinging (docs/SITL.md, Failsafe)
+                self.start_hold(pos, q, "Failsafe: offboard lost, holding position")
                 self._log(f"vehicle {self.sysid}: offboard lost -> Hold")
         if self.mode == px4.OFFBOARD_MODE:
             tgt = self.arr.targets[i]
@@ -377,8 +377,6 @@ class Vehicle:
         r[2] = 0.0 if mask & M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else -rates[2]
         self.sp_type_mask = mask
         self.sp_times.append(self.now_us)
-        if self.state is not None:
-            self.sp_pos = np.array(self.state[0], dtype=float)
         self.last_sp_boot_ms = int(msg.time_boot_ms)
         self.counters["setpoints"] += 1
 
