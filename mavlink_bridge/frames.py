@@ -109,3 +109,11 @@ def ned_to_geodetic(ned, lat0_deg: float, lon0_deg: float, alt0_m: float) -> tup
     lat = lat0_deg + math.degrees(ned[0] / EARTH_RADIUS_M)
     lon = lon0_deg + math.degrees(ned[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
     return lat, lon, alt0_m - ned[2]
+
+
+def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: float, lon0_deg: float,
+                    alt0_m: float) -> tuple[float, float, float]:
+    """The local NED position of a geodetic point about a geodetic origin (ned_to_geodetic's inverse)."""
+    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
+    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
+    return north, east, alt0_m - alt_m

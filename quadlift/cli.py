@@ -72,6 +72,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.view:register",  # quadlift view [DIR]     the formation in 3-D, live or replayed
     "quadlift.commands.health:register",  # quadlift health DIR...  slack, tension spread, cable angles
     "quadlift.commands.demand:register",  # quadlift demand MISSION what the gusts demand of the cables
+    "quadlift.commands.plan:register",  # quadlift plan import|export   QGroundControl .plan files
 ]
 
 

@@ -38,7 +38,8 @@ COMMANDS = _subcommands()
 #: folder (flight.npz, summary.json), a sweep's results folder, or no input file.
 INPUTS = {"check": "mission", "sitl": "mission", "run": "mission", "table1": "mission", "gcs": "mission",
           "fly": "mission", "demand": "mission", "sweep": "campaign", "plot": "run", "health": "run",
-          "report": "results", "bench": None, "telemetry": None, "view": "run"}
+          "report": "results", "bench": None, "telemetry": None, "view": "run",
+          "plan": "plan"}  # a QGroundControl .plan or a mission file (its cases: tests/test_plan.py)
 
 SHORT = ["--set", "duration_s=0.5", "--set", "events=[]", "--set", "windows=[]"]
 
@@ -100,8 +101,16 @@ def assert_message(r, expected) -> None:
 
 
 def placeholders(parser) -> list[str]:
-    """A value for each required positional, so that the flag under test is what argparse refuses."""
-    return ["placeholder" for a in parser._actions if not a.option_strings and a.required]
+    """A value for each required positional and option (a command with verbs: its first verb's),
+    so that the flag under test is what argparse refuses."""
+    out = []
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            verb = next(iter(a.choices))
+            out += [verb, *placeholders(a.choices[verb])]
+        elif a.required:
+            out += [*a.option_strings[:1], "placeholder"]
+    return out
 
 
 def numeric_flags(kind) -> list[tuple[str, str]]:
