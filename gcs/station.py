@@ -33,6 +33,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 from quadlift.gcs.fleet_link import FleetLink
 from quadlift.gcs.payload_sub import PayloadSubscriber
+from quadlift.gcs.payload_vehicle import PayloadVehicle, flown_route, route_mission_items
 from quadlift.gcs.row_pub import RowPublisher
 from quadlift.mavlink_bridge import px4
 from quadlift.mavlink_bridge.ports import api_port
@@ -84,6 +85,10 @@ class GcsConfig:
     command_timeout_s: float = 0.15  # a request unanswered this long is sent again (> a radio round trip)
     command_tries: int = 25  # sends per request before it counts as unanswered
     sign_passphrase: str | None = None  # MAVLink 2 signing on every vehicle link (mavlink_bridge.signing)
+    gcs_port: int = 14550  # where the payload vehicle sends (QGroundControl listens there)
+    payload_port: int = 18670  # the payload vehicle's own port (18570 + its system id)
+    payload_sysid: int = 100  # the payload vehicle's MAVLink system id (gcs.payload_vehicle)
+    await_mission_s: float = 0.0  # > 0: wait this long on the ground for a mission uploaded and started
 
 
 class GroundStation:
@@ -91,13 +96,8 @@ class GroundStation:
         self.mission, self.cfg = mission, cfg
         self.kind = kind or mission.controller.kind
         self.n = mission.vehicle_count
-        self.ctrl = make_controller(mission, self.kind)
-        self.op = self.ctrl if mission.operation.enabled else None  # from the ground and back
+        self._set_mission(mission)
         self._warm_up()
-        self.tick_us = int(round(1e6 / mission.rates.ground_hz))
-        self.end_us = int(round(mission.duration_s * 1e6))
-        self.n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))
-        self.flog = FlightLog(mission, self.n_ticks, mission.rates.ground_hz, cfg.log_hz)
         self.stop = False
         self.status = "not started"
         self.tlog = None
@@ -130,7 +130,6 @@ class GroundStation:
         self.limited_ticks = 0
         self._next_hb = -math.inf
         self._wall0 = None
-        self._dt = self.ctrl.dt
         self._t_prev_us = None
         self._last_period_wall = None
         self._beat_mode = False  # an impaired lockstep simulator's clock records drive the ticks
@@ -164,9 +163,8 @@ class GroundStation:
         self._n_marks = 0
         self._lags = np.zeros(64)  # how much later than the least delayed one a sample arrived, sim s
         self._flying = False
-        self._env = Envelope(mission, self.ctrl.attach_body)
-        # vehicles that stop flying their setpoints (quadlift.control.loss)
-        self.losses = LossWatch(self.n, mission.safety.check_time(mission) or 0.0)
+        self.vehicle = None  # the payload as a MAVLink system (gcs.payload_vehicle), once connected
+        self._next_serve = 0.0
         self.lost_events: list[dict] = []
         self._lost_reason = None  # the loss the others cannot fly on without
         self._set_down = False  # ... after which the payload is being set down where it was
@@ -174,6 +172,22 @@ class GroundStation:
         self._phases_said = 0
 
     # ------------------------------------------------------------------ setup
+    def _set_mission(self, mission) -> None:
+        """What flies a mission: the controller (wrapped in the operation's phases when the
+        mission has one), its clock, log, envelope and loss watch. Called again, before the
+        first tick, when a mission uploaded to the payload vehicle replaces the file's route."""
+        self.mission = mission
+        self.ctrl = make_controller(mission, self.kind)
+        self.op = self.ctrl if mission.operation.enabled else None  # from the ground and back
+        self._dt = self.ctrl.dt
+        self.tick_us = int(round(1e6 / mission.rates.ground_hz))
+        self.end_us = int(round(mission.duration_s * 1e6))
+        self.n_ticks = int(round(mission.duration_s * mission.rates.ground_hz))
+        self.flog = FlightLog(mission, self.n_ticks, mission.rates.ground_hz, self.cfg.log_hz)
+        self._env = Envelope(mission, self.ctrl.attach_body)
+        # vehicles that stop flying their setpoints (quadlift.control.loss)
+        self.losses = LossWatch(self.n, mission.safety.check_time(mission) or 0.0)
+
     def _warm_up(self) -> None:
         """Compile (or load) the controller's kernels on a throwaway copy, before connecting:
         a first compile takes seconds, which a lockstep simulator would wait out tick 0 for
@@ -257,10 +271,63 @@ class GroundStation:
                                f"{cfg.zenoh_endpoint} within {cfg.connect_timeout_s:g} s")
             self._keep_alive()
             self._pump(0.05)
+        self._open_payload_vehicle()
         self._say(f"{self.n} vehicles (PX4 quadrotors, sysid 1..{self.n}), payload on "
-                  f"{self.payload.key}; sim time {self.latest.t:.3f} s")
+                  f"{self.payload.key}; sim time {self.latest.t:.3f} s; the payload is MAVLink "
+                  f"system {cfg.payload_sysid} on UDP {cfg.gcs_port}")
         if not cfg.lockstep:
             self._say_budget()
+
+    def _open_payload_vehicle(self) -> None:
+        cfg = self.cfg
+        hook = (lambda buf, _out: self.tlog.write(buf)) if self.tlog else None
+        try:
+            self.vehicle = PayloadVehicle(self.mission, cfg.bind, cfg.payload_port, "127.0.0.1", cfg.gcs_port,
+                                          cfg.payload_sysid, on_frame=hook,
+                                          uid=px4.uid_for(cfg.payload_sysid))
+        except OSError as e:
+            raise GcsError(f"cannot bind the payload vehicle's port {cfg.bind}:{cfg.payload_port}: "
+                           f"{e.strerror}") from None
+        if not cfg.await_mission_s:
+            self.vehicle.load(route_mission_items(self.mission))
+
+    def _serve_payload_vehicle(self) -> None:
+        """The payload vehicle's state, phase and requests, every 10 ms of wall time."""
+        now = time.perf_counter()
+        if self.vehicle is None or now < self._next_serve:
+            return
+        self._next_serve = now + 0.01
+        s = self.latest
+        if s is not None:
+            phase = self.op.phase if self.op is not None else ("route" if self._flying else None)
+            armed = any(v.heartbeat is not None and v.heartbeat.base_mode & px4.SAFETY_ARMED
+                        for v in self.fleet.vehicles)
+            self.vehicle.update(s.t, s.position, s.velocity, s.quaternion, phase, armed)
+        self.vehicle.serve(now)
+
+    def await_mission(self) -> None:
+        """With ``await_mission_s``: on the ground, disarmed, until a ground station uploads a
+        mission to the payload vehicle and starts it (MAV_CMD_MISSION_START, or AUTO.MISSION);
+        then that mission replaces the file's route. Bounded by ``await_mission_s``."""
+        cfg = self.cfg
+        if not cfg.await_mission_s:
+            return
+        self._say(f"waiting up to {cfg.await_mission_s:g} s for a mission uploaded to system "
+                  f"{cfg.payload_sysid} and started")
+        end = time.perf_counter() + cfg.await_mission_s
+        while not self.vehicle.start_asked:
+            if self.stop:
+                raise GcsError("stopped while waiting for a mission")
+            if time.perf_counter() > end:
+                raise GcsError(f"no mission uploaded to system {cfg.payload_sysid} and started within "
+                               f"{cfg.await_mission_s:g} s")
+            self._keep_alive()
+            self._pump(0.02)
+        r = self.vehicle.route
+        self._set_mission(flown_route(self.mission, r))
+        self.flog.on_row = self._publish_row
+        self._say(f"mission started: {len(self.vehicle.missions.items)} items, {len(r.points)} route points "
+                  f"over {r.route_s:.1f} s, set down at ({r.setdown_xy[0]:.2f}, {r.setdown_xy[1]:.2f}) m")
 
     @property
     def _retry(self) -> dict:
@@ -326,6 +393,7 @@ class GroundStation:
         """Before control: heartbeats and, once the payload is seen, a hover setpoint stream
         (PX4 accepts OFFBOARD only while setpoints stream; retries must not starve it)."""
         self._heartbeat()
+        self._serve_payload_vehicle()
         if self.latest is not None and self._hover is not None:
             now = time.perf_counter()
             if now >= self._next_hover:
@@ -469,6 +537,7 @@ class GroundStation:
             newer = self._pump(self._wait_s(time.perf_counter()))
             now = time.perf_counter()
             self._heartbeat()
+            self._serve_payload_vehicle()
             self._relay_statustexts()
             if not self._beat_mode:
                 self._service_requests()
@@ -927,6 +996,7 @@ class GroundStation:
             **self.counters,
             "link_counters": dict(self.fleet.link_counters()),
             "payload_counters": dict(self.payload.counters) if self.payload else {},
+            "payload_vehicle": self.vehicle.summary() if self.vehicle else None,
             **({"operation": self.op.summary()} if self.op is not None else {}),
         }
         return summarize(self.mission, self.kind, self.flog, wall, finite, counters)
@@ -964,6 +1034,8 @@ class GroundStation:
             self.tlog.close()
 
     def close(self) -> None:
+        if self.vehicle is not None:
+            self.vehicle.close()
         if self._rows is not None:
             self._rows.close()
         if self.payload is not None:

@@ -147,29 +147,31 @@ def compile_items(items: list[Item], launch, op, speed: float, accel: float, sou
         raise PlanError(f"{source}: item {e.index} ({command_name(e.command)}) {e}") from None
 
 
+def item_fields(it: Item, origin, home_z: float) -> tuple[int, int, list]:
+    """(command, frame, the seven params) of an item as a plan or MISSION_ITEM carries it:
+    positions in frame 3 (altitude over home, whose ENU z is ``home_z``); None for NaN."""
+    params: list = [0.0] * 7
+    if it.command == DO_CHANGE_SPEED:
+        params[:3] = [1.0, it.speed_m_s, -1.0]  # ground speed, m/s, throttle unchanged
+        return it.command, FRAME_MISSION, params
+    if it.position is None:
+        return it.command, FRAME_MISSION, params
+    lat, lon, _ = ned_to_geodetic((it.position[1], it.position[0], -it.position[2]), *origin)
+    params[3:] = [None, lat, lon, it.position[2] - home_z]
+    if it.command in (NAV_WAYPOINT, NAV_LOITER_TIME):
+        params[0] = it.hold_s
+    if it.command == NAV_WAYPOINT:
+        params[1] = it.accept_m
+    return it.command, FRAME_RELATIVE, params
+
+
 def write_plan(path: Path, items: list[Item], origin, home_enu, cruise_speed: float, version: str) -> None:
     """A .plan QGroundControl opens: its items in frame 3 (altitude relative to home)."""
-    lat0, lon0, alt0 = origin
-
-    def geo(p):
-        return ned_to_geodetic((p[1], p[0], -p[2]), lat0, lon0, alt0)
-
-    home = geo(home_enu)
+    home = ned_to_geodetic((home_enu[1], home_enu[0], -home_enu[2]), *origin)
     out = []
     for k, it in enumerate(items):
-        params: list = [0.0] * 7
-        frame = FRAME_MISSION
-        if it.command == DO_CHANGE_SPEED:
-            params[:3] = [1.0, it.speed_m_s, -1.0]  # ground speed, m/s, throttle unchanged
-        elif it.position is not None:
-            lat, lon, _ = geo(it.position)
-            frame = FRAME_RELATIVE
-            params[3:] = [None, lat, lon, it.position[2] - home_enu[2]]
-            if it.command in (NAV_WAYPOINT, NAV_LOITER_TIME):
-                params[0] = it.hold_s
-            if it.command == NAV_WAYPOINT:
-                params[1] = it.accept_m
-        entry = {"type": "SimpleItem", "autoContinue": True, "command": it.command, "doJumpId": k + 1,
+        command, frame, params = item_fields(it, origin, home_enu[2])
+        entry = {"type": "SimpleItem", "autoContinue": True, "command": command, "doJumpId": k + 1,
                  "frame": frame, "params": params}
         if frame == FRAME_RELATIVE:
             entry.update({"Altitude": params[6], "AltitudeMode": 1, "AMSLAltAboveTerrain": None})

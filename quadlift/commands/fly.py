@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from quadlift.cli import CliError, output_dir
-from quadlift.commands.gcs import EXIT_DIVERGED, status_line
+from quadlift.commands.gcs import EXIT_DIVERGED, check_await, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
@@ -63,6 +63,10 @@ def register(sub) -> None:
                         "to run several fleets side by side")
     p.add_argument("--no-pin", action="store_true",
                    help="do not give each process a CPU of its own (default: pinned when there are >= 2)")
+    p.add_argument("--await-mission", type=float, default=0.0, metavar="SECONDS",
+                   help="the station waits on the ground up to SECONDS for a mission uploaded to the "
+                        "payload vehicle (system 100 on the GCS port) and started, and flies it "
+                        "(docs/QGC.md; default 0: the file's route)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_view_flags(p)
     sign = p.add_mutually_exclusive_group()
@@ -75,7 +79,7 @@ def register(sub) -> None:
 
 def ports(offset: int) -> dict:
     return {"gcs": 14550 + offset, "gcs_local": 18570 + offset, "api": 14540 + offset,
-            "vehicle": 14580 + offset, "zenoh": f"tcp/127.0.0.1:{7447 + offset}"}
+            "vehicle": 14580 + offset, "payload": 18670 + offset, "zenoh": f"tcp/127.0.0.1:{7447 + offset}"}
 
 
 def _py(*args) -> list:
@@ -90,6 +94,7 @@ def cmd_fly(args) -> int:
     if not 0 <= args.port_offset <= 40000:
         raise CliError(f"--port-offset: got {args.port_offset}; must be in 0..40000")
     passphrase = fresh_passphrase() if args.sign else sign_passphrase(args, CliError)
+    check_await(args.await_mission, m)
     check_view(args)
     kind = m.controller.kind
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-fly"))
@@ -113,7 +118,8 @@ def cmd_fly(args) -> int:
     sitl_cmd += ["--set", f"controller.kind={toml_literal(kind)}"]  # its onboard attitude loop
     gcs_cmd = _py("quadlift.cli", "gcs", *common, "--controller", kind, "--out", str(out),
                   "--api-base", str(pt["api"]), "--vehicle-base", str(pt["vehicle"]),
-                  "--zenoh", pt["zenoh"])
+                  "--zenoh", pt["zenoh"], "--gcs-port", str(pt["gcs"]), "--payload-port", str(pt["payload"]),
+                  "--await-mission", repr(args.await_mission))
     gcs_cmd += ["--lockstep"] if args.lockstep else ["--speedup", repr(args.speedup)]
     gcs_cmd += ["--no-predict"] if args.no_predict else []
     gcs_cmd += ["--quiet"] if args.quiet else []

@@ -51,6 +51,39 @@ def add_link_options(p) -> None:
     p.add_argument("--fleet", default=None, help="fleet name in the Zenoh key (default: mission name)")
 
 
+def add_payload_vehicle_options(p) -> None:
+    """The payload as a MAVLink system (gcs.payload_vehicle), shared by ``gcs`` and ``fly``."""
+    p.add_argument("--gcs-port", type=int, default=14550,
+                   help="where the payload vehicle sends its MAVLink: QGroundControl's port (default 14550)")
+    p.add_argument("--payload-port", type=int, default=18670,
+                   help="the payload vehicle's own UDP port (default 18670 = 18570 + its system id)")
+    p.add_argument("--payload-sysid", type=int, default=100,
+                   help="the payload vehicle's MAVLink system id (default 100)")
+    p.add_argument("--await-mission", type=float, default=0.0, metavar="SECONDS",
+                   help="wait on the ground up to SECONDS for a mission uploaded to the payload vehicle "
+                        "(QGroundControl, MAVProxy, MAVSDK) and started, and fly that instead of the "
+                        "file's route (needs a mission that starts on the ground; default 0: off)")
+
+
+def check_payload_vehicle(args, m) -> None:
+    """The payload vehicle's flags, before anything starts."""
+    if not m.vehicle_count < args.payload_sysid <= 254 or args.payload_sysid == 245:
+        raise CliError(f"--payload-sysid: got {args.payload_sysid}; must be in {m.vehicle_count + 1}..254 "
+                       f"(1..{m.vehicle_count} are the vehicles', 245 the station's)")
+    for name, port in (("--gcs-port", args.gcs_port), ("--payload-port", args.payload_port)):
+        if not 1 <= port <= 65535:
+            raise CliError(f"{name}: got {port}; must be in 1..65535")
+    check_await(args.await_mission, m)
+
+
+def check_await(seconds: float, m) -> None:
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise CliError(f"--await-mission: got {seconds}; must be >= 0 s")
+    if seconds and not (m.initial.on_ground and m.operation.enabled):
+        raise CliError(f"--await-mission: {m.source} does not start on the ground ([initial] on_ground "
+                       "and an [operation]): an uploaded mission starts with a take-off")
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "gcs", help="the ground station: fly a mission through MAVLink (vehicles) and Zenoh (payload)",
@@ -87,6 +120,7 @@ def register(sub) -> None:
                         "(default 0.15: above a 50 ms round trip)")
     p.add_argument("--command-tries", type=int, default=25,
                    help="sends of a command before it counts as unanswered (default 25)")
+    add_payload_vehicle_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_sign_key(p)
     add_view_flags(p)
@@ -114,6 +148,7 @@ def cmd_gcs(args) -> int:
     check_ports(args.api_base, m.vehicle_count, "--api-base")
     check_ports(args.vehicle_base, m.vehicle_count, "--vehicle-base")
     kind = m.controller.kind
+    check_payload_vehicle(args, m)
     check_view(args)
     out = output_dir("--out", Path(args.out or f"runs/{m.name}-gcs"))
 
@@ -125,7 +160,9 @@ def cmd_gcs(args) -> int:
                     connect_timeout_s=args.connect_timeout, stale_s=args.stale,
                     give_up_s=args.give_up, progress=not args.quiet, speedup=args.speedup,
                     predict=not args.no_predict, command_timeout_s=args.command_timeout,
-                    command_tries=args.command_tries, sign_passphrase=sign_passphrase(args, CliError))
+                    command_tries=args.command_tries, sign_passphrase=sign_passphrase(args, CliError),
+                    gcs_port=args.gcs_port, payload_port=args.payload_port, payload_sysid=args.payload_sysid,
+                    await_mission_s=args.await_mission)
     print(f"quadlift gcs: {m.name} ({m.source}), controller {kind}, mass error "
           f"{m.nominal.mass_error:+.0%}, {'lockstep' if args.lockstep else 'real time'}", file=sys.stderr)
     try:
@@ -143,6 +180,7 @@ def cmd_gcs(args) -> int:
                           out / "view.out")
     try:
         st.connect()
+        st.await_mission()
         st.engage()
         status = st.fly()
     except GcsError as e:

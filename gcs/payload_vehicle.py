@@ -1,0 +1,340 @@
+"""The payload as one more MAVLink system: what QGroundControl, MAVProxy and MAVSDK see of it.
+
+The ground station speaks for the formation on the GCS port (where QGroundControl listens,
+14550) as system ``sysid`` (100 by default), component 1, beside the four vehicles' own
+identities. It says it is a PX4 (autopilot 12) multirotor (type 2): QGroundControl then
+uses its PX4 plugin for it (PX4's mode names, its multirotor mission items), MAVSDK and
+MAVProxy treat it as a PX4 vehicle. What it sends: HEARTBEAT (1 Hz; custom_mode in PX4's
+layout: AUTO.LOITER before and after the operation and while held, AUTO.TAKEOFF from the
+take-off to the end of the climb, AUTO.MISSION along the route and the transfer, AUTO.LAND
+from the set-down on), SYS_STATUS, EXTENDED_SYS_STATE (landed state), HOME_POSITION and
+MISSION_CURRENT (1 Hz), GLOBAL_POSITION_INT, LOCAL_POSITION_NED and ATTITUDE of the payload
+(5 Hz, from the Zenoh stream; geodetic about the mission's ``[origin]``), STATUSTEXT, and
+MISSION_ITEM_REACHED as the payload passes each item. It answers the mission protocol
+(mavlink_bridge.mission_protocol; items checked by quadlift.route), parameters (a small
+table: the route's speed, acceleration and acceptance radius for uploaded missions),
+AUTOPILOT_VERSION, HOME_POSITION on request, and MAV_CMD_MISSION_START or a switch to
+AUTO.MISSION (DO_SET_MODE, SET_MODE: what QGroundControl's "Start Mission" and MAVSDK's
+``start_mission`` send) to start an uploaded mission; other commands get
+MAV_RESULT_UNSUPPORTED. Arming is the fleet's: the payload shows armed while the vehicles
+are, and MAV_CMD_COMPONENT_ARM_DISARM to it is refused (the station arms the vehicles
+itself when the mission starts).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import common as M
+from quadlift.mavlink_bridge import frames, px4
+from quadlift.mavlink_bridge.link import UdpLink
+from quadlift.mavlink_bridge.mission_protocol import MissionItem, MissionServer
+from quadlift.mavlink_bridge.params import REAL32, ParamTable
+
+from quadlift.mission import parse_mission
+from quadlift.plan import (
+    DEFAULT_ACCEL_M_S2,
+    DEFAULT_SPEED_M_S,
+    PlanError,
+    apply_route,
+    compile_items,
+    item_fields,
+    launch_point,
+    mission_route,
+    plan_items,
+)
+from quadlift.route import DO_CHANGE_SPEED, NAMES, NAV_LAND, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, route_items
+
+SYSID = 100  # ours: clear of the vehicles (1..32), QGroundControl (255) and this station (245)
+TELEMETRY_HZ = 5.0
+MISSION_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_MISSION)
+MODES = {"idle": px4.HOLD, "takeoff": px4.custom_mode(px4.AUTO, px4.AUTO_TAKEOFF),
+         "mission": MISSION_MODE, "land": px4.custom_mode(px4.AUTO, px4.AUTO_LAND)}
+#: the operation's phases as the payload vehicle's mode and landed state
+PHASES = {"takeoff": ("takeoff", M.MAV_LANDED_STATE_ON_GROUND),
+          "pickup": ("takeoff", M.MAV_LANDED_STATE_TAKEOFF),
+          "climb": ("takeoff", M.MAV_LANDED_STATE_TAKEOFF),
+          "route": ("mission", M.MAV_LANDED_STATE_IN_AIR),
+          "transfer": ("mission", M.MAV_LANDED_STATE_IN_AIR),
+          "setdown": ("land", M.MAV_LANDED_STATE_LANDING),
+          "slacken": ("land", M.MAV_LANDED_STATE_ON_GROUND),
+          "land": ("land", M.MAV_LANDED_STATE_ON_GROUND),
+          "done": ("idle", M.MAV_LANDED_STATE_ON_GROUND)}
+
+
+def route_mission_items(mission, accel: float = DEFAULT_ACCEL_M_S2) -> list[MissionItem]:
+    """The items of the route a mission file flies (an operation on a waypoints reference), as
+    ``quadlift plan export`` writes them; none for any other mission (the paper's figure-eight
+    is no list of waypoints) or a route that accelerates beyond ``accel``."""
+    try:
+        route = mission_route(mission)
+        launch = launch_point(mission)
+        op = mission.operation
+        items = route_items(route, launch, op.liftoff_height_m, op.setdown_height_m, accel)
+    except ValueError:  # (PlanError too)
+        return []
+    o = mission.origin
+    home_z = mission.ground.altitude_m
+    origin = (o.lat_deg, o.lon_deg, o.alt_m)
+    return [MissionItem.from_fields(*item_fields(it, origin, home_z)) for it in items]
+
+
+def flown_route(mission, route):
+    """``mission`` flying ``route`` (an uploaded mission) instead of its own reference."""
+    o = mission.origin
+    launch = launch_point(mission)
+    data = apply_route(mission, route, (o.lat_deg, o.lon_deg, o.alt_m), launch, mission.ground.altitude_m,
+                       mission.name, f"{mission.description}; flying a mission uploaded over MAVLink")
+    return parse_mission(data, f"{mission.source} (uploaded mission)")
+
+
+class PayloadVehicle:
+    """``serve(now)`` reads and answers; ``update(...)`` gives it the payload's state and the
+    operation's phase. ``route`` is the uploaded mission compiled (None until one is
+    accepted); ``start_asked`` is set by a mission start with a route."""
+
+    def __init__(self, mission, bind: str, local_port: int, gcs_host: str, gcs_port: int,
+                 sysid: int = SYSID, on_frame=None, uid: int = 0):
+        self.mission, self.sysid, self.uid = mission, sysid, uid
+        self.link = UdpLink(bind, local_port, gcs_host, gcs_port, sysid, 1, name="payload",
+                            on_frame=on_frame)
+        o = mission.origin
+        self.origin = (o.lat_deg, o.lon_deg, o.alt_m)
+        self.launch = tuple(float(v) for v in mission.initial.payload_position_m)
+        self.home_z = mission.ground.altitude_m if mission.ground.enabled else self.launch[2]
+        self.params = ParamTable()
+        self.params.add("QL_RT_SPEED", REAL32, DEFAULT_SPEED_M_S, 0.05, 10.0,
+                        "uploaded routes: the payload's speed until a DO_CHANGE_SPEED, m/s")
+        self.params.add("QL_RT_ACCEL", REAL32, DEFAULT_ACCEL_M_S2, 0.01, 2.0,
+                        "uploaded routes: the payload's acceleration limit on every leg, m/s^2")
+        self.params.add("NAV_ACC_RAD", REAL32, 0.5, 0.05, 10.0,
+                        "acceptance radius of items that give none (m)")
+        self.missions = MissionServer(self._check, lambda c: c in NAMES)
+        self.route = None
+        self.start_asked = False
+        self.state = None  # (t_s, position ENU, velocity ENU, quaternion wxyz)
+        self.phase, self.armed = None, False
+        self.counters = {"commands": 0, "unsupported": 0, "other_system": 0}
+        self._next_hb = self._next_tm = -math.inf
+        self._reached = -1  # the last item reported reached
+        self._where: list = []  # each item's position (ENU) or None
+
+    # ---- the mission's items, in the ENU frame
+    def _enu_items(self, items: list[MissionItem]):
+        raw = [(it.command, it.frame, it.plan_params()) for it in items]
+        return plan_items(raw, self.origin, self.home_z, "mission")
+
+    def _check(self, items: list[MissionItem]) -> tuple[int, str]:
+        try:
+            self._compile(items)
+        except PlanError as e:
+            return M.MAV_MISSION_INVALID, str(e).removeprefix("mission: ")
+        return M.MAV_MISSION_ACCEPTED, ""
+
+    def _compile(self, items):
+        p = self.params
+        return compile_items(self._enu_items(items), self.launch, self.mission.operation,
+                             p["QL_RT_SPEED"], p["QL_RT_ACCEL"], "mission")
+
+    def load(self, items: list[MissionItem]) -> None:
+        """The mission the station flies from its file, so a ground station can download it."""
+        self.missions.items = list(items)
+        self._where = [it.position for it in self._enu_items(items)]
+
+    # ---- I/O
+    def serve(self, now: float) -> None:
+        for msg in self.link.receive():
+            if msg.get_type() == "BAD_DATA":
+                continue
+            target = getattr(msg, "target_system", 0)
+            if target not in (0, self.sysid):
+                self.counters["other_system"] += 1
+                continue
+            self._handle(msg, now)
+        for out in self.missions.service(now):
+            self.link.send(out)
+        if self.missions.changed:
+            self.missions.changed = False
+            self.route = self._compile(self.missions.items) if self.missions.items else None
+            self._where = [it.position for it in self._enu_items(self.missions.items)]
+            self._reached = -1
+        for text in self.missions.said:
+            self.statustext(text, M.MAV_SEVERITY_INFO)
+        self.missions.said.clear()
+        if now >= self._next_hb:
+            self._next_hb = now + 1.0
+            self._slow()
+        if now >= self._next_tm and self.state is not None:
+            self._next_tm = now + 1.0 / TELEMETRY_HZ
+            self._fast()
+
+    def update(self, t_s: float, position, velocity, quaternion, phase: str | None, armed: bool) -> None:
+        self.state = (t_s, np.asarray(position, float), np.asarray(velocity, float), quaternion)
+        if phase != self.phase and phase is not None:
+            self.statustext(f"Payload: {phase}", M.MAV_SEVERITY_INFO)
+        self.phase, self.armed = phase, armed
+        self._watch_items()
+
+    def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
+        self.link.send(M.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+
+    def _mode(self) -> tuple[int, int]:
+        name, landed = PHASES.get(self.phase, ("idle", M.MAV_LANDED_STATE_ON_GROUND))
+        return MODES[name], landed
+
+    def _slow(self) -> None:
+        mode, landed = self._mode()
+        base = px4.CUSTOM_MODE_ENABLED | (px4.SAFETY_ARMED if self.armed else 0)
+        status = M.MAV_STATE_ACTIVE if self.armed else M.MAV_STATE_STANDBY
+        link = self.link
+        link.begin_batch()
+        link.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, mode,
+                                              status, 3))
+        sensors = (M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | M.MAV_SYS_STATUS_SENSOR_3D_GYRO)
+        link.send(M.MAVLink_sys_status_message(sensors, sensors, sensors, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))
+        link.send(M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, landed))
+        link.send(self._home())
+        link.send(self.missions.current_msg())
+        link.end_batch()
+
+    def _home(self):
+        lat, lon, alt = frames.ned_to_geodetic((self.launch[1], self.launch[0], -self.home_z), *self.origin)
+        return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                               int(round(alt * 1e3)),
+                                               self.launch[1], self.launch[0], -self.home_z, [1.0, 0, 0, 0],
+                                               0, 0, 0)
+
+    def _fast(self) -> None:
+        t, p, v, q = self.state
+        ned, vned = frames.enu_to_ned(p), frames.enu_to_ned(v)
+        lat, lon, alt = frames.ned_to_geodetic(ned, *self.origin)
+        roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(q))
+        ms = int(t * 1e3) & 0xFFFFFFFF
+        link = self.link
+        link.begin_batch()
+        link.send(M.MAVLink_global_position_int_message(
+            ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1e3)),
+            int(round((p[2] - self.home_z) * 1e3)), *(int(round(c * 100)) for c in vned),
+            int(round(math.degrees(yaw) % 360 * 100))))
+        link.send(M.MAVLink_local_position_ned_message(ms, *ned, *vned))
+        link.send(M.MAVLink_attitude_message(ms, roll, pitch, yaw, 0.0, 0.0, 0.0))
+        link.end_batch()
+
+    # ---- items reached
+    def _watch_items(self) -> None:
+        """MISSION_CURRENT follows the payload along the flown route; MISSION_ITEM_REACHED once
+        it is within an item's acceptance radius (a take-off at the end of the climb, a set-down
+        once the payload is down); DO_CHANGE_SPEED is passed as it becomes current."""
+        items = self.missions.items
+        if not items or self.phase is None or self.state is None:
+            return
+        ms = self.missions
+        while ms.current < len(items):
+            k = ms.current
+            it = items[k]
+            if not self._is_reached(k, it):
+                return
+            if it.command != DO_CHANGE_SPEED:
+                self.link.send(M.MAVLink_mission_item_reached_message(k))
+                self._reached = k
+            if k + 1 < len(items):
+                ms.current = k + 1
+                self.link.send(ms.current_msg())
+            else:
+                return
+
+    def _is_reached(self, k: int, it: MissionItem) -> bool:
+        if k <= self._reached:
+            return False
+        if it.command == DO_CHANGE_SPEED:
+            return True
+        if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
+            return self.phase in ("slacken", "land", "done")
+        if it.command == NAV_TAKEOFF:
+            return self.phase not in ("takeoff", "pickup", "climb")
+        if self.phase not in ("route", "transfer"):
+            return False
+        pos = self._where[k]
+        if pos is None:
+            return True
+        radius = it.params[1] if it.params[1] > 0.0 else self.params["NAV_ACC_RAD"]
+        return float(np.linalg.norm(self.state[1] - pos)) <= radius
+
+    # ---- commands
+    def _handle(self, msg, now: float) -> None:
+        t = msg.get_type()
+        if t.startswith("MISSION_"):
+            for out in self.missions.handle(msg, now):
+                self.link.send(out)
+        elif t in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(msg)
+        elif t == "SET_MODE":
+            if msg.custom_mode == MISSION_MODE:
+                self._start()
+        elif t == "PARAM_REQUEST_LIST":
+            for k, p in enumerate(self.params):
+                self._param(p, k)
+        elif t == "PARAM_REQUEST_READ":
+            p = self.params.at(msg.param_index) if msg.param_index >= 0 else self.params.get(msg.param_id)
+            if p is not None:
+                self._param(p, self.params.index(p.name))
+        elif t == "PARAM_SET":
+            p = self.params.get(msg.param_id)
+            if p is not None:
+                if not (self.start_asked and p.name.startswith("QL_RT")):  # not under a flying route
+                    self.params.set(p.name, float(msg.param_value), int(msg.param_type))
+                self._param(p, self.params.index(p.name))
+
+    def _param(self, p, index: int) -> None:
+        self.link.send(M.MAVLink_param_value_message(p.name.encode(), self.params.wire_value(p), p.ptype,
+                                                     len(self.params), index))
+
+    def _command(self, msg) -> None:
+        cmd = int(msg.command)
+        self.counters["commands"] += 1
+        follow = []
+        if cmd == M.MAV_CMD_MISSION_START or (cmd == M.MAV_CMD_DO_SET_MODE and
+                                              px4.custom_mode(msg.param2, msg.param3) == MISSION_MODE):
+            result = self._start()
+        elif cmd == M.MAV_CMD_DO_SET_MODE and px4.custom_mode(msg.param2, msg.param3) == px4.HOLD:
+            result = M.MAV_RESULT_ACCEPTED if not self.start_asked else M.MAV_RESULT_DENIED
+        elif cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            mid = int(msg.param1) if cmd == M.MAV_CMD_REQUEST_MESSAGE else M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+            m = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._version,
+                 M.MAVLINK_MSG_ID_HOME_POSITION: self._home}.get(mid)
+            result = M.MAV_RESULT_ACCEPTED if m else M.MAV_RESULT_UNSUPPORTED
+            if m:
+                follow.append(m())
+        elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.statustext("Arming: start the mission; the station arms the fleet", M.MAV_SEVERITY_WARNING)
+            result = M.MAV_RESULT_DENIED
+        else:
+            self.counters["unsupported"] += 1
+            result = M.MAV_RESULT_UNSUPPORTED
+        self.link.send(M.MAVLink_command_ack_message(cmd, result, 0, 0, msg.get_srcSystem(),
+                                                     msg.get_srcComponent()))
+        for m in follow:
+            self.link.send(m)
+
+    def _start(self) -> int:
+        if self.route is None:
+            self.statustext("Mission start denied: no mission uploaded", M.MAV_SEVERITY_CRITICAL)
+            return M.MAV_RESULT_DENIED
+        if not self.start_asked:
+            self.statustext("Mission start: taking off", M.MAV_SEVERITY_INFO)
+        self.start_asked = True
+        return M.MAV_RESULT_ACCEPTED
+
+    def _version(self):
+        caps = px4.CAPABILITIES
+        return M.MAVLink_autopilot_version_message(caps, px4.FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
+                                                   [0] * 8, 0x1209, 0x5156, self.uid, [0] * 18)
+
+    def summary(self) -> dict:
+        return {"sysid": self.sysid, "mission_items": len(self.missions.items), "started": self.start_asked,
+                "reached": self._reached + 1, **self.counters, **self.missions.counters}
+
+    def close(self) -> None:
+        self.link.close()
