@@ -85,8 +85,10 @@ class GcsConfig:
     command_timeout_s: float = 0.15  # a request unanswered this long is sent again (> a radio round trip)
     command_tries: int = 25  # sends per request before it counts as unanswered
     sign_passphrase: str | None = None  # MAVLink 2 signing on every vehicle link (mavlink_bridge.signing)
-    gcs_port: int = 14550  # where the payload vehicle sends (QGroundControl listens there)
-    payload_port: int = 18670  # the payload vehicle's own port (18570 + its system id)
+    gcs_host: str = "127.0.0.1"  # where the payload vehicle sends until a ground station talks to it
+    gcs_port: int = 14550  # ... on this port (QGroundControl listens there)
+    payload_port: int = 18620  # the payload vehicle's own port (past the vehicles' 18570 + i, clear of
+    #                            every vehicle port of fleets whose port offsets differ by hundreds)
     payload_sysid: int = 100  # the payload vehicle's MAVLink system id (gcs.payload_vehicle)
     await_mission_s: float = 0.0  # > 0: wait this long on the ground for a mission uploaded and started
 
@@ -282,8 +284,8 @@ class GroundStation:
         cfg = self.cfg
         hook = (lambda buf, _out: self.tlog.write(buf)) if self.tlog else None
         try:
-            self.vehicle = PayloadVehicle(self.mission, cfg.bind, cfg.payload_port, "127.0.0.1", cfg.gcs_port,
-                                          cfg.payload_sysid, on_frame=hook,
+            self.vehicle = PayloadVehicle(self.mission, cfg.bind, cfg.payload_port, cfg.gcs_host,
+                                          cfg.gcs_port, cfg.payload_sysid, on_frame=hook,
                                           uid=px4.uid_for(cfg.payload_sysid))
         except OSError as e:
             raise GcsError(f"cannot bind the payload vehicle's port {cfg.bind}:{cfg.payload_port}: "

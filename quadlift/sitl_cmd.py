@@ -85,15 +85,15 @@ def _ports_ok(args, n, CliError):
 
 
 def port_clash(n: int, gcs_port: int, gcs_local_base: int, api_remote_base: int,
-               api_local_base: int) -> str | None:
+               api_local_base: int, others=()) -> str | None:
     """Why ``n`` vehicles cannot have these UDP ports on one host, or None. Vehicle i (0-based)
     binds gcs_local_base + i and api_local_base + i; its ground side listens on
     api_port(api_remote_base, i) (quadlift.mavlink_bridge.ports), a GCS on gcs_port: all must
-    differ and lie in 1..65535."""
+    differ and lie in 1..65535, and differ from ``others`` ((label, port): the payload vehicle's)."""
     from quadlift.mavlink_bridge.ports import api_port
 
     owner = {}
-    plan = [("--gcs-port", gcs_port, None)] + [
+    plan = [("--gcs-port", gcs_port, None), *((label, port, None) for label, port in others)] + [
         (label, port(i), i) for label, port in (
             ("--gcs-local-base", lambda i: gcs_local_base + i),
             ("--api-local-base", lambda i: api_local_base + i),

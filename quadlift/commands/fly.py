@@ -79,7 +79,7 @@ def register(sub) -> None:
 
 def ports(offset: int) -> dict:
     return {"gcs": 14550 + offset, "gcs_local": 18570 + offset, "api": 14540 + offset,
-            "vehicle": 14580 + offset, "payload": 18670 + offset, "zenoh": f"tcp/127.0.0.1:{7447 + offset}"}
+            "vehicle": 14580 + offset, "payload": 18620 + offset, "zenoh": f"tcp/127.0.0.1:{7447 + offset}"}
 
 
 def _py(*args) -> list:
@@ -103,7 +103,8 @@ def cmd_fly(args) -> int:
     pt = ports(args.port_offset)
     from quadlift.sitl_cmd import port_clash
 
-    clash = port_clash(m.vehicle_count, pt["gcs"], pt["gcs_local"], pt["api"], pt["vehicle"])
+    clash = port_clash(m.vehicle_count, pt["gcs"], pt["gcs_local"], pt["api"], pt["vehicle"],
+                       [("the payload vehicle's port", pt["payload"])])
     if clash:
         raise CliError(clash)
     common = mission_args(args, m)

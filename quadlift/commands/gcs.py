@@ -53,10 +53,13 @@ def add_link_options(p) -> None:
 
 def add_payload_vehicle_options(p) -> None:
     """The payload as a MAVLink system (gcs.payload_vehicle), shared by ``gcs`` and ``fly``."""
+    p.add_argument("--gcs-host", default="127.0.0.1",
+                   help="where the payload vehicle sends until a ground station talks to it (default "
+                        "loopback; with --bind 0.0.0.0, QGroundControl on another host)")
     p.add_argument("--gcs-port", type=int, default=14550,
                    help="where the payload vehicle sends its MAVLink: QGroundControl's port (default 14550)")
-    p.add_argument("--payload-port", type=int, default=18670,
-                   help="the payload vehicle's own UDP port (default 18670 = 18570 + its system id)")
+    p.add_argument("--payload-port", type=int, default=18620,
+                   help="the payload vehicle's own UDP port (default 18620, past the vehicles' 18570+i)")
     p.add_argument("--payload-sysid", type=int, default=100,
                    help="the payload vehicle's MAVLink system id (default 100)")
     p.add_argument("--await-mission", type=float, default=0.0, metavar="SECONDS",
@@ -161,7 +164,8 @@ def cmd_gcs(args) -> int:
                     give_up_s=args.give_up, progress=not args.quiet, speedup=args.speedup,
                     predict=not args.no_predict, command_timeout_s=args.command_timeout,
                     command_tries=args.command_tries, sign_passphrase=sign_passphrase(args, CliError),
-                    gcs_port=args.gcs_port, payload_port=args.payload_port, payload_sysid=args.payload_sysid,
+                    gcs_host=args.gcs_host, gcs_port=args.gcs_port, payload_port=args.payload_port,
+                    payload_sysid=args.payload_sysid,
                     await_mission_s=args.await_mission)
     print(f"quadlift gcs: {m.name} ({m.source}), controller {kind}, mass error "
           f"{m.nominal.mass_error:+.0%}, {'lockstep' if args.lockstep else 'real time'}", file=sys.stderr)
