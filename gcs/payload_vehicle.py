@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 from pymavlink.dialects.v20 import common as M
-from quadlift.mavlink_bridge import frames, px4
+from quadlift.mavlink_bridge import frames, ftp, px4
 from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.mavlink_bridge.mission_protocol import MissionItem, MissionServer
 from quadlift.mavlink_bridge.params import REAL32, ParamTable
@@ -49,8 +49,10 @@ from quadlift.route import DO_CHANGE_SPEED, NAMES, NAV_LAND, NAV_RETURN_TO_LAUNC
 SYSID = 100  # ours: clear of the vehicles (1..32), QGroundControl (255) and this station (245)
 TELEMETRY_HZ = 5.0
 MISSION_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_MISSION)
+LAND_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_LAND)
 MODES = {"idle": px4.HOLD, "takeoff": px4.custom_mode(px4.AUTO, px4.AUTO_TAKEOFF),
-         "mission": MISSION_MODE, "land": px4.custom_mode(px4.AUTO, px4.AUTO_LAND)}
+         "mission": MISSION_MODE, "land": LAND_MODE}
+FLYING = ("climb", "route", "transfer")  # the phases the payload loop flies a path in: Hold and Land apply
 #: the operation's phases as the payload vehicle's mode and landed state
 PHASES = {"takeoff": ("takeoff", M.MAV_LANDED_STATE_ON_GROUND),
           "pickup": ("takeoff", M.MAV_LANDED_STATE_TAKEOFF),
@@ -91,8 +93,9 @@ def flown_route(mission, route):
 
 class PayloadVehicle:
     """``serve(now)`` reads and answers; ``update(...)`` gives it the payload's state and the
-    operation's phase. ``route`` is the uploaded mission compiled (None until one is
-    accepted); ``start_asked`` is set by a mission start with a route."""
+    operation's phase (None before the fleet is engaged). ``start_asked`` is set by a mission
+    start with a mission uploaded, ``route`` is then that mission compiled; after it, uploads
+    and clears are denied (the flying route does not change under the station)."""
 
     def __init__(self, mission, bind: str, local_port: int, gcs_host: str, gcs_port: int,
                  sysid: int = SYSID, on_frame=None, uid: int = 0):
@@ -115,7 +118,9 @@ class PayloadVehicle:
         self.start_asked = False
         self.state = None  # (t_s, position ENU, velocity ENU, quaternion wxyz)
         self.phase, self.armed = None, False
-        self.counters = {"commands": 0, "unsupported": 0, "other_system": 0}
+        self.held = False  # an operator's Hold is on (the station eases the path to a stop)
+        self.requests: list[str] = []  # "hold", "resume", "land": for the station to carry out
+        self.counters = {"commands": 0, "unsupported": 0, "other_system": 0, "bad_input": 0}
         self._next_hb = self._next_tm = -math.inf
         self._reached = -1  # the last item reported reached
         self._where: list = []  # each item's position (ENU) or None
@@ -151,12 +156,14 @@ class PayloadVehicle:
             if target not in (0, self.sysid):
                 self.counters["other_system"] += 1
                 continue
-            self._handle(msg, now)
+            try:
+                self._handle(msg, now)
+            except (ValueError, OverflowError, TypeError):  # NaN or out-of-range fields: refused, counted
+                self.counters["bad_input"] += 1
         for out in self.missions.service(now):
             self.link.send(out)
         if self.missions.changed:
             self.missions.changed = False
-            self.route = self._compile(self.missions.items) if self.missions.items else None
             self._where = [it.position for it in self._enu_items(self.missions.items)]
             self._reached = -1
         for text in self.missions.said:
@@ -180,7 +187,12 @@ class PayloadVehicle:
         self.link.send(M.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
 
     def _mode(self) -> tuple[int, int]:
-        name, landed = PHASES.get(self.phase, ("idle", M.MAV_LANDED_STATE_ON_GROUND))
+        if self.held and self.phase in FLYING:
+            return MODES["idle"], M.MAV_LANDED_STATE_IN_AIR
+        if self.phase is None:  # before the fleet is engaged
+            grounded = self.mission.initial.on_ground
+            return MODES["idle"], M.MAV_LANDED_STATE_ON_GROUND if grounded else M.MAV_LANDED_STATE_IN_AIR
+        name, landed = PHASES[self.phase]
         return MODES[name], landed
 
     def _slow(self) -> None:
@@ -265,14 +277,20 @@ class PayloadVehicle:
     # ---- commands
     def _handle(self, msg, now: float) -> None:
         t = msg.get_type()
-        if t.startswith("MISSION_"):
+        if t in ("MISSION_COUNT", "MISSION_CLEAR_ALL") and self.start_asked:
+            self.statustext("Mission change denied: a mission is flying", M.MAV_SEVERITY_WARNING)
+            self.link.send(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                         M.MAV_MISSION_DENIED,
+                                                         getattr(msg, "mission_type", 0)))
+        elif t.startswith("MISSION_"):
             for out in self.missions.handle(msg, now):
                 self.link.send(out)
         elif t in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(msg)
-        elif t == "SET_MODE":
-            if msg.custom_mode == MISSION_MODE:
-                self._start()
+        elif t == "SET_MODE":  # (no ack: the heartbeat shows the result)
+            self._set_mode(int(msg.custom_mode))
+        elif t == "FILE_TRANSFER_PROTOCOL":  # no files: MAVProxy falls back to the parameter protocol
+            self.link.send(ftp.reply(msg))
         elif t == "PARAM_REQUEST_LIST":
             for k, p in enumerate(self.params):
                 self._param(p, k)
@@ -295,11 +313,12 @@ class PayloadVehicle:
         cmd = int(msg.command)
         self.counters["commands"] += 1
         follow = []
-        if cmd == M.MAV_CMD_MISSION_START or (cmd == M.MAV_CMD_DO_SET_MODE and
-                                              px4.custom_mode(msg.param2, msg.param3) == MISSION_MODE):
-            result = self._start()
-        elif cmd == M.MAV_CMD_DO_SET_MODE and px4.custom_mode(msg.param2, msg.param3) == px4.HOLD:
-            result = M.MAV_RESULT_ACCEPTED if not self.start_asked else M.MAV_RESULT_DENIED
+        if cmd == M.MAV_CMD_MISSION_START:
+            result = self._set_mode(MISSION_MODE)
+        elif cmd == M.MAV_CMD_DO_SET_MODE:
+            result = self._set_mode(px4.custom_mode(int(msg.param2), int(msg.param3)))
+        elif cmd == M.MAV_CMD_NAV_LAND:
+            result = self._set_mode(LAND_MODE)
         elif cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = int(msg.param1) if cmd == M.MAV_CMD_REQUEST_MESSAGE else M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
             m = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._version,
@@ -318,12 +337,47 @@ class PayloadVehicle:
         for m in follow:
             self.link.send(m)
 
+    def _set_mode(self, mode: int) -> int:
+        """Mission (start, or go on after a Hold), Hold (the path eases to a stop where it is) and
+        Land (set the payload down below where it is, then land), in the phases they apply to."""
+        flying = self.start_asked and self.phase in FLYING
+        if mode == MISSION_MODE:
+            if not self.start_asked:
+                return self._start()
+            if self.held:
+                self.held = False
+                self.requests.append("resume")
+            return M.MAV_RESULT_ACCEPTED
+        if mode == px4.HOLD:
+            if flying and not self.held:
+                self.held = True
+                self.requests.append("hold")
+            return M.MAV_RESULT_ACCEPTED if flying or not self.start_asked else self._deny("Hold")
+        if mode == LAND_MODE:
+            if flying:
+                self.held = False
+                self.requests.append("land")
+                return M.MAV_RESULT_ACCEPTED
+            landing = self.phase in ("setdown", "slacken", "land")
+            return M.MAV_RESULT_ACCEPTED if landing else self._deny("Land")
+        self.counters["unsupported"] += 1
+        self.statustext(f"Mode {px4.mode_name(mode)} not supported (Hold, Mission, Land)",
+                        M.MAV_SEVERITY_WARNING)
+        return M.MAV_RESULT_UNSUPPORTED
+
+    def _deny(self, what: str) -> int:
+        self.statustext(f"{what} denied in phase {self.phase or 'before the start'}", M.MAV_SEVERITY_WARNING)
+        return M.MAV_RESULT_DENIED
+
     def _start(self) -> int:
-        if self.route is None:
+        """The uploaded mission, compiled with the route parameters as they are now, is to fly."""
+        if self.start_asked:
+            return M.MAV_RESULT_ACCEPTED  # a repeat (its ack was lost)
+        if not self.missions.items:
             self.statustext("Mission start denied: no mission uploaded", M.MAV_SEVERITY_CRITICAL)
             return M.MAV_RESULT_DENIED
-        if not self.start_asked:
-            self.statustext("Mission start: taking off", M.MAV_SEVERITY_INFO)
+        self.route = self._compile(self.missions.items)
+        self.statustext("Mission start: taking off", M.MAV_SEVERITY_INFO)
         self.start_asked = True
         return M.MAV_RESULT_ACCEPTED
 

@@ -41,7 +41,7 @@ from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.clock import MissionClock
-from quadlift.control.loss import LossWatch, respond
+from quadlift.control.loss import HEARD_WITHIN_S, LossWatch, respond
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
@@ -167,6 +167,7 @@ class GroundStation:
         self._flying = False
         self.vehicle = None  # the payload as a MAVLink system (gcs.payload_vehicle), once connected
         self._next_serve = 0.0
+        self._operator: list[str] = []  # the payload vehicle's Hold / resume / Land, for the next tick
         self.lost_events: list[dict] = []
         self._lost_reason = None  # the loss the others cannot fly on without
         self._set_down = False  # ... after which the payload is being set down where it was
@@ -301,11 +302,14 @@ class GroundStation:
         self._next_serve = now + 0.01
         s = self.latest
         if s is not None:
-            phase = self.op.phase if self.op is not None else ("route" if self._flying else None)
+            phase = (None if self.control_start_us is None  # waiting on the ground: Hold
+                     else self.op.phase if self.op is not None else "route")
             armed = any(v.heartbeat is not None and v.heartbeat.base_mode & px4.SAFETY_ARMED
                         for v in self.fleet.vehicles)
             self.vehicle.update(s.t, s.position, s.velocity, s.quaternion, phase, armed)
         self.vehicle.serve(now)
+        self._operator += self.vehicle.requests
+        self.vehicle.requests.clear()
 
     def await_mission(self) -> None:
         """With ``await_mission_s``: on the ground, disarmed, until a ground station uploads a
@@ -638,6 +642,19 @@ class GroundStation:
         far = [float(np.linalg.norm(path(tm)[0] - p_p)) for tm in times]
         return float(times[int(np.argmin(far))]) if far else paused
 
+    def _operate(self, request: str, t: float, p_p, v_p) -> None:
+        """An operator's Hold, resume or Land from the payload vehicle, at sim time ``t``."""
+        if request == "hold":
+            self.clock.pause(t)
+            self._say(f"operator: Hold at t = {t:.2f} s (the path eases to a stop)")
+        elif request == "resume" and self.clock.paused:
+            self.clock.resume(t, self.clock.at(t)[0])
+            self._say(f"operator: Mission at t = {t:.2f} s (the path eases back in)")
+        elif request == "land" and self.op is not None and self.op.set_down_now(self._t_mission, p_p, v_p):
+            if self.clock.paused:
+                self.clock.resume(t, self.clock.at(t)[0])
+            self._say(f"operator: Land at t = {t:.2f} s: setting the payload down below where it is")
+
     def _answer_clock(self, t_us: int) -> None:
         """Impaired lockstep: tell the simulator tick t_us is answered (SYSTEM_TIME, which the
         vehicles ignore), whether or not setpoints went out."""
@@ -773,12 +790,16 @@ class GroundStation:
         if self._resume:
             self._resume = False
             self.clock.resume(t, self._resume_time(p_p))
+        for request in self._operator:
+            self._operate(request, t, p_p, v_p)
+        self._operator.clear()
         t_mission, rate, rate_dot = self.clock.at(t)
         self.ctrl.clock_rate(rate, rate_dot)
         self._t_mission = t_mission
         targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
         if self.op is None or self.op.flying_payload:
-            for i in self.losses.update(t_mission, self.ctrl.tick.formation_error):
+            heard = (h_q <= HEARD_WITHIN_S).tolist()  # (an unheard vehicle's state is extrapolated)
+            for i in self.losses.update(t_mission, self.ctrl.tick.formation_error, heard):
                 self._lose(i, t_mission)
         route0 = 0.0
         if self.op is not None:

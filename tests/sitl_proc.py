@@ -58,14 +58,64 @@ class SitlProc:
         return self.p.returncode
 
 
-def run_mavproxy(tmp_path, gcs_port, cmds, until, seconds=15.0) -> str:
+class MavproxySession:
+    """MAVProxy as a user runs it: commands typed on its stdin (a pipe) once its output shows
+    what they wait for (``expect``), on a fleet's GCS port, with its own HOME and state folder.
+    ``close`` ends it by PID (SIGTERM, SIGKILL after 10 s)."""
+
+    def __init__(self, tmp_path, gcs_port, extra=()):
+        tmp_path.mkdir(parents=True, exist_ok=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{gcs_port}",
+             "--state-basedir", str(tmp_path), *extra],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            cwd=tmp_path, env=dict(os.environ, MAVLINK20="1", HOME=str(tmp_path)))
+        self.text = ""
+        self._q: queue.Queue = queue.Queue()
+
+        def read():
+            for line in self.proc.stdout:
+                self._q.put(line)
+            self._q.put(None)
+
+        threading.Thread(target=read, daemon=True).start()
+
+    def send(self, command: str) -> None:
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, wanted: str, seconds: float) -> bool:
+        """Read until ``wanted`` appears in what MAVProxy printed since the last expect."""
+        start, end = len(self.text), time.monotonic() + seconds
+        while wanted not in self.text[start:] and time.monotonic() < end:
+            try:
+                line = self._q.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if line is None:
+                break
+            self.text += line
+        return wanted in self.text[start:]
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def run_mavproxy(tmp_path, gcs_port, cmds, until, seconds=15.0, extra=()) -> str:
     """Headless MAVProxy on a fleet's GCS port with ``cmds`` (its own HOME and state folder,
-    ``tmp_path``); its output until ``until(text)`` is true or ``seconds`` pass, then stopped
-    (SIGINT: fatal for MAVProxy in non-interactive mode; SIGKILL after 10 s)."""
+    ``tmp_path``; ``extra`` flags, e.g. ``--target-system``); its output until ``until(text)``
+    is true or ``seconds`` pass, then stopped (SIGINT: fatal for MAVProxy in non-interactive
+    mode; SIGKILL after 10 s)."""
     tmp_path.mkdir(parents=True, exist_ok=True)
     mp = subprocess.Popen(
         [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{gcs_port}",
-         "--non-interactive", "--state-basedir", str(tmp_path), "--cmd", cmds],
+         "--non-interactive", "--state-basedir", str(tmp_path), *extra, "--cmd", cmds],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         cwd=tmp_path, env=dict(os.environ, MAVLINK20="1", HOME=str(tmp_path)))
     q: queue.Queue = queue.Queue()

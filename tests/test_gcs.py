@@ -282,9 +282,12 @@ def test_a_frozen_simulator_makes_the_station_hold_then_resume(tmp_path):
 
 def test_a_vehicle_that_stops_talking_is_named_and_the_flight_resumes(tmp_path):
     """Another peer turns off vehicle 3's LOCAL_POSITION_NED on its API link for 1.5 s: the
-    station names the silent vehicle, holds, and re-engages when the stream is back."""
+    station names the silent vehicle, holds, and re-engages when the stream is back. The silence
+    comes after the paper's 16 m climb (sim time ~12 s): held during the climb's transient the
+    cables swing past the envelope's 60 deg on some runs (the silence at ~8 s failed 4 runs of 7
+    on a loaded machine, the code before this test's change as well)."""
     base, endpoint = 34550, "tcp/127.0.0.1:34447"
-    mission = short_paper(tmp_path, duration=16.0)
+    mission = short_paper(tmp_path, duration=24.0)
     sitl = SitlProc(base, "--speedup", "2", "--zenoh", endpoint, "--fleet", "v", mission=str(mission))
     gcs = None
     other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -303,7 +306,7 @@ def test_a_vehicle_that_stops_talking_is_named_and_the_flight_resumes(tmp_path):
         while "OFFBOARD at sim time" not in (line := gcs.stderr.readline()):
             err.append(line)
             assert line, "".join(err)
-        time.sleep(2.0)
+        time.sleep(4.5)  # 9 s of sim time at the simulator's 2x
         lpn_interval(-1)
         time.sleep(1.5)
         lpn_interval(5000)

@@ -33,6 +33,18 @@ def test_after_a_hold_a_vehicle_is_watched_again_only_once_back_in_its_slot():
     assert w.update(1.01, _err(4, [2])) == [] and w.update(1.01 + LOSS_HOLD_S, _err(4, [2])) == [2]
 
 
+def test_a_vehicle_the_station_has_not_heard_from_is_not_judged():
+    """Its state is the station's extrapolation (its position stream stopped): however far that
+    drifts, the vehicle is not called lost (it was, before the stale check held the fleet, in
+    tests/test_gcs.py's 1.5 s telemetry silence at the simulator's 2x); heard again, it is."""
+    w = LossWatch(4, check_from_s=0.0)
+    w.update(0.0, _err(4))
+    unheard = [True, True, True, False]
+    for t in np.arange(0.01, 1.0, 0.01):
+        assert w.update(t, _err(4, [3]), unheard) == []
+    assert w.update(1.0, _err(4, [3])) == [] and w.update(1.0 + LOSS_HOLD_S, _err(4, [3])) == [3]
+
+
 def test_a_formation_thrown_off_as_a_whole_or_never_in_its_slots_loses_nothing():
     w = LossWatch(4, check_from_s=0.0)
     for t in np.arange(0.0, 1.0, 0.01):

@@ -8,12 +8,15 @@ it back, starts it, and watches MISSION_CURRENT and MISSION_ITEM_REACHED while
 
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
 import threading
 import time
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge.frames import ned_to_geodetic
 from quadlift.mavlink_bridge.gcs_link import GcsLink
@@ -26,7 +29,7 @@ WAYPOINTS = [(0.0, 3.0, 5.0), (3.0, 3.0, 5.0), (3.0, -1.0, 6.0), (0.0, -2.0, 5.0
 
 
 START = M.MAVLink_command_long_message(100, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0)
-TAKEOFF, MISSION, LAND = ((4 << 16) | (sub << 24) for sub in (2, 4, 6))  # PX4's AUTO.* custom modes
+TAKEOFF, HOLD, MISSION, LAND = ((4 << 16) | (sub << 24) for sub in (2, 3, 4, 6))  # PX4's AUTO.* modes
 
 
 def items():
@@ -42,9 +45,37 @@ def items():
     return out
 
 
+def enu(fix) -> tuple[float, float]:
+    """East, north (m) of a GLOBAL_POSITION_INT about the origin, flat earth, by hand."""
+    n = math.radians(fix.lat * 1e-7 - LAT0) * 6378137.0
+    return math.radians(fix.lon * 1e-7 - LON0) * 6378137.0 * math.cos(math.radians(LAT0)), n
+
+
 def item_msg(seq, it):
     cmd, frame, p, x, y, z = it
     return M.MAVLink_mission_item_int_message(100, 1, seq, frame, cmd, 0, 1, *p, x, y, z, 0)
+
+
+def start_fly(tmp_path, offset: int, *clock: str) -> subprocess.Popen:
+    """`quadlift fly missions/lift.toml --await-mission 120` in a session of its own (stop())."""
+    cmd = [sys.executable, "-m", "quadlift.cli", "fly", "missions/lift.toml", *clock, "--quiet",
+           "--out", str(tmp_path / "fly"), "--port-offset", str(offset), "--await-mission", "120"]
+    return subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def stop(fly: subprocess.Popen) -> None:
+    """SIGTERM (fly stops its simulator and station, files written), then the whole session."""
+    if fly.poll() is None:
+        fly.terminate()
+        try:
+            fly.wait(20)
+        except subprocess.TimeoutExpired:
+            pass
+    try:
+        os.killpg(fly.pid, signal.SIGKILL)  # anything of its session still running
+    except ProcessLookupError:
+        pass
 
 
 def wait(link, kind, pred=lambda m: True, timeout=10.0):
@@ -65,12 +96,12 @@ def upload(link, mission):
         link.send(100, item_msg(m.seq, mission[m.seq]))
 
 
-def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_back(tmp_path):
-    offset = 2300
+@pytest.mark.parametrize("clock, offset", [(["--lockstep"], 2300), (["--speedup", "4"], 2350)],
+                         ids=["lockstep", "speedup-4"])
+def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_back(tmp_path, clock, offset):
+    """In lockstep, and in real time at 4x (the simulator's clock starts as the fleet is armed)."""
     link = GcsLink(14550 + offset)
-    cmd = [sys.executable, "-m", "quadlift.cli", "fly", "missions/lift.toml", "--lockstep", "--quiet",
-           "--out", str(tmp_path / "fly"), "--port-offset", str(offset), "--await-mission", "120"]
-    fly = subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    fly = start_fly(tmp_path, offset, *clock)
     try:
         seen, end = set(), time.monotonic() + 60.0
         while seen != {1, 2, 3, 4, 100} and time.monotonic() < end:
@@ -79,7 +110,7 @@ def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_bac
                 seen.add(hb.get_srcSystem())
         assert seen == {1, 2, 3, 4, 100}, (seen, fly.poll())
         hb = wait(link, "HEARTBEAT")
-        assert (hb.autopilot, hb.type) == (M.MAV_AUTOPILOT_PX4, M.MAV_TYPE_QUADROTOR)
+        assert (hb.autopilot, hb.type, hb.custom_mode) == (M.MAV_AUTOPILOT_PX4, M.MAV_TYPE_QUADROTOR, HOLD)
         assert not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         assert wait(link, "EXTENDED_SYS_STATE").landed_state == M.MAV_LANDED_STATE_ON_GROUND
         pos = wait(link, "GLOBAL_POSITION_INT")
@@ -109,6 +140,8 @@ def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_bac
         link.send(100, START)
         assert wait(link, "COMMAND_ACK", lambda m: m.command == M.MAV_CMD_MISSION_START).result == \
             M.MAV_RESULT_ACCEPTED
+        link.send(100, M.MAVLink_mission_clear_all_message(100, 1, 0))  # not under a flying mission
+        assert wait(link, "MISSION_ACK").type == M.MAV_MISSION_DENIED
         reached, current, modes = [], set(), set()
         stop = threading.Event()
 
@@ -130,8 +163,7 @@ def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_bac
         stop.set()
         t.join()
     finally:
-        if fly.poll() is None:
-            fly.kill()
+        stop(fly)
         link.close()
     assert fly.returncode == 0 and out.splitlines()[0] == "status: completed", out + err[-3000:]
     assert "mission started: 8 items" in err
@@ -146,3 +178,82 @@ def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_bac
     for w in WAYPOINTS:  # within the 0.3 m acceptance radius
         assert np.linalg.norm(p - w, axis=1).min() < 0.3, w
     assert np.linalg.norm(p[-1, :2] - (2.0, 2.0)) < 0.3 and abs(p[-1, 2] - 0.5) < 0.01
+
+
+def test_an_operator_holds_the_payload_mid_route_then_lands_it_where_it_is(tmp_path):
+    """Hold (DO_SET_MODE AUTO.LOITER) while the route flies: the path eases to a stop, the mode
+    shows Hold, no item is reached while held; then Land (MAV_CMD_NAV_LAND): the payload is set
+    down below where it was held and the fleet lands; the route's outcome says so."""
+    offset = 2450
+    link = GcsLink(14550 + offset)
+    fly = start_fly(tmp_path, offset, "--lockstep")
+    try:
+        assert link.recv_match("HEARTBEAT", 100, None, 60.0) is not None, fly.poll()
+        mission = items()
+        assert upload(link, mission)[0] == M.MAV_MISSION_ACCEPTED
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 4, 0, 0, 0, 0))
+        assert wait(link, "COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_SET_MODE).result == \
+            M.MAV_RESULT_ACCEPTED  # AUTO.MISSION: the start, as QGroundControl and MAVSDK send it
+        assert wait(link, "MISSION_ITEM_REACHED", lambda m: m.seq == 3, timeout=120.0)  # on the route
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))
+        assert wait(link, "COMMAND_ACK", lambda m: m.command == M.MAV_CMD_DO_SET_MODE).result == \
+            M.MAV_RESULT_ACCEPTED
+        assert wait(link, "HEARTBEAT", lambda m: m.custom_mode == HOLD, timeout=5.0)
+        link.drain()
+        held, end = [], time.monotonic() + 4.0  # ~20 s of sim time in lockstep
+        while time.monotonic() < end:
+            m = link.recv_match(("GLOBAL_POSITION_INT", "MISSION_ITEM_REACHED"), 100, None, 0.5)
+            if m is not None:
+                held.append(m)
+        assert not [m for m in held if m.get_type() == "MISSION_ITEM_REACHED"]
+        fixes = [m for m in held if m.get_type() == "GLOBAL_POSITION_INT"]
+        east_north = np.array([enu(m) for m in fixes])
+        assert len(fixes) > 10, len(fixes)
+        # the path stopped (it ran at 1.5 m/s), and so did the payload, but for the gusts' push
+        assert np.linalg.norm(east_north - east_north[-1], axis=1).max() < 0.3, east_north
+        where = fixes[-1]
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0))
+        assert wait(link, "COMMAND_ACK", lambda m: m.command == M.MAV_CMD_NAV_LAND).result == \
+            M.MAV_RESULT_ACCEPTED
+        out, err = fly.communicate(timeout=600)
+    finally:
+        stop(fly)
+        link.close()
+    assert fly.returncode == 0 and out.splitlines()[0] == "status: completed", out + err[-3000:]
+    assert "operator: Hold at t = " in err and "operator: Land at t = " in err
+    s = json.loads((tmp_path / "fly" / "summary.json").read_text())
+    outcome = {p["phase"]: p["outcome"] for p in s["operation"]["phases"]}
+    assert outcome["route"] == "aborted" and outcome["done"] == "completed", outcome
+    p = np.load(tmp_path / "fly" / "flight.npz")["payload_pos"]
+    assert np.linalg.norm(p[-1, :2] - enu(where)) < 0.3 and abs(p[-1, 2] - 0.5) < 0.01  # below the hold
+
+
+def test_bad_fields_are_refused_and_counted_and_the_vehicle_answers_on():
+    """NaN modes and coordinates reach the payload vehicle over a real socket: counted, never
+    raised (they would end the ground station's flight), and it answers what comes next."""
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+
+    from quadlift.mission import load_mission
+
+    link = GcsLink(36550)
+    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36620, "127.0.0.1", 36550)
+    try:
+        pv.serve(time.monotonic())  # its first heartbeat tells the link where it is
+        assert wait(link, "HEARTBEAT", timeout=2.0)
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, math.nan, math.nan,
+                                                      0, 0, 0, 0))
+        link.send(100, M.MAVLink_mission_count_message(100, 1, 1, 0))
+        link.send(100, M.MAVLink_mission_item_message(100, 1, 0, 3, 22, 0, 1, 0, 0, 0, math.nan, math.nan,
+                                                      math.inf, 5.0, 0))
+        link.send(100, M.MAVLink_param_request_list_message(100, 1))
+        end = time.monotonic() + 2.0
+        while pv.counters["bad_input"] < 2 and time.monotonic() < end:
+            pv.serve(time.monotonic())
+            time.sleep(0.01)
+        assert pv.counters["bad_input"] == 2
+        names = {wait(link, "PARAM_VALUE", timeout=2.0).param_id for _ in range(3)}
+        assert names == {"QL_RT_SPEED", "QL_RT_ACCEL", "NAV_ACC_RAD"}
+        assert not pv.missions.items and not pv.start_asked
+    finally:
+        pv.close()
+        link.close()

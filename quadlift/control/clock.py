@@ -6,7 +6,9 @@ resumed where the clock had run to, a 2 s outage on the paper's path left the pa
 (0.7 m/s on the paper's figure-eight) from a payload that the hold has left swinging the
 other way. So the clock resumes at rest and eases back to sim speed
 (``reference.eased_start``); the controller is told the rate (``GroundControl.clock_rate``)
-so that its path's velocity and acceleration are the eased ones. Pure: no I/O.
+so that its path's velocity and acceleration are the eased ones. An operator's Hold
+(``pause``) eases the clock down to rest along the same ramp, so the path stops smoothly where
+it is, and ``resume`` takes it on from there. Pure: no I/O.
 """
 
 from quadlift.reference import eased_start
@@ -20,12 +22,30 @@ class MissionClock:
         self.ease_s = float(ease_s)
         self.shift_s = 0.0
         self._ease: tuple[float, float] | None = None  # (sim time, mission time) of the resume
+        self._stop: tuple[float, float, float] | None = None  # (sim time, mission time, rate) of a pause
+
+    @property
+    def paused(self) -> bool:
+        return self._stop is not None
 
     def resume(self, t_sim: float, t_mission: float) -> None:
         """The fleet flies again at sim time ``t_sim``: restart at ``t_mission``, from rest."""
+        self._stop = None
         self._ease = (float(t_sim), float(t_mission))
 
+    def pause(self, t_sim: float) -> None:
+        """Ease the clock from its present rate down to rest, from sim time ``t_sim`` on."""
+        if self._stop is None:
+            m, rate, _ = self.at(t_sim)
+            self._ease = None
+            self._stop = (float(t_sim), m, rate)
+
     def at(self, t_sim: float) -> tuple[float, float, float]:
+        if self._stop is not None:
+            t0, m0, r0 = self._stop
+            tau = min(max(t_sim - t0, 0.0), self.ease_s)
+            covered, up, up_dot = eased_start(tau, self.ease_s)
+            return m0 + r0 * (tau - covered), r0 * (1.0 - up), -r0 * up_dot
         if self._ease is None:
             return t_sim - self.shift_s, 1.0, 0.0
         t0, m0 = self._ease

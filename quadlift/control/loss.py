@@ -23,10 +23,15 @@ from quadlift.geometry import BALANCE_TOL, static_tensions
 
 LOSS_DISTANCE_M = 0.5
 LOSS_HOLD_S = 0.05
+#: a ground station judges only the vehicles it has heard within this long (sim s): an older
+#: state is its own extrapolation, whose drift is no sign of the vehicle's (the station's stale
+#: check holds the fleet after stale_s of silence)
+HEARD_WITHIN_S = 0.2
 
 
 class LossWatch:
-    """``update(t, formation_error) -> [indices newly lost]``; ``lost`` holds every one so far.
+    """``update(t, formation_error, heard) -> [indices newly lost]``; ``lost`` holds every one so
+    far. ``heard`` (optional, one bool per vehicle): only those are judged.
     Called every ground tick of both runners: plain Python over the few vehicles (numpy's
     per-call cost was 7 us a tick, a sixth of the in-process loop)."""
 
@@ -46,11 +51,13 @@ class LossWatch:
         self._was_in = [False] * len(self._was_in)
         self._since = [None] * len(self._since)
 
-    def update(self, t: float, formation_error: np.ndarray) -> list[int]:
+    def update(self, t: float, formation_error: np.ndarray, heard=None) -> list[int]:
         if t < self.check_from_s:
             return []
         out = []
         for i, (x, y, z) in enumerate(formation_error.tolist()):
+            if heard is not None and not heard[i]:
+                continue
             if x * x + y * y + z * z <= self._FAR2:
                 self._was_in[i], self._since[i] = True, None
             else:

@@ -144,8 +144,9 @@ class Operation:
         return True
 
     def set_down_now(self, t: float, p_p, v_p) -> bool:
-        """A vehicle was lost and the others cannot fly the route without it: set the payload down
-        below where it is now (a transfer from its state to above that point, then the
+        """A vehicle was lost and the others cannot fly the route without it, or an operator asked
+        for a landing (the payload vehicle's Land, docs/QGC.md): set the payload down below where
+        it is now (a transfer from its state to above that point, then the
         set-down, slackening and landing as planned; the interrupted phase's outcome says
         ``aborted``). False outside the phases the payload controller flies."""
         if self.phase == "setdown":

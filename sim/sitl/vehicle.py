@@ -36,7 +36,7 @@ from collections import Counter, deque
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
-from quadlift.mavlink_bridge import frames, px4
+from quadlift.mavlink_bridge import frames, ftp, px4
 from quadlift.mavlink_bridge.params import INT32, REAL32, ParamTable
 from quadlift.sim.hold import PositionHold
 from quadlift.sim.sitl import telemetry as tm
@@ -664,20 +664,9 @@ class Vehicle:
         if not self._for_me(msg.target_system, msg.target_component):
             self.counters["other_system"] += 1
             return
-        pl = list(msg.payload)
-        seq = pl[0] | (pl[1] << 8)
-        session, opcode = pl[2], pl[3]
-        out = [0] * 251
-        out[0], out[1] = (seq + 1) & 0xFF, ((seq + 1) >> 8) & 0xFF
-        out[2], out[5] = session, opcode
-        if opcode in (1, 2):  # TerminateSession, ResetSessions: nothing open, fine
-            out[3], out[4] = 128, 0
-        else:  # NAK: no file system here (FileNotFound for opens/lists, else Fail)
-            out[3], out[4] = 129, 1
-            out[12] = 10 if opcode in (3, 4, 6, 11, 15) else 1
-        self.counters["ftp_nak"] += out[3] == 129
-        self._reply(link, M.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(),
-                                                                   msg.get_srcComponent(), out))
+        answer = ftp.reply(msg)
+        self.counters["ftp_nak"] += answer.payload[3] == ftp.NAK
+        self._reply(link, answer)
 
     def _on_timesync(self, msg, link):
         if int(msg.tc1) == 0:
