@@ -94,8 +94,9 @@ def flown_route(mission, route):
 class PayloadVehicle:
     """``serve(now)`` reads and answers; ``update(...)`` gives it the payload's state and the
     operation's phase (None before the fleet is engaged). ``start_asked`` is set by a mission
-    start with a mission uploaded, ``route`` is then that mission compiled; after it, uploads
-    and clears are denied (the flying route does not change under the station)."""
+    start with a mission uploaded, ``route`` is then that mission compiled; from then on, and
+    once the fleet is engaged on the file's mission, uploads and clears are denied (the flying
+    route does not change under the station)."""
 
     def __init__(self, mission, bind: str, local_port: int, gcs_host: str, gcs_port: int,
                  sysid: int = SYSID, on_frame=None, uid: int = 0):
@@ -277,7 +278,7 @@ class PayloadVehicle:
     # ---- commands
     def _handle(self, msg, now: float) -> None:
         t = msg.get_type()
-        if t in ("MISSION_COUNT", "MISSION_CLEAR_ALL") and self.start_asked:
+        if t in ("MISSION_COUNT", "MISSION_CLEAR_ALL") and (self.start_asked or self.phase is not None):
             self.statustext("Mission change denied: a mission is flying", M.MAV_SEVERITY_WARNING)
             self.link.send(M.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
                                                          M.MAV_MISSION_DENIED,
@@ -301,7 +302,7 @@ class PayloadVehicle:
         elif t == "PARAM_SET":
             p = self.params.get(msg.param_id)
             if p is not None:
-                if not (self.start_asked and p.name.startswith("QL_RT")):  # not under a flying route
+                if not ((self.start_asked or self.phase is not None) and p.name.startswith("QL_RT")):
                     self.params.set(p.name, float(msg.param_value), int(msg.param_type))
                 self._param(p, self.params.index(p.name))
 
@@ -339,10 +340,11 @@ class PayloadVehicle:
 
     def _set_mode(self, mode: int) -> int:
         """Mission (start, or go on after a Hold), Hold (the path eases to a stop where it is) and
-        Land (set the payload down below where it is, then land), in the phases they apply to."""
-        flying = self.start_asked and self.phase in FLYING
+        Land (set the payload down below where it is, then land), in the phases they apply to:
+        the file's mission as much as an uploaded one, once the fleet is engaged."""
+        flying = self.phase in FLYING
         if mode == MISSION_MODE:
-            if not self.start_asked:
+            if self.phase is None:  # not engaged yet: the station may be waiting for this
                 return self._start()
             if self.held:
                 self.held = False
@@ -352,9 +354,9 @@ class PayloadVehicle:
             if flying and not self.held:
                 self.held = True
                 self.requests.append("hold")
-            return M.MAV_RESULT_ACCEPTED if flying or not self.start_asked else self._deny("Hold")
+            return M.MAV_RESULT_ACCEPTED if flying or self.phase is None else self._deny("Hold")
         if mode == LAND_MODE:
-            if flying:
+            if flying and self.mission.operation.enabled:  # (with no ground, nowhere to set it down)
                 self.held = False
                 self.requests.append("land")
                 return M.MAV_RESULT_ACCEPTED
