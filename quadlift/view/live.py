@@ -9,16 +9,15 @@ bounded and drops its oldest entries, so a slow viewer never slows the flight.
 """
 
 import select
-import socket
-import threading
 import time
-from collections import Counter, deque
+from collections import Counter
 
 import numpy as np
 
 from quadlift.gcs.fleet_link import VehicleState, update_state
 from quadlift.gcs.payload_sub import PayloadSubscriber
 from quadlift.mavlink_bridge import station_wire
+from quadlift.mavlink_bridge.inbox import Inbox
 from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.view.feed import Feed
 
@@ -36,11 +35,7 @@ class StationRows:
     def __init__(self, session, fleet: str):
         self.key = station_wire.row_key(fleet)
         self.counters: Counter = Counter()
-        self._q: deque = deque(maxlen=QUEUE)
-        self._lock = threading.Lock()
-        self._rx, self._tx = socket.socketpair()
-        self._rx.setblocking(False)
-        self._tx.setblocking(False)
+        self._inbox = Inbox(maxlen=QUEUE)
         self.sub = session.declare_subscriber(self.key, self._on_sample)
 
     def _on_sample(self, sample) -> None:
@@ -48,34 +43,21 @@ class StationRows:
         if got is None:
             self.counters["bad_record"] += 1
             return
-        with self._lock:
-            self._q.append(got)
         self.counters["rows"] += 1
-        try:
-            self._tx.send(b"\0")
-        except BlockingIOError:
-            pass
+        self._inbox.put(got)
 
     def fileno(self) -> int:
-        return self._rx.fileno()
+        return self._inbox.fileno()
 
     def take(self) -> list:
-        try:
-            self._rx.recv(4096)
-        except BlockingIOError:
-            pass
-        with self._lock:
-            out = list(self._q)
-            self._q.clear()
-        return out
+        return self._inbox.take()[0]
 
     def close(self) -> None:
         try:
             self.sub.undeclare()
         except Exception:  # noqa: BLE001  a broken session must not hide the view's end
             pass
-        self._rx.close()
-        self._tx.close()
+        self._inbox.close()
 
 
 class VehicleTelemetry:
