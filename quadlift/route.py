@@ -81,10 +81,6 @@ def leg_time(distance: float, speed: float, accel: float) -> float:
     return max(PEAK_SPEED * distance / speed, math.sqrt(PEAK_ACCEL * distance / accel))
 
 
-def _dist(a, b) -> float:
-    return math.dist(a, b)
-
-
 def compile_route(items: list[Item], launch: tuple[float, float, float], liftoff_m: float,
                   setdown_height_m: float, speed: float, accel: float) -> Route:
     """The route the items describe. ``launch``: the payload's resting position (ENU);
@@ -121,8 +117,8 @@ def compile_route(items: list[Item], launch: tuple[float, float, float], liftoff
                                        f"must be above the lift-off height {liftoff_m:g} m")
             points.append((x, y, z))
             times.append(0.0)
-            climb_s = max(leg_time(_dist((launch[0], launch[1], rest_z + liftoff_m), points[0]), v, accel),
-                          MIN_PHASE_S)
+            liftoff = (launch[0], launch[1], rest_z + liftoff_m)
+            climb_s = max(leg_time(math.dist(liftoff, points[0]), v, accel), MIN_PHASE_S)
             continue
         if c in (NAV_WAYPOINT, NAV_LOITER_TIME):
             if it.hold_s < 0.0 or (c == NAV_LOITER_TIME and it.hold_s == 0.0):
@@ -132,8 +128,8 @@ def compile_route(items: list[Item], launch: tuple[float, float, float], liftoff
             if p[2] <= rest_z + liftoff_m:
                 raise RouteError(k, c, f"altitude {p[2] - rest_z:.2f} m above the resting payload: "
                                        "the route flies above its lift-off height")
-            if _dist(points[-1], p) > SAME_POINT_M:
-                times.append(times[-1] + leg_time(_dist(points[-1], p), v, accel))
+            if math.dist(points[-1], p) > SAME_POINT_M:
+                times.append(times[-1] + leg_time(math.dist(points[-1], p), v, accel))
                 points.append(tuple(p))
             if it.hold_s > 0.0:
                 times.append(times[-1] + it.hold_s)
@@ -142,15 +138,15 @@ def compile_route(items: list[Item], launch: tuple[float, float, float], liftoff
         # NAV_LAND or NAV_RETURN_TO_LAUNCH: the payload is set down
         if c == NAV_RETURN_TO_LAUNCH:
             back = (launch[0], launch[1], points[-1][2])
-            if _dist(points[-1], back) > SAME_POINT_M:
-                times.append(times[-1] + leg_time(_dist(points[-1], back), v, accel))
+            if math.dist(points[-1], back) > SAME_POINT_M:
+                times.append(times[-1] + leg_time(math.dist(points[-1], back), v, accel))
                 points.append(back)
             setdown = (launch[0], launch[1])
         else:
             p = it.position if it.position is not None else points[-1]
             setdown = (p[0], p[1])
         above = (setdown[0], setdown[1], rest_z + setdown_height_m)
-        transfer_s = max(leg_time(_dist(points[-1], above), v, accel), MIN_PHASE_S)
+        transfer_s = max(leg_time(math.dist(points[-1], above), v, accel), MIN_PHASE_S)
     if setdown is None:
         raise RouteError(len(items), -1, "the route must end with NAV_LAND or NAV_RETURN_TO_LAUNCH "
                                          "(the payload is set down)")
@@ -169,7 +165,7 @@ def route_items(route: Route, launch: tuple[float, float, float], liftoff_m: flo
     speed = [math.nan]
 
     def timed(what: str, a, b, duration: float) -> None:
-        d = _dist(a, b)
+        d = math.dist(a, b)
         if d <= SAME_POINT_M:
             return
         need = PEAK_ACCEL * d / duration**2
@@ -189,7 +185,7 @@ def route_items(route: Route, launch: tuple[float, float, float], liftoff_m: flo
     items.append(Item(NAV_TAKEOFF, position=pts[0]))
     for k in range(1, len(pts)):
         duration = ts[k] - ts[k - 1]
-        if _dist(pts[k - 1], pts[k]) <= SAME_POINT_M:  # a hold: on the waypoint it follows
+        if math.dist(pts[k - 1], pts[k]) <= SAME_POINT_M:  # a hold: on the waypoint it follows
             last = items[-1]
             if last.command == NAV_WAYPOINT:
                 items[-1] = Item(NAV_WAYPOINT, last.position, last.hold_s + duration, last.accept_m)

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from quadlift.cli import CliError, output_dir
-from quadlift.commands.gcs import EXIT_DIVERGED, check_await, status_line
+from quadlift.commands.gcs import EXIT_DIVERGED, add_await_mission, check_await, status_line
 from quadlift.commands.link_flags import FLAGS, add_link_flags, apply_link_flags
 from quadlift.commands.run import add_controller, add_overrides, format_flight, mission_for
 from quadlift.commands.sign_flags import add_sign_key, sign_passphrase
@@ -63,10 +63,7 @@ def register(sub) -> None:
                         "to run several fleets side by side")
     p.add_argument("--no-pin", action="store_true",
                    help="do not give each process a CPU of its own (default: pinned when there are >= 2)")
-    p.add_argument("--await-mission", type=float, default=0.0, metavar="SECONDS",
-                   help="the station waits on the ground up to SECONDS for a mission uploaded to the "
-                        "payload vehicle (system 100 on the GCS port) and started, and flies it "
-                        "(docs/QGC.md; default 0: the file's route)")
+    add_await_mission(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_view_flags(p)
     sign = p.add_mutually_exclusive_group()

@@ -51,8 +51,17 @@ def add_link_options(p) -> None:
     p.add_argument("--fleet", default=None, help="fleet name in the Zenoh key (default: mission name)")
 
 
+def add_await_mission(p) -> None:
+    """``--await-mission``, on ``gcs`` and on ``fly`` (which hands it to its station)."""
+    p.add_argument("--await-mission", type=float, default=0.0, metavar="SECONDS",
+                   help="wait on the ground up to SECONDS for a mission uploaded to the payload vehicle "
+                        "(system 100 on the GCS port; QGroundControl, MAVProxy, MAVSDK) and started, and "
+                        "fly that instead of the file's route (needs a mission that starts on the "
+                        "ground; docs/QGC.md; default 0: off)")
+
+
 def add_payload_vehicle_options(p) -> None:
-    """The payload as a MAVLink system (gcs.payload_vehicle), shared by ``gcs`` and ``fly``."""
+    """The payload as a MAVLink system (gcs.payload_vehicle): its ports, id, and the wait."""
     p.add_argument("--gcs-host", default="127.0.0.1",
                    help="where the payload vehicle sends until a ground station talks to it (default "
                         "loopback; with --bind 0.0.0.0, QGroundControl on another host)")
@@ -62,10 +71,7 @@ def add_payload_vehicle_options(p) -> None:
                    help="the payload vehicle's own UDP port (default 18620, past the vehicles' 18570+i)")
     p.add_argument("--payload-sysid", type=int, default=100,
                    help="the payload vehicle's MAVLink system id (default 100)")
-    p.add_argument("--await-mission", type=float, default=0.0, metavar="SECONDS",
-                   help="wait on the ground up to SECONDS for a mission uploaded to the payload vehicle "
-                        "(QGroundControl, MAVProxy, MAVSDK) and started, and fly that instead of the "
-                        "file's route (needs a mission that starts on the ground; default 0: off)")
+    add_await_mission(p)
 
 
 def check_payload_vehicle(args, m) -> None:
