@@ -32,13 +32,15 @@ from quadlift.mavlink_bridge.link import UdpLink
 from quadlift.mavlink_bridge.mission_protocol import MissionItem, MissionServer
 from quadlift.mavlink_bridge.params import REAL32, ParamTable
 
-from quadlift.mission import parse_mission
+from quadlift.control.operation import DETOUR_PHASES, FLOWN_PHASES
+from quadlift.mission import cable_direction, parse_mission
 from quadlift.plan import (
     DEFAULT_ACCEL_M_S2,
     DEFAULT_SPEED_M_S,
     PlanError,
     apply_route,
     compile_items,
+    formation_accel_limit,
     item_fields,
     launch_point,
     mission_route,
@@ -50,15 +52,26 @@ SYSID = 100  # ours: clear of the vehicles (1..32), QGroundControl (255) and thi
 TELEMETRY_HZ = 5.0
 MISSION_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_MISSION)
 LAND_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_LAND)
+RTL_MODE = px4.custom_mode(px4.AUTO, px4.AUTO_RTL)
 MODES = {"idle": px4.HOLD, "takeoff": px4.custom_mode(px4.AUTO, px4.AUTO_TAKEOFF),
-         "mission": MISSION_MODE, "land": LAND_MODE}
-FLYING = ("climb", "route", "transfer")  # the phases the payload loop flies a path in: Hold and Land apply
+         "mission": MISSION_MODE, "land": LAND_MODE, "rtl": RTL_MODE}
+FLYING = FLOWN_PHASES + DETOUR_PHASES  # the phases the payload flies a path in: the orders apply
+CABLE_MARGIN_DEG = 10.0  # QL_ENV_CABLE stays this far above the formation's steepest cable
+RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                   M.MAV_FRAME_GLOBAL_TERRAIN_ALT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)  # (flat ground)
+GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT) + RELATIVE_FRAMES
+POSITION_IGNORED = 0b111  # SET_POSITION_TARGET_*'s type_mask bits for x, y, z
+UNSET_INT = 2**31 - 1  # COMMAND_INT's x / y "not set" (MAVLink: INT32_MAX)
+STATION_PARAMS = ("QL_CABLE_ANG", "QL_ENV_ERR", "QL_ENV_CABLE")  # the station applies these at once
 #: the operation's phases as the payload vehicle's mode and landed state
 PHASES = {"takeoff": ("takeoff", M.MAV_LANDED_STATE_ON_GROUND),
           "pickup": ("takeoff", M.MAV_LANDED_STATE_TAKEOFF),
           "climb": ("takeoff", M.MAV_LANDED_STATE_TAKEOFF),
           "route": ("mission", M.MAV_LANDED_STATE_IN_AIR),
           "transfer": ("mission", M.MAV_LANDED_STATE_IN_AIR),
+          "goto": ("idle", M.MAV_LANDED_STATE_IN_AIR),
+          "return": ("rtl", M.MAV_LANDED_STATE_IN_AIR),
+          "rejoin": ("mission", M.MAV_LANDED_STATE_IN_AIR),
           "setdown": ("land", M.MAV_LANDED_STATE_LANDING),
           "slacken": ("land", M.MAV_LANDED_STATE_ON_GROUND),
           "land": ("land", M.MAV_LANDED_STATE_ON_GROUND),
@@ -107,20 +120,41 @@ class PayloadVehicle:
         self.origin = (o.lat_deg, o.lon_deg, o.alt_m)
         self.launch = tuple(float(v) for v in mission.initial.payload_position_m)
         self.home_z = mission.ground.altitude_m if mission.ground.enabled else self.launch[2]
-        self.params = ParamTable()
-        self.params.add("QL_RT_SPEED", REAL32, DEFAULT_SPEED_M_S, 0.05, 10.0,
-                        "uploaded routes: the payload's speed until a DO_CHANGE_SPEED, m/s")
-        self.params.add("QL_RT_ACCEL", REAL32, DEFAULT_ACCEL_M_S2, 0.01, 2.0,
-                        "uploaded routes: the payload's acceleration limit on every leg, m/s^2")
-        self.params.add("NAV_ACC_RAD", REAL32, 0.5, 0.05, 10.0,
-                        "acceptance radius of items that give none (m)")
+        f, sf = mission.formation, mission.safety
+        self._angles = np.array([f.desired_roll_rad, f.desired_pitch_rad], float)
+        self.angle0_deg = math.degrees(float(np.abs(self._angles).min()))  # QL_CABLE_ANG's default
+        a0 = self.angle0_deg
+        self.params = p = ParamTable()
+        p.add("QL_RT_SPEED", REAL32, DEFAULT_SPEED_M_S, 0.05, 5.0,
+              "the payload's speed (m/s): uploaded routes until a DO_CHANGE_SPEED, as they start; "
+              "go-to and return legs, as ordered")
+        p.add("QL_RT_ACCEL", REAL32, DEFAULT_ACCEL_M_S2, 0.01, 2.0,
+              "the payload's acceleration limit on every such leg (m/s^2); at most the formation's "
+              "quasi-static limit at QL_CABLE_ANG")
+        p.add("NAV_ACC_RAD", REAL32, 0.5, 0.05, 10.0, "acceptance radius of items that give none (m)")
+        p.add("GF_MAX_HOR_DIST", REAL32, 500.0, 1.0, 10000.0, "a go-to farther than this from home is refused (m)")
+        p.add("GF_MAX_VER_DIST", REAL32, 120.0, 1.0, 1000.0, "a go-to higher than this above home is refused (m)")
+        p.add("QL_CABLE_ANG", REAL32, a0, min(15.0, a0), max(35.0, a0),
+              "the formation's cable angles (deg): the mission's smallest roll / pitch; setting it "
+              "scales them all, reached at 2 deg/s")
+        p.add("QL_ENV_ERR", REAL32, sf.payload_error_m, 0.1, 10.0,
+              "safety envelope: the payload's largest distance from its path (m)")
+        p.add("QL_ENV_CABLE", REAL32, sf.max_cable_angle_deg, 20.0, 89.0,
+              "safety envelope: the largest cable angle from the vertical (deg); at least 10 deg "
+              "over the formation's steepest cable")
         self.missions = MissionServer(self._check, lambda c: c in NAMES)
         self.route = None
         self.start_asked = False
         self.state = None  # (t_s, position ENU, velocity ENU, quaternion wxyz)
         self.phase, self.armed = None, False
         self.held = False  # an operator's Hold is on (the station eases the path to a stop)
-        self.requests: list[str] = []  # "hold", "resume", "land": for the station to carry out
+        self.returning = False  # an operator's return to launch is under way (the mode shows RTL)
+        self._goal = None  # ENU of the last go-to ordered
+        self._target = None  # the last SET_POSITION_TARGET_GLOBAL_INT's position (a stream repeats it)
+        # for the station to carry out, in order (GroundStation._operate): ("hold",),
+        # ("resume", speed, accel), ("goto", goal ENU, speed, accel), ("rtl", speed, accel),
+        # ("land",), ("set", parameter name, value)
+        self.requests: list[tuple] = []
         self.counters = {"commands": 0, "unsupported": 0, "other_system": 0, "bad_input": 0}
         self._next_hb = self._next_tm = -math.inf
         self._reached = -1  # the last item reported reached
@@ -194,6 +228,8 @@ class PayloadVehicle:
             grounded = self.mission.initial.on_ground
             return MODES["idle"], M.MAV_LANDED_STATE_ON_GROUND if grounded else M.MAV_LANDED_STATE_IN_AIR
         name, landed = PHASES[self.phase]
+        if self.returning and self.phase != "done":  # RTL shows through the set-down, as PX4's
+            name = "rtl"
         return MODES[name], landed
 
     def _slow(self) -> None:
@@ -302,9 +338,48 @@ class PayloadVehicle:
         elif t == "PARAM_SET":
             p = self.params.get(msg.param_id)
             if p is not None:
-                if not ((self.start_asked or self.phase is not None) and p.name.startswith("QL_RT")):
-                    self.params.set(p.name, float(msg.param_value), int(msg.param_type))
+                self._param_set(p, float(msg.param_value), int(msg.param_type))
                 self._param(p, self.params.index(p.name))
+        elif t == "SET_POSITION_TARGET_GLOBAL_INT":  # (no ack: the heartbeat's mode shows a go-to)
+            target = (msg.lat_int, msg.lon_int, msg.alt, msg.coordinate_frame)
+            if msg.type_mask & POSITION_IGNORED or msg.coordinate_frame not in GLOBAL_FRAMES:
+                self.counters["unsupported"] += 1
+            elif target != self._target:  # a stream of the same target is one order
+                self._target = target
+                self._reposition(msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt),
+                                 msg.coordinate_frame, math.nan)
+
+    def _param_set(self, p, wire: float, ptype: int) -> None:
+        """PARAM_SET: within the parameter's bounds and the ones between them (the cable angles
+        against the acceleration limit and the envelope), or refused with a STATUSTEXT saying
+        why (the PARAM_VALUE that answers it then holds the value unchanged, as PX4 does)."""
+        v = float(wire)
+        params = self.params
+        angle = v if p.name == "QL_CABLE_ANG" else params["QL_CABLE_ANG"]
+        why = None
+        if p.name in ("QL_RT_ACCEL", "QL_CABLE_ANG") and math.isfinite(v):
+            top = formation_accel_limit(self.mission, angle / self.angle0_deg)
+            accel = v if p.name == "QL_RT_ACCEL" else params["QL_RT_ACCEL"]
+            if accel > top:
+                why = (f"QL_RT_ACCEL {accel:g} m/s^2 over the formation's limit {top:.2f} at "
+                       f"QL_CABLE_ANG {angle:g} deg")
+        if why is None and p.name in ("QL_CABLE_ANG", "QL_ENV_CABLE") and math.isfinite(v):
+            env = v if p.name == "QL_ENV_CABLE" else params["QL_ENV_CABLE"]
+            steep = self._steepest_deg(angle)
+            if steep + CABLE_MARGIN_DEG > env:
+                why = (f"steepest cable {steep:.1f} deg at QL_CABLE_ANG {angle:g}: QL_ENV_CABLE must "
+                       f"be {CABLE_MARGIN_DEG:g} deg over it")
+        if why is not None:
+            self.statustext(f"Param {p.name} refused: {why}", M.MAV_SEVERITY_WARNING)
+            return
+        before = p.value
+        if params.set(p.name, v, ptype) and p.value != before and p.name in STATION_PARAMS:
+            self.requests.append(("set", p.name, p.value))
+
+    def _steepest_deg(self, angle_deg: float) -> float:
+        """The formation's steepest cable from the vertical (deg) with its angles at ``angle_deg``."""
+        roll, pitch = self._angles * (angle_deg / self.angle0_deg)
+        return math.degrees(float(np.arccos(np.clip(cable_direction(roll, pitch)[:, 2], -1.0, 1.0)).max()))
 
     def _param(self, p, index: int) -> None:
         self.link.send(M.MAVLink_param_value_message(p.name.encode(), self.params.wire_value(p), p.ptype,
@@ -320,6 +395,16 @@ class PayloadVehicle:
             result = self._set_mode(px4.custom_mode(int(msg.param2), int(msg.param3)))
         elif cmd == M.MAV_CMD_NAV_LAND:
             result = self._set_mode(LAND_MODE)
+        elif cmd == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            result = self._set_mode(RTL_MODE)
+        elif cmd == M.MAV_CMD_DO_REPOSITION:
+            if msg.get_type() == "COMMAND_INT":
+                unset = msg.x == UNSET_INT or msg.y == UNSET_INT
+                lat, lon = (math.nan, math.nan) if unset else (msg.x * 1e-7, msg.y * 1e-7)
+                result = self._reposition(lat, lon, float(msg.z), msg.frame, float(msg.param1))
+            else:  # COMMAND_LONG: degrees in param5 / param6, altitude AMSL (PX4's reading)
+                result = self._reposition(float(msg.param5), float(msg.param6), float(msg.param7),
+                                          M.MAV_FRAME_GLOBAL, float(msg.param1))
         elif cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             mid = int(msg.param1) if cmd == M.MAV_CMD_REQUEST_MESSAGE else M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
             m = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._version,
@@ -346,26 +431,87 @@ class PayloadVehicle:
         if mode == MISSION_MODE:
             if self.phase is None:  # not engaged yet: the station may be waiting for this
                 return self._start()
-            if self.held:
-                self.held = False
-                self.requests.append("resume")
+            if self.returning and self.phase != "return":  # already on its way down
+                return self._deny("Mission")
+            if self.held or self.phase in ("goto", "return"):
+                self.held = self.returning = False
+                self.requests.append(("resume", *self._limits()))
             return M.MAV_RESULT_ACCEPTED
         if mode == px4.HOLD:
             if flying and not self.held:
                 self.held = True
-                self.requests.append("hold")
+                self.requests.append(("hold",))
             return M.MAV_RESULT_ACCEPTED if flying or self.phase is None else self._deny("Hold")
+        operation = self.mission.operation.enabled  # (with none, nowhere to set the payload down)
         if mode == LAND_MODE:
-            if flying and self.mission.operation.enabled:  # (with no ground, nowhere to set it down)
-                self.held = False
-                self.requests.append("land")
+            if flying and operation:
+                self.held = self.returning = False
+                self.requests.append(("land",))
                 return M.MAV_RESULT_ACCEPTED
             landing = self.phase in ("setdown", "slacken", "land")
             return M.MAV_RESULT_ACCEPTED if landing else self._deny("Land")
+        if mode == RTL_MODE:
+            if flying and operation and not self.returning:
+                self.held, self.returning = False, True
+                self.requests.append(("rtl", *self._limits()))
+            return M.MAV_RESULT_ACCEPTED if self.returning else self._deny("Return")
         self.counters["unsupported"] += 1
-        self.statustext(f"Mode {px4.mode_name(mode)} not supported (Hold, Mission, Land)",
+        self.statustext(f"Mode {px4.mode_name(mode)} not supported (Hold, Mission, Return, Land)",
                         M.MAV_SEVERITY_WARNING)
         return M.MAV_RESULT_UNSUPPORTED
+
+    def _limits(self) -> tuple[float, float]:
+        """(speed m/s, acceleration m/s^2) of an ordered leg: the route parameters as they are."""
+        return self.params["QL_RT_SPEED"], self.params["QL_RT_ACCEL"]
+
+    def _reposition(self, lat: float, lon: float, alt: float, frame: int, speed: float) -> int:
+        """A go-to for the payload (DO_REPOSITION, SET_POSITION_TARGET_GLOBAL_INT): latitude and
+        longitude NaN keep it where it is across, altitude NaN at its height (QGroundControl's
+        "change altitude" sends that); ``speed`` NaN or <= 0: QL_RT_SPEED. Refused outside the
+        flying phases, below the set-down height, and beyond GF_MAX_HOR_DIST / GF_MAX_VER_DIST."""
+        if self.phase not in FLYING or not self.mission.operation.enabled or self.state is None:
+            return self._deny("Go-to")
+        here = self.state[1]
+        if math.isfinite(lat) and math.isfinite(lon):
+            north, east, _ = frames.geodetic_to_ned(lat, lon, 0.0, *self.origin)
+        else:
+            north, east = here[1], here[0]
+        if not math.isfinite(alt):
+            z = float(here[2])
+        elif frame in RELATIVE_FRAMES:
+            z = self.home_z + alt
+        else:
+            z = alt - self.origin[2]
+        goal = np.array([east, north, z], float)
+        why = self._goto_refusal(goal)
+        if why is not None:
+            self.statustext(f"Go-to refused: {why}", M.MAV_SEVERITY_WARNING)
+            return M.MAV_RESULT_DENIED
+        if self.phase == "goto" and not self.held and float(np.linalg.norm(goal - self._goal)) < 0.05:
+            return M.MAV_RESULT_ACCEPTED  # a repeat (its ack was lost): the same order
+        p = self.params.get("QL_RT_SPEED")
+        speed = min(max(speed, p.lo), p.hi) if math.isfinite(speed) and speed > 0.0 else p.value
+        self._goal = goal
+        self.held = self.returning = False
+        self.requests.append(("goto", goal, speed, self.params["QL_RT_ACCEL"]))
+        return M.MAV_RESULT_ACCEPTED
+
+    def _goto_refusal(self, goal) -> str | None:
+        op = self.mission.operation
+        ground = self.mission.ground.altitude_m
+        rest = ground + 0.5 * float(self.mission.payload.size_m[2])
+        if not np.isfinite(goal).all():
+            return "not a position"
+        if goal[2] < rest + op.setdown_height_m:
+            return (f"{goal[2] - ground:.1f} m over the ground is below the set-down height "
+                    f"({op.setdown_height_m + rest - ground:.1f} m)")
+        far = math.dist(goal[:2], self.launch[:2])
+        if far > self.params["GF_MAX_HOR_DIST"]:
+            return f"{far:.0f} m from home, over GF_MAX_HOR_DIST {self.params['GF_MAX_HOR_DIST']:g} m"
+        high = goal[2] - self.home_z
+        if high > self.params["GF_MAX_VER_DIST"]:
+            return f"{high:.0f} m above home, over GF_MAX_VER_DIST {self.params['GF_MAX_VER_DIST']:g} m"
+        return None
 
     def _deny(self, what: str) -> int:
         self.statustext(f"{what} denied in phase {self.phase or 'before the start'}", M.MAV_SEVERITY_WARNING)

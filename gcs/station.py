@@ -167,7 +167,8 @@ class GroundStation:
         self._flying = False
         self.vehicle = None  # the payload as a MAVLink system (gcs.payload_vehicle), once connected
         self._next_serve = 0.0
-        self._operator: list[str] = []  # the payload vehicle's Hold / resume / Land, for the next tick
+        self._operator: list[tuple] = []  # the payload vehicle's orders, for the next tick (_operate)
+        self.operator_orders: list[dict] = []  # what was ordered, when, in which phase, and done or not
         self.lost_events: list[dict] = []
         self._lost_reason = None  # the loss the others cannot fly on without
         self._set_down = False  # ... after which the payload is being set down where it was
@@ -642,18 +643,49 @@ class GroundStation:
         far = [float(np.linalg.norm(path(tm)[0] - p_p)) for tm in times]
         return float(times[int(np.argmin(far))]) if far else paused
 
-    def _operate(self, request: str, t: float, p_p, v_p) -> None:
-        """An operator's Hold, resume or Land from the payload vehicle, at sim time ``t``."""
-        if request == "hold":
+    def _operate(self, request: tuple, t: float, p_p, v_p) -> None:
+        """An operator's order from the payload vehicle (gcs.payload_vehicle), at sim time ``t``:
+        Hold (the path eases to a stop where it is), resume (it eases back in; after a go-to or a
+        return, the way back to the route first), go-to, return to launch, and Land
+        (quadlift.control.operation). Each is said, and kept for the summary."""
+        verb, *args = request
+        op, tm = self.op, self._t_mission
+        if verb == "hold":
             self.clock.pause(t)
-            self._say(f"operator: Hold at t = {t:.2f} s (the path eases to a stop)")
-        elif request == "resume" and self.clock.paused:
+            done, what = True, "the path eases to a stop"
+        elif verb == "resume":
+            done = op is not None and op.rejoin(tm, p_p, v_p, *args)
+            what = "back to where the route was left" if done else "the path eases back in"
+            done = done or self.clock.paused
+        elif verb == "goto":
+            done = op is not None and op.go_to(tm, p_p, v_p, *args)
+            what = "to ({:.1f}, {:.1f}, {:.1f}) m, then holding there".format(*args[0])
+        elif verb == "rtl":
+            done = op is not None and op.return_home(tm, p_p, v_p, *args)
+            what = "to above the launch point, then setting the payload down there"
+        elif verb == "land":
+            done = op is not None and op.set_down_now(tm, p_p, v_p)
+            what = "setting the payload down below where it is"
+        else:  # "set": a parameter the station applies (gcs.payload_vehicle.STATION_PARAMS)
+            name, value = args
+            what = f"{name} = {value:g}"
+            if name == "QL_CABLE_ANG":
+                done = self.ctrl.set_cable_scale(value / self.vehicle.angle0_deg)
+            else:
+                self._env.set_bounds(**{"QL_ENV_ERR": {"payload_error_m": value},
+                                        "QL_ENV_CABLE": {"max_cable_angle_deg": value}}[name])
+                done = True
+        if done and verb != "hold" and self.clock.paused:
             self.clock.resume(t, self.clock.at(t)[0])
-            self._say(f"operator: Mission at t = {t:.2f} s (the path eases back in)")
-        elif request == "land" and self.op is not None and self.op.set_down_now(self._t_mission, p_p, v_p):
-            if self.clock.paused:
-                self.clock.resume(t, self.clock.at(t)[0])
-            self._say(f"operator: Land at t = {t:.2f} s: setting the payload down below where it is")
+        phase = op.phase if op is not None else None
+        self.operator_orders.append({"t_s": t, "order": verb if verb != "set" else f"set {what}",
+                                     "done": bool(done), "phase": phase})
+        if done:
+            self._say(f"operator: {verb} at t = {t:.2f} s: {what}")
+        else:
+            why = f"{verb} not done in phase {phase}" if verb != "set" else f"{what}: this controller cannot"
+            self._say(f"operator: {why} (t = {t:.2f} s)")
+            self.vehicle.statustext(why[:50], M.MAV_SEVERITY_WARNING)
 
     def _answer_clock(self, t_us: int) -> None:
         """Impaired lockstep: tell the simulator tick t_us is answered (SYSTEM_TIME, which the
@@ -804,8 +836,8 @@ class GroundStation:
         route0 = 0.0
         if self.op is not None:
             self.op.observe_tensions(t_mission, s.tensions)
-            route0 = self.op.route_start_s or 0.0
-            self.flog.window_offset = route0  # the windows on route time
+            route0 = self.op.route_zero_s
+            self.flog.window_offset = self.op.route_start_s or 0.0  # the windows on route time
         self._shift_s = t - t_mission  # how far the mission's clock is behind the sim's
         self.flog.ref_shift = self._shift_s + route0
         if self.cfg.predict and t_act_us != t_us:
@@ -1020,6 +1052,7 @@ class GroundStation:
             "link_counters": dict(self.fleet.link_counters()),
             "payload_counters": dict(self.payload.counters) if self.payload else {},
             "payload_vehicle": self.vehicle.summary() if self.vehicle else None,
+            "operator_orders": self.operator_orders,
             **({"operation": self.op.summary()} if self.op is not None else {}),
         }
         return summarize(self.mission, self.kind, self.flog, wall, finite, counters)

@@ -7,6 +7,7 @@ from vertical) is compiled: it runs every tick.
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from numba import njit
@@ -22,6 +23,15 @@ class Envelope:
         self._cos_cable = math.cos(math.radians(self.safety.max_cable_angle_deg))
         self._attach = np.asarray(attach_body, float)
         self._keep: list[int] | None = None  # the vehicles still bound by it (None: all; drop)
+
+    def set_bounds(self, payload_error_m: float | None = None, max_cable_angle_deg: float | None = None) -> None:
+        """An operator's new bounds in flight (the payload vehicle's QL_ENV_ERR, QL_ENV_CABLE)."""
+        sf = self.safety
+        self.safety = replace(sf, payload_error_m=sf.payload_error_m if payload_error_m is None
+                              else float(payload_error_m),
+                              max_cable_angle_deg=sf.max_cable_angle_deg if max_cable_angle_deg is None
+                              else float(max_cable_angle_deg))
+        self._cos_cable = math.cos(math.radians(self.safety.max_cable_angle_deg))
 
     def drop(self, i: int) -> None:
         """Vehicle i has left the formation, its cable released (quadlift.control.loss): its

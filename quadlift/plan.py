@@ -134,6 +134,16 @@ def plan_items(raw, origin, home_z: float, source: str) -> list[Item]:
     return items
 
 
+def formation_accel_limit(mission, scale: float = 1.0) -> float:
+    """Half the horizontal acceleration at which the fixed formation's cable force leaves the
+    cone of its cables (quasi-static, along the square's edge: g tan(smallest cable angle)),
+    2.29 m/s^2 for the paper's 25 deg: the other half is for the gusts and the swing. ``scale``:
+    the cable angles an operator set in flight, as a multiple of the mission's."""
+    f = mission.formation
+    angle = min(abs(a) for a in (*f.desired_roll_rad, *f.desired_pitch_rad)) * scale
+    return 0.5 * mission.gravity_m_s2 * math.tan(angle)
+
+
 def compile_items(items: list[Item], launch, op, speed: float, accel: float, source: str) -> Route:
     """quadlift.route.compile_route, its errors named by file, item and command; a take-off with
     only an altitude climbs above the launch point."""

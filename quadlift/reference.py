@@ -61,15 +61,18 @@ def eased_start(t: float, duration: float) -> tuple[float, float, float]:
     return duration * tau**4 * (2.5 - 3.0 * tau + tau * tau), float(s), float(ds) / duration
 
 
-def quintic_path(p0, v0, a0, p1, duration: float) -> np.ndarray:
+def quintic_path(p0, v0, a0, p1, duration: float, v1=(0.0, 0.0, 0.0), a1=(0.0, 0.0, 0.0)) -> np.ndarray:
     """(6, 3) coefficients, in tau = t / duration, of the quintic that leaves (p0, v0, a0) and
-    arrives at rest at p1: a minimum-jerk path that starts as the body is already moving, so a
-    loop that takes over on it sees no step in position or velocity (``quintic_state``)."""
+    arrives at (p1, v1, a1), at rest by default: a minimum-jerk path that starts as the body is
+    already moving, so a loop that takes over on it sees no step in position or velocity
+    (``quintic_state``), and may end on a moving path (an operation's rejoin of its route)."""
     c = np.zeros((6, 3))
     c[0], c[1], c[2] = p0, np.asarray(v0, float) * duration, 0.5 * np.asarray(a0, float) * duration**2
-    # the end: p(1) = p1, p'(1) = p''(1) = 0, in c3, c4, c5
+    # the end: p(1) = p1, p'(1) = v1 T, p''(1) = a1 T^2, in c3, c4, c5
     m = np.array([[1.0, 1.0, 1.0], [3.0, 4.0, 5.0], [6.0, 12.0, 20.0]])
-    rhs = np.stack([np.asarray(p1, float) - c[0] - c[1] - c[2], -c[1] - 2.0 * c[2], -2.0 * c[2]])
+    rhs = np.stack([np.asarray(p1, float) - c[0] - c[1] - c[2],
+                    np.asarray(v1, float) * duration - c[1] - 2.0 * c[2],
+                    np.asarray(a1, float) * duration**2 - 2.0 * c[2]])
     c[3:] = np.linalg.solve(m, rhs)
     return c
 

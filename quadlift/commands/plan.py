@@ -48,15 +48,6 @@ def _limit(flag: str, value, default: float, top: float) -> float:
     return v
 
 
-def accel_limit(mission) -> float:
-    """Half the horizontal acceleration at which the fixed formation's cable force leaves the
-    cone of its cables (quasi-static, along the square's edge: g tan(smallest cable angle)),
-    4.6 m/s^2 for the paper's 25 deg: the other half is for the gusts and the swing."""
-    f = mission.formation
-    angle = min(abs(a) for a in (*f.desired_roll_rad, *f.desired_pitch_rad))
-    return 0.5 * mission.gravity_m_s2 * math.tan(angle)
-
-
 def _origin(text: str):
     try:
         lat, lon, alt = (float(v) for v in text.split(","))
@@ -79,13 +70,14 @@ def cmd_import(args) -> int:
         PlanError,
         apply_route,
         compile_items,
+        formation_accel_limit,
         plan_items,
         read_plan,
     )
 
     base = load_mission(args.base)
     speed = _limit("--speed", args.speed, DEFAULT_SPEED_M_S, 10.0)
-    accel = _limit("--accel", args.accel, DEFAULT_ACCEL_M_S2, accel_limit(base))
+    accel = _limit("--accel", args.accel, DEFAULT_ACCEL_M_S2, formation_accel_limit(base))
     output_file("--out", args.out)
     src = Path(args.plan)
     try:
@@ -115,11 +107,18 @@ def cmd_import(args) -> int:
 def cmd_export(args) -> int:
     from quadlift import __version__
     from quadlift.mission import load_mission
-    from quadlift.plan import DEFAULT_ACCEL_M_S2, PlanError, launch_point, mission_route, write_plan
+    from quadlift.plan import (
+        DEFAULT_ACCEL_M_S2,
+        PlanError,
+        formation_accel_limit,
+        launch_point,
+        mission_route,
+        write_plan,
+    )
     from quadlift.route import route_items
 
     mission = load_mission(args.mission)
-    accel = _limit("--accel", args.accel, DEFAULT_ACCEL_M_S2, accel_limit(mission))
+    accel = _limit("--accel", args.accel, DEFAULT_ACCEL_M_S2, formation_accel_limit(mission))
     output_file("--out", args.out)
     try:
         route = mission_route(mission)

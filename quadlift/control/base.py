@@ -117,6 +117,12 @@ class GroundControl:
         when this controller cannot (the runner then holds the fleet). Default: False."""
         return False
 
+    def set_cable_scale(self, scale: float) -> bool:
+        """An operator's new formation in flight (the payload vehicle's QL_CABLE_ANG): every
+        desired cable angle (roll and pitch) ``scale`` times the mission's, reached gradually;
+        False when this controller cannot change its formation. Default: False."""
+        return False
+
     def link_delay(self, delay_s: float) -> None:
         """Called by a ground station with the loop delay it measures (s of sim time, from a
         state's sample to when the command computed from it acts; median over the last second),

@@ -25,6 +25,7 @@ from quadlift.geometry import cable_directions
 from quadlift.reference import minimum_jerk, reference_state
 
 HOLD_PHASE_RAD = 0.5  # the slack-cable hold's frequency times the loop delay, at most (link_delay)
+CABLE_ANGLE_RATE = math.radians(2.0)  # rad/s: an operator's new cable angles are reached at this
 
 
 class GroundController(GroundControl):
@@ -52,6 +53,10 @@ class GroundController(GroundControl):
         f = mission.formation
         self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
         self._nd_body = self._d_body.T.copy()
+        # an operator's scale of the mission's cable angles (set_cable_scale), and where it goes
+        self._angles0 = np.array([f.desired_roll_rad, f.desired_pitch_rad], float)
+        self._scale = np.array([1.0, 1.0])  # [now, goal]
+        self._scale_rate = CABLE_ANGLE_RATE / max(float(np.abs(self._angles0).max()), 1e-3)
         cab = mission.cables
         self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n,
                                           row_weights=(1.0, 1.0, ctl.fallback_vertical_weight))
@@ -162,11 +167,27 @@ class GroundController(GroundControl):
         station that missed ticks integrates its adaptive laws over the real interval)."""
         if dt is not None:
             self.dt = dt
+        if self._scale[0] != self._scale[1]:
+            self._step_formation()
         ref_p, ref_v, ref_a = self.reference(t)
         self.tick.ref[:] = ref_p
         self.allocator.account(_tick(p_p, v_p, np.asarray(q_p, dtype=float), quad_p, quad_v, ref_p, ref_v,
                                      ref_a, self.dt, self._flags, *self._pre))
         return self.tick.targets
+
+    def set_cable_scale(self, scale: float) -> bool:
+        self._scale[1] = float(scale)
+        return True
+
+    def _step_formation(self) -> None:
+        """One tick toward the operator's cable angles, at CABLE_ANGLE_RATE on the largest one
+        (slow against the formation loop: its feed-forward of the change is left out)."""
+        now, goal = self._scale
+        step = self._scale_rate * self.dt
+        self._scale[0] = now + min(max(goal - now, -step), step)
+        roll, pitch = self._angles0 * self._scale[0]
+        self._d_body[:] = cable_directions(roll, pitch)
+        self._nd_body[:] = self._d_body.T
 
     def engage(self, thrust_n: np.ndarray, quad_q: np.ndarray) -> None:
         """Bumpless take-over (ours; ASM only): start the adaptive biases from the load the

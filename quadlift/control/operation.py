@@ -16,6 +16,14 @@ I/O). Phases, in order (docs/OPERATION.md has each one's entry, exit and timeout
              takes the payload from where it lifted off to the route's start.
 ``route``    the mission's reference, on route time (t minus the route's start).
 ``transfer`` a minimum-jerk path from where the route ended to above the set-down point.
+``goto``     (an operator's, ``go_to``) a minimum-jerk path from where the payload is to a
+             point, then a hold there until the next order.
+``return``   (an operator's return to launch, ``return_home``) level, to above where the payload
+             lifted off; then the transfer down to the set-down height, and the set-down there.
+``rejoin``   (``rejoin``, after a go-to or a return) back to where the operation was left: the
+             route's point at the route time it was left at, arriving with the route's velocity
+             and acceleration; then the route goes on (a climb left goes on to the route's start,
+             a transfer left is planned again from where the payload is).
 ``setdown``  the payload descends at ``setdown_speed_m_s`` until it rests on the ground.
 ``slacken``  the vehicles, on their own position loops again, descend until every cable is
              slack by geometry (vehicle to attachment point shorter than the rest length).
@@ -38,6 +46,7 @@ import numpy as np
 from quadlift.control.loops import thrust_attitude
 from quadlift.geometry import quat_to_matrix, static_tensions
 from quadlift.reference import eased_start, quintic_path, quintic_state, reference_state
+from quadlift.route import MIN_PHASE_S, leg_time
 
 _OMEGA = 3.0  # rad/s, the vehicles' position loop (critically damped; softer wanders 0.2 m in the gusts)
 _KI = 4.0  # 1/s^3: the vertical integral's rate (a PID is stable for ki < kp kd = 2 omega^3 = 54;
@@ -49,7 +58,9 @@ UNLOAD_M = 0.005  # m the payload has risen from rest when its weight is taken a
 SETDOWN_EASE_S = 1.0  # s over which the set-down descent reaches its speed
 RISE_WINDOW_S = 0.02  # s over which the payload's acceleration at that moment is measured
 LIFTOFF_WATCH_S = 3.0  # s after lift-off that still count toward its peak tension
-PAYLOAD_PHASES = ("climb", "route", "transfer", "setdown")  # the payload controller flies these
+FLOWN_PHASES = ("climb", "route", "transfer")  # the planned phases in which the payload flies a path
+DETOUR_PHASES = ("goto", "return", "rejoin")  # an operator's (go_to, return_home, rejoin)
+PAYLOAD_PHASES = FLOWN_PHASES + DETOUR_PHASES + ("setdown",)  # the payload controller flies these
 
 
 @dataclass
@@ -57,7 +68,9 @@ class PhaseRecord:
     name: str
     start_s: float
     end_s: float | None = None
-    outcome: str = "running"  # then "completed", "timed out" or "aborted" (set_down_now)
+    # then "completed", "timed out", "aborted" (set_down_now) or "interrupted" (an operator's
+    # go-to or return: the operation may rejoin it)
+    outcome: str = "running"
 
     def as_dict(self) -> dict:
         return {"phase": self.name, "start_s": self.start_s, "end_s": self.end_s,
@@ -96,13 +109,17 @@ class Operation:
         self.phase = "takeoff"
         self.timeline = [PhaseRecord("takeoff", 0.0)]
         self.failed: str | None = None
-        self.route_start_s: float | None = None
+        self.route_start_s: float | None = None  # when the route was first entered (its windows' zero)
+        self._route_t0 = 0.0  # sim time of route time 0 (later than route_start_s after a rejoin)
+        self._left: tuple[str, float] | None = None  # (phase, route time) an operator's detour left
         self._path = None  # (t0, duration, coefficients) of a quintic payload path
         self._descent = None  # (t0, z0) of the set-down descent
         self._start = None  # phase start positions
         self._landed = np.zeros(n, bool)
         self._dropped = np.zeros(n, bool)  # vehicles lost and released (drop_vehicle)
         self._setdown_xy = tuple(self.op.setdown_m)  # where the payload is set down
+        self._planned_xy = self._setdown_xy  # the plan's (a return's detour sets it to the launch point)
+        self._limits = (1.0, 0.5)  # m/s, m/s^2 of the last detour (its transfer home is timed by them)
         self.touchdown = {"payload_m_s": None, "vehicles_m_s": [None] * n}
         self._payload_down = False
         weight = mission.payload.mass_kg * mission.gravity_m_s2
@@ -123,6 +140,11 @@ class Operation:
     @property
     def finished(self) -> bool:
         return self.phase == "done"
+
+    @property
+    def route_zero_s(self) -> float:
+        """Sim time at route time 0: the route's start, or later after a detour rejoined it."""
+        return self._route_t0
 
     @property
     def flying_payload(self) -> bool:
@@ -151,16 +173,78 @@ class Operation:
         ``aborted``). False outside the phases the payload controller flies."""
         if self.phase == "setdown":
             return True
-        if self.phase not in ("climb", "route", "transfer"):
+        if self.phase not in FLOWN_PHASES + DETOUR_PHASES:
             return False
-        op = self.op
         self._setdown_xy = (float(p_p[0]), float(p_p[1]))
-        goal = np.array([*self._setdown_xy, self.rest_z + op.setdown_height_m])
+        self._left = None
         self._enter(t, "transfer")
         self.timeline[-2].outcome = "aborted"
-        self._path = (t, op.transfer_s, quintic_path(np.asarray(p_p, float), np.asarray(v_p, float),
-                                                     np.zeros(3), goal, op.transfer_s))
+        self._transfer(t, p_p, v_p, np.zeros(3), self.op.transfer_s)
         return True
+
+    def go_to(self, t: float, p_p, v_p, goal, speed: float, accel: float) -> bool:
+        """An operator's go-to (the payload vehicle's DO_REPOSITION, docs/QGC.md): the payload
+        flies from its state to rest at ``goal`` (m), on the quintic law within ``speed`` (m/s)
+        and ``accel`` (m/s^2), and holds there until the next order (another go-to, ``rejoin``,
+        ``return_home``, ``set_down_now``). False outside the phases the payload flies a path in."""
+        return self._detour(t, "goto", p_p, v_p, np.asarray(goal, float), speed, accel)
+
+    def return_home(self, t: float, p_p, v_p, speed: float, accel: float) -> bool:
+        """An operator's return to launch: level at the payload's height to above where it lifted
+        off, then down to the set-down height and the set-down there, the legs within ``speed``
+        and ``accel``. False outside the phases the payload flies a path in."""
+        home = self._payload_rest()
+        goal = np.array([home[0], home[1], float(p_p[2])])
+        if not self._detour(t, "return", p_p, v_p, goal, speed, accel):
+            return False
+        self._setdown_xy = (float(home[0]), float(home[1]))
+        return True
+
+    def rejoin(self, t: float, p_p, v_p, speed: float, accel: float) -> bool:
+        """Back from a go-to or a return (which is then given up) to the operation it left (see the
+        ``rejoin`` phase), the leg within ``speed`` and ``accel``. False in any other phase."""
+        if self.phase not in ("goto", "return") or self._left is None:
+            return False
+        left, tau = self._left
+        self._setdown_xy = self._planned_xy
+        if left == "transfer":
+            self._left = None
+            self._enter(t, "transfer")
+            self._transfer(t, p_p, v_p, np.zeros(3), None)
+            return True
+        goal, v_goal, a_goal = reference_state(self.mission.reference, tau)
+        dur = self._leg(p_p, goal, speed, accel)
+        self._enter(t, "rejoin")
+        self._path = (t, dur, quintic_path(np.asarray(p_p, float), np.asarray(v_p, float), np.zeros(3),
+                                           goal, dur, v_goal, a_goal))
+        return True
+
+    def _detour(self, t: float, name: str, p_p, v_p, goal, speed: float, accel: float) -> bool:
+        if self.phase not in FLOWN_PHASES + DETOUR_PHASES:
+            return False
+        if self.phase in FLOWN_PHASES:  # where to rejoin: a route at the route time it is left at
+            self._left = (self.phase, t - self._route_t0 if self.phase == "route" else 0.0)
+        self._setdown_xy = self._planned_xy
+        self._limits = (speed, accel)
+        dur = self._leg(p_p, goal, speed, accel)
+        self._enter(t, name)
+        self.timeline[-2].outcome = "interrupted"
+        self._path = (t, dur, quintic_path(np.asarray(p_p, float), np.asarray(v_p, float), np.zeros(3),
+                                           goal, dur))
+        return True
+
+    def _leg(self, p0, p1, speed: float, accel: float) -> float:
+        """The quintic law's time (quadlift.route) from p0 to p1 within speed and accel."""
+        return max(leg_time(float(np.linalg.norm(np.asarray(p1) - np.asarray(p0))), speed, accel), MIN_PHASE_S)
+
+    def _transfer(self, t: float, p, v, a, duration: float | None) -> None:
+        """The transfer's path: from (p, v, a) to rest above the set-down point, over ``duration``
+        (None: the last detour's speed and acceleration limits' time)."""
+        goal = np.array([*self._setdown_xy, self.rest_z + self.op.setdown_height_m])
+        if duration is None:
+            duration = self._leg(p, goal, *self._limits)
+        self._path = (t, duration, quintic_path(np.asarray(p, float), np.asarray(v, float),
+                                                np.asarray(a, float), goal, duration))
 
     def __getattr__(self, name):  # tick, gains, biases, masses, link_delay...: the payload controller's
         if name in ("inner", "__setstate__"):
@@ -225,7 +309,7 @@ class Operation:
         op = self.op
         ph = self.phase
         since = t - self.timeline[-1].start_s
-        if ph not in ("climb", "route", "transfer") and since > op.phase_timeout_s:  # (timed phases end)
+        if ph not in FLOWN_PHASES + DETOUR_PHASES and since > op.phase_timeout_s:  # (timed phases end)
             self._fail(t, f"not done after {op.phase_timeout_s:g} s")
             return
         if ph == "takeoff":
@@ -261,16 +345,21 @@ class Operation:
                 self._path = (t, op.climb_s, quintic_path(p_p, v_p, np.zeros(3), start, op.climb_s))
         elif ph == "climb":
             if since >= op.climb_s:
-                self._enter(t, "route")
-                self.route_start_s = t
+                self._enter_route(t, 0.0)
         elif ph == "route":
-            if t - self.route_start_s >= op.route_s:
+            if t - self._route_t0 >= op.route_s:
                 self._enter(t, "transfer")
-                end, v_end, a_end = reference_state(self.mission.reference, op.route_s)
-                goal = np.array([*self._setdown_xy, self.rest_z + op.setdown_height_m])
-                self._path = (t, op.transfer_s, quintic_path(end, v_end, a_end, goal, op.transfer_s))
+                self._transfer(t, *reference_state(self.mission.reference, op.route_s), op.transfer_s)
+        elif ph == "return":
+            if since >= self._path[1]:
+                self._enter(t, "transfer")
+                self._transfer(t, *quintic_state(self._path[2], self._path[1], self._path[1]), None)
+        elif ph == "rejoin":
+            if since >= self._path[1]:
+                self._enter_route(t, self._left[1])
+                self._left = None
         elif ph == "transfer":
-            if since >= op.transfer_s:
+            if since >= self._path[1]:
                 self._enter(t, "setdown")
                 _, dur, coeffs = self._path
                 self._descent = (t, float(quintic_state(coeffs, dur, dur)[0][2]))
@@ -290,12 +379,19 @@ class Operation:
             if (self._landed | self._dropped).all():
                 self._enter(t, "done")
 
+    def _enter_route(self, t: float, tau: float) -> None:
+        """The route from its time ``tau`` on (0: its start; a rejoin's: where it was left)."""
+        self._enter(t, "route")
+        self._route_t0 = t - tau
+        if self.route_start_s is None:
+            self.route_start_s = t
+
     def path_state(self, t: float):
         """(p, v, a) of the payload's path in the current phase."""
         ph = self.phase
         if ph == "route":
-            return reference_state(self.mission.reference, t - self.route_start_s)
-        if ph in ("climb", "transfer"):
+            return reference_state(self.mission.reference, t - self._route_t0)
+        if ph in ("climb", "transfer") + DETOUR_PHASES:
             t0, dur, coeffs = self._path
             return quintic_state(coeffs, dur, t - t0)
         if ph == "setdown":
