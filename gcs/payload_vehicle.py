@@ -158,6 +158,7 @@ class PayloadVehicle:
         self.counters = {"commands": 0, "unsupported": 0, "other_system": 0, "bad_input": 0}
         self._next_hb = self._next_tm = -math.inf
         self._reached = -1  # the last item reported reached
+        self._text_id = 0  # the last chunked STATUSTEXT's id
         self._where: list = []  # each item's position (ENU) or None
 
     # ---- the mission's items, in the ENU frame
@@ -219,7 +220,18 @@ class PayloadVehicle:
         self._watch_items()
 
     def statustext(self, text: str, severity: int = M.MAV_SEVERITY_INFO) -> None:
-        self.link.send(M.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+        """STATUSTEXT; a text longer than its 50 bytes goes in chunks (MAVLink 2's id and
+        chunk_seq, which QGroundControl joins; the last one shorter, or empty)."""
+        data = text.encode()[:50 * 20]
+        if len(data) <= 50:
+            self.link.send(M.MAVLink_statustext_message(severity, data, 0, 0))
+            return
+        self._text_id = self._text_id % 0xFFFF + 1
+        chunks = [data[k:k + 50] for k in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for k, chunk in enumerate(chunks):
+            self.link.send(M.MAVLink_statustext_message(severity, chunk, self._text_id, k))
 
     def _mode(self) -> tuple[int, int]:
         if self.held and self.phase in FLYING:
@@ -360,17 +372,15 @@ class PayloadVehicle:
         if p.name in ("QL_RT_ACCEL", "QL_CABLE_ANG") and math.isfinite(v):
             top = formation_accel_limit(self.mission, angle / self.angle0_deg)
             accel = v if p.name == "QL_RT_ACCEL" else params["QL_RT_ACCEL"]
-            if accel > top:
-                why = (f"QL_RT_ACCEL {accel:g} m/s^2 over the formation's limit {top:.2f} at "
-                       f"QL_CABLE_ANG {angle:g} deg")
+            if accel > top:  # (at QL_CABLE_ANG)
+                why = f"QL_RT_ACCEL {accel:g} > {top:.2f} at {angle:g} deg"
         if why is None and p.name in ("QL_CABLE_ANG", "QL_ENV_CABLE") and math.isfinite(v):
             env = v if p.name == "QL_ENV_CABLE" else params["QL_ENV_CABLE"]
             steep = self._steepest_deg(angle)
-            if steep + CABLE_MARGIN_DEG > env:
-                why = (f"steepest cable {steep:.1f} deg at QL_CABLE_ANG {angle:g}: QL_ENV_CABLE must "
-                       f"be {CABLE_MARGIN_DEG:g} deg over it")
+            if steep + CABLE_MARGIN_DEG > env:  # (the steepest cable, at QL_CABLE_ANG)
+                why = f"QL_ENV_CABLE {env:g} < {steep + CABLE_MARGIN_DEG:.1f} (cable {steep:.1f})"
         if why is not None:
-            self.statustext(f"Param {p.name} refused: {why}", M.MAV_SEVERITY_WARNING)
+            self.statustext(f"Param refused: {why}", M.MAV_SEVERITY_WARNING)
             return
         before = p.value
         if params.set(p.name, v, ptype) and p.value != before and p.name in STATION_PARAMS:

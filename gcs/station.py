@@ -64,6 +64,11 @@ class GcsError(Exception):
     """The flight cannot start or go on (no vehicles, wrong identity, refused command)."""
 
 
+#: an operator's orders (gcs.payload_vehicle's requests) as the station says them
+ORDER_NAMES = {"hold": "Hold", "resume": "Mission", "goto": "Go-to", "rtl": "Return", "land": "Land",
+               "set": "parameter"}
+
+
 @dataclass
 class GcsConfig:
     bind: str = "127.0.0.1"
@@ -680,12 +685,13 @@ class GroundStation:
         phase = op.phase if op is not None else None
         self.operator_orders.append({"t_s": t, "order": verb if verb != "set" else f"set {what}",
                                      "done": bool(done), "phase": phase})
+        name = ORDER_NAMES[verb]
         if done:
-            self._say(f"operator: {verb} at t = {t:.2f} s: {what}")
+            self._say(f"operator: {name} at t = {t:.2f} s: {what}")
         else:
-            why = f"{verb} not done in phase {phase}" if verb != "set" else f"{what}: this controller cannot"
+            why = f"{name} not done in phase {phase}" if verb != "set" else f"{what}: this controller cannot"
             self._say(f"operator: {why} (t = {t:.2f} s)")
-            self.vehicle.statustext(why[:50], M.MAV_SEVERITY_WARNING)
+            self.vehicle.statustext(why, M.MAV_SEVERITY_WARNING)
 
     def _answer_clock(self, t_us: int) -> None:
         """Impaired lockstep: tell the simulator tick t_us is answered (SYSTEM_TIME, which the

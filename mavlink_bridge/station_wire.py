@@ -27,8 +27,10 @@ COLUMNS = (
     ("quad_pos", ("n", 3)), ("quad_quat", ("n", 4)), ("tension", ("n",)), ("tension_d", ("n",)),
     ("desired_dir", ("n", 3)), ("gains_payload", (2, 3)), ("active", ("n",)),
 )
-#: operation phases (quadlift.control.operation), after "flying" (no operation)
-PHASES = ("flying", "takeoff", "pickup", "climb", "route", "transfer", "setdown", "slacken", "land", "done")
+#: operation phases (quadlift.control.operation), after "flying" (no operation); an operator's
+#: detours last, so the indices of the others stay as they were
+PHASES = ("flying", "takeoff", "pickup", "climb", "route", "transfer", "setdown", "slacken", "land", "done",
+          "goto", "return", "rejoin")
 
 
 def row_key(fleet: str) -> str:

@@ -88,3 +88,24 @@ def test_orders_outside_the_flying_phases_are_refused():
     assert not op.return_home(0.0, p, v, SPEED, ACCEL)
     assert not op.rejoin(0.0, p, v, SPEED, ACCEL)
     assert [r.name for r in op.timeline] == ["takeoff"]
+
+
+def test_every_phase_has_a_name_on_the_wire_and_a_mode_on_the_payload_vehicle():
+    """The station's view record and the payload vehicle name each phase the operation can enter
+    (a phase missing from either ended a flight that entered it)."""
+    from quadlift.gcs.payload_vehicle import PHASES as MODES
+    from quadlift.mavlink_bridge.station_wire import PHASES as WIRE
+
+    names = set(inspect_phases())
+    assert names <= set(WIRE) and names <= set(MODES), (names - set(WIRE), names - set(MODES))
+
+
+def inspect_phases():
+    """Every phase name the operation's source enters (``_enter(t, "name")``)."""
+    import inspect
+    import re
+
+    from quadlift.control import operation
+
+    src = inspect.getsource(operation)
+    return set(re.findall(r'_enter\(t, "(\w+)"\)', src)) | {"takeoff"} | set(operation.DETOUR_PHASES)

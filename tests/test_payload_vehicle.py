@@ -230,6 +230,115 @@ def test_an_operator_holds_the_payload_mid_route_then_lands_it_where_it_is(tmp_p
     assert np.linalg.norm(p[-1, :2] - enu(where)) < 0.5 and abs(p[-1, 2] - 0.5) < 0.01
 
 
+def param_set(link, name, value):
+    """PARAM_SET, answered by the PARAM_VALUE of what the parameter now holds."""
+    link.send(100, M.MAVLink_param_set_message(100, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+    return wait(link, "PARAM_VALUE", lambda m: m.param_id == name).param_value
+
+
+def ack(link, command):
+    return wait(link, "COMMAND_ACK", lambda m: m.command == command).result
+
+
+def settle(link, goal, seconds):
+    """The payload's (east, north, height over home) fixes for ``seconds`` of wall time."""
+    fixes, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        m = link.recv_match("GLOBAL_POSITION_INT", 100, None, 0.5)
+        if m is not None:
+            fixes.append((*enu(m), m.relative_alt * 1e-3))
+    return np.linalg.norm(np.array(fixes) - goal, axis=1)
+
+
+def said(link, start: str) -> str:
+    """The STATUSTEXT that starts with ``start``, its chunks joined (MAVLink 2's id, chunk_seq)."""
+    m = wait(link, "STATUSTEXT", lambda m: m.text.startswith(start))
+    text = m.text
+    while m.id and len(m.text) == 50:
+        m = wait(link, "STATUSTEXT", lambda c, k=m.chunk_seq + 1, i=m.id: (c.id, c.chunk_seq) == (i, k))
+        text += m.text
+    return text
+
+
+def polar_deg(d):
+    return np.degrees(np.arccos(np.clip(d[..., 2], -1.0, 1.0)))
+
+
+def test_an_operator_widens_the_formation_sends_the_payload_elsewhere_rejoins_and_returns_home(tmp_path):
+    """On an uploaded route, in flight: QL_CABLE_ANG 25 -> 30 deg (the envelope refusing a
+    cable bound too tight for it); a go-to by DO_REPOSITION (COMMAND_INT, height over home): the
+    mode shows Hold and the payload comes to rest within 0.3 m of the point; one below the set-down
+    height is refused; a second one streamed as SET_POSITION_TARGET_GLOBAL_INT is flown too;
+    Mission rejoins the route where it was left and its next waypoint is reached; RTL
+    (MAV_CMD_NAV_RETURN_TO_LAUNCH) sets the payload down where it lifted off, the fleet lands."""
+    offset = 2500
+    link = GcsLink(14550 + offset)
+    fly = start_fly(tmp_path, offset, "--lockstep")
+    first, second = np.array([6.0, 6.0, 8.0]), np.array([6.0, 1.0, 7.0])
+    try:
+        assert link.recv_match("HEARTBEAT", 100, None, 60.0) is not None, fly.poll()
+        assert upload(link, items())[0] == M.MAV_MISSION_ACCEPTED
+        link.send(100, START)
+        assert ack(link, M.MAV_CMD_MISSION_START) == M.MAV_RESULT_ACCEPTED
+        assert wait(link, "MISSION_ITEM_REACHED", lambda m: m.seq == 3, timeout=120.0)
+        assert param_set(link, "QL_CABLE_ANG", 30.0) == 30.0
+        assert param_set(link, "QL_ENV_CABLE", 45.0) == 60.0  # refused: the cables lean 41.4 deg now
+        assert wait(link, "STATUSTEXT", lambda m: "refused" in m.text).text == \
+            "Param refused: QL_ENV_CABLE 45 < 51.4 (cable 41.4)"
+
+        lat, lon, _ = ned_to_geodetic((first[1], first[0], 0.0), LAT0, LON0, ALT0)
+        link.send(100, M.MAVLink_command_int_message(
+            100, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+            M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, math.nan, round(lat * 1e7), round(lon * 1e7), first[2]))
+        assert ack(link, M.MAV_CMD_DO_REPOSITION) == M.MAV_RESULT_ACCEPTED
+        assert wait(link, "HEARTBEAT", lambda m: m.custom_mode == HOLD, timeout=5.0)
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_REPOSITION, 0, -1, 0, 0, math.nan,
+                                                      lat, lon, ALT0 + 0.5))  # AMSL: 0.5 m over the ground
+        assert ack(link, M.MAV_CMD_DO_REPOSITION) == M.MAV_RESULT_DENIED
+        assert said(link, "Go-to") == \
+            "Go-to refused: 0.5 m over the ground is below the set-down height (1.5 m)"  # in two chunks
+        off = settle(link, first, 5.0)  # ~25 s of sim time: the 5 m leg takes ~10 s
+        assert off[-10:].max() < 0.3, off
+
+        lat, lon, _ = ned_to_geodetic((second[1], second[0], 0.0), LAT0, LON0, ALT0)
+        target = M.MAVLink_set_position_target_global_int_message(
+            0, 100, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000, round(lat * 1e7), round(lon * 1e7),
+            second[2], 0, 0, 0, 0, 0, 0, 0, 0)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:  # streamed, as an offboard script would
+            link.send(100, target)
+            off = settle(link, second, 0.2)
+        assert off.max() < 0.3, off
+
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 4, 0, 0, 0, 0))
+        assert ack(link, M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_ACCEPTED
+        assert wait(link, "MISSION_ITEM_REACHED", lambda m: m.seq == 4, timeout=60.0)
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0, 0, 0))
+        assert ack(link, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
+        rtl = (4 << 16) | (5 << 24)
+        assert wait(link, "HEARTBEAT", lambda m: m.custom_mode == rtl, timeout=5.0)
+        out, err = fly.communicate(timeout=600)
+    finally:
+        stop(fly)
+        link.close()
+    assert fly.returncode == 0 and out.splitlines()[0] == "status: completed", out + err[-3000:]
+    s = json.loads((tmp_path / "fly" / "summary.json").read_text())
+    orders = [(o["order"], o["done"]) for o in s["operator_orders"]]
+    assert orders == [("set QL_CABLE_ANG = 30", True), ("goto", True), ("goto", True), ("resume", True),
+                      ("rtl", True)], orders
+    phases = [p["phase"] for p in s["operation"]["phases"]]
+    assert phases[3:] == ["route", "goto", "goto", "rejoin", "route", "return", "transfer", "setdown",
+                          "slacken", "land", "done"], phases
+    log = np.load(tmp_path / "fly" / "flight.npz")
+    t, p = log["t"], log["payload_pos"]
+    at = {o["order"]: o["t_s"] for o in s["operator_orders"]}
+    before = polar_deg(log["desired_dir"][np.searchsorted(t, at["set QL_CABLE_ANG = 30"]) - 1])
+    held = polar_deg(log["desired_dir"][np.searchsorted(t, at["resume"]) - 1])
+    # (flying, the formation tilts toward the path's acceleration: each cable a few degrees off)
+    assert abs(before.mean() - 34.8) < 1.0 and np.allclose(held, 41.4, atol=0.5), (before, held)
+    assert np.hypot(*p[-1, :2]) < 0.3 and abs(p[-1, 2] - 0.5) < 0.01, p[-1]  # where it lifted off
+
+
 def test_bad_fields_are_refused_and_counted_and_the_vehicle_answers_on():
     """NaN modes and coordinates reach the payload vehicle over a real socket: counted, never
     raised (they would end the ground station's flight), and it answers what comes next."""
@@ -253,8 +362,9 @@ def test_bad_fields_are_refused_and_counted_and_the_vehicle_answers_on():
             pv.serve(time.monotonic())
             time.sleep(0.01)
         assert pv.counters["bad_input"] == 2
-        names = {wait(link, "PARAM_VALUE", timeout=2.0).param_id for _ in range(3)}
-        assert names == {"QL_RT_SPEED", "QL_RT_ACCEL", "NAV_ACC_RAD"}
+        names = {wait(link, "PARAM_VALUE", timeout=2.0).param_id for _ in range(len(pv.params))}
+        assert names == {"QL_RT_SPEED", "QL_RT_ACCEL", "NAV_ACC_RAD", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST",
+                         "QL_CABLE_ANG", "QL_ENV_ERR", "QL_ENV_CABLE"}
         assert not pv.missions.items and not pv.start_asked
     finally:
         pv.close()
