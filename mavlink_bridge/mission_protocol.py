@@ -6,7 +6,8 @@ transfer, asking for every item with MISSION_REQUEST_INT and asking again after
 MISSION_ACK: ACCEPTED once the last item is in and ``check(items)`` finds the mission
 flyable, else the result ``check`` names (the new mission is then discarded and the old one
 kept). An item whose command ``supported`` refuses ends the transfer at once with
-MAV_MISSION_UNSUPPORTED. Download: MISSION_REQUEST_LIST gets MISSION_COUNT; each
+MAV_MISSION_UNSUPPORTED. The last item sent again after the transfer ended (its ACK was lost:
+the ground station repeats what it sent last) gets the same ACK again. Download: MISSION_REQUEST_LIST gets MISSION_COUNT; each
 MISSION_REQUEST_INT (or the older MISSION_REQUEST) gets its item, the ground station driving
 and retrying. MISSION_CLEAR_ALL empties the mission; MISSION_SET_CURRENT picks the item to go
 to. Only the mission type MISSION holds items: a geofence or rally list is empty, and an
@@ -76,7 +77,9 @@ class MissionServer:
         self._check, self._supported = check, supported
         self.retry_s, self.tries = retry_s, tries
         self._up = None  # upload under way: [peer (sys, comp), count, items, next request time, tries left]
-        self.counters = {"uploads": 0, "downloads": 0, "refused": 0, "timeouts": 0, "re_requests": 0}
+        self._done = None  # (peer, last seq, result) of the last upload ended: its ACK, if asked again
+        self.counters = {"uploads": 0, "downloads": 0, "refused": 0, "timeouts": 0, "re_requests": 0,
+                         "re_acks": 0}
         self.said: list[str] = []  # STATUSTEXTs for the owner to send
 
     def handle(self, msg, now: float) -> list:
@@ -84,6 +87,7 @@ class MissionServer:
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
         mtype = getattr(msg, "mission_type", MISSION)
         if t == "MISSION_COUNT":
+            self._done = None
             if mtype != MISSION:
                 return [self._ack(peer, M.MAV_MISSION_UNSUPPORTED, mtype)]
             if msg.count == 0:
@@ -91,8 +95,12 @@ class MissionServer:
                 return [self._ack(peer, M.MAV_MISSION_ACCEPTED)]
             self._up = [peer, msg.count, [], now + self.retry_s, self.tries]
             return [self._request(peer, 0)]
-        if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._up is not None and mtype == MISSION:
-            return self._item(msg, peer, now)
+        if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and mtype == MISSION:
+            if self._up is not None:
+                return self._item(msg, peer, now)
+            if self._done is not None and self._done[:2] == (peer, msg.seq):
+                self.counters["re_acks"] += 1
+                return [self._ack(peer, self._done[2])]
         if t == "MISSION_REQUEST_LIST":
             n = len(self.items) if mtype == MISSION else 0
             return [M.MAVLink_mission_count_message(*peer, n, mtype)]
@@ -122,6 +130,7 @@ class MissionServer:
         item = MissionItem.from_msg(msg)
         if not self._supported(item.command):
             self._up = None
+            self._done = (peer, msg.seq, M.MAV_MISSION_UNSUPPORTED)
             self.counters["refused"] += 1
             cmds = M.enums["MAV_CMD"]
             name = cmds[item.command].name if item.command in cmds else f"command {item.command}"
@@ -133,6 +142,7 @@ class MissionServer:
             return [self._request(peer, len(got))]
         self._up = None
         result, reason = self._check(got)
+        self._done = (peer, msg.seq, result)
         if result != M.MAV_MISSION_ACCEPTED:
             self.counters["refused"] += 1
             self.said.append(f"Mission refused: {reason}")
