@@ -87,6 +87,16 @@ def test_mavproxy_loads_lists_and_starts_a_route_on_the_payload_vehicle(tmp_path
 
 
 # ---------------------------------------------------------------- the MAVSDK client (own process)
+async def payload_system(m):
+    """MAVSDK's system 100, once discovered (10 s)."""
+    for _ in range(100):
+        for s in await m.get_systems():
+            if await s.get_system_id() == 100:
+                return s
+        await asyncio.sleep(0.1)
+    raise AssertionError("system 100 not discovered")
+
+
 async def client(port: int) -> dict:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission import MissionAsync
@@ -96,15 +106,7 @@ async def client(port: int) -> dict:
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(cfg) as m:
         await m.add_any_connection(f"udpin://127.0.0.1:{port}")
-        payload = None
-        for _ in range(100):
-            for s in await m.get_systems():
-                if await s.get_system_id() == 100:
-                    payload = s
-            if payload is not None:
-                break
-            await asyncio.sleep(0.1)
-        assert payload is not None, "system 100 not discovered"
+        payload = await payload_system(m)
         out["autopilot"] = int(await payload.autopilot_type())
         mission = MissionAsync(payload)
 
@@ -133,6 +135,47 @@ async def client(port: int) -> dict:
     return out
 
 
+def test_mavproxy_sends_the_payload_vehicle_a_go_to_and_a_return(tmp_path):
+    """In flight (the payload vehicle told the route flies), MAVProxy's typed `long DO_REPOSITION`
+    (its `guided` is ArduPilot's guided-mode item, which PX4 does not take) and `long
+    NAV_RETURN_TO_LAUNCH` are acknowledged and become the orders the station carries out."""
+    import threading
+    import time
+
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+    from quadlift.mission import load_mission
+    from tests.sitl_proc import MavproxySession
+
+    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36660, "127.0.0.1", 36570)
+    pv.update(30.0, [0.0, 3.0, 5.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], "route", True)
+    done = threading.Event()
+
+    def serve():
+        while not done.is_set():
+            pv.serve(time.monotonic())
+            time.sleep(0.005)
+
+    worker = threading.Thread(target=serve, daemon=True)
+    worker.start()
+    mp = MavproxySession(tmp_path / "mp", 36570, ["--target-system", "100"])
+    try:
+        assert mp.expect("Detected vehicle 100:1", 60.0), mp.text[-3000:]
+        lat, lon = geo(4.0, 2.0)
+        mp.send(f"long DO_REPOSITION -1 0 0 nan {lat:.7f} {lon:.7f} {488.0 + 6.0}")  # AMSL
+        assert mp.expect("DO_REPOSITION: ACCEPTED", 20.0), mp.text[-3000:]
+        mp.send("long NAV_RETURN_TO_LAUNCH")
+        assert mp.expect("NAV_RETURN_TO_LAUNCH: ACCEPTED", 20.0), mp.text[-3000:]
+    finally:
+        mp.close()
+        done.set()
+        worker.join()
+        pv.close()
+    (goto, goal, speed, accel), rtl = pv.requests
+    # (COMMAND_LONG carries degrees as float32: 47.4 deg to ~4e-6 deg, 0.4 m; COMMAND_INT is exact)
+    assert goto == "goto" and np.allclose(goal, (4.0, 2.0, 6.0), atol=0.5) and (speed, accel) == (1.0, 0.5)
+    assert rtl == ("rtl", 1.0, 0.5)
+
+
 def test_mavsdk_uploads_and_starts_a_mission_on_the_payload_vehicle(tmp_path):
     pytest.importorskip("mavsdk")
     offset = 2500
@@ -150,5 +193,61 @@ def test_mavsdk_uploads_and_starts_a_mission_on_the_payload_vehicle(tmp_path):
     assert s["payload_vehicle"]["uploads"] == 1
 
 
+async def action_client(port: int) -> dict:
+    """MAVSDK's action plugin: a go-to (its goto_location), then a return (return_to_launch)."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+
+    out: dict = {}
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        payload = await payload_system(m)
+        action = ActionAsync(payload)
+        lat, lon = geo(4.0, 2.0)
+        await action.goto_location(lat, lon, 488.0 + 6.0, math.nan)
+        out["goto"] = True
+        await action.return_to_launch()
+        out["rtl"] = True
+    return out
+
+
+def test_mavsdk_sends_the_payload_vehicle_a_go_to_and_a_return():
+    """MAVSDK's action plugin (goto_location, return_to_launch) against a payload vehicle told
+    the route flies: both succeed (acknowledged ACCEPTED) and become the station's orders."""
+    pytest.importorskip("mavsdk")
+    import threading
+    import time
+
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+    from quadlift.mission import load_mission
+
+    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36680, "127.0.0.1", 36580)
+    pv.update(30.0, [0.0, 3.0, 5.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], "route", True)
+    done = threading.Event()
+
+    def serve():
+        while not done.is_set():
+            pv.serve(time.monotonic())
+            time.sleep(0.005)
+
+    worker = threading.Thread(target=serve, daemon=True)
+    worker.start()
+    try:
+        r = subprocess.run([sys.executable, "-m", "tests.test_payload_peers", "36580", "action"], cwd=ROOT,
+                           capture_output=True, text=True, timeout=120)
+    finally:
+        done.set()
+        worker.join()
+        pv.close()
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == {"goto": True, "rtl": True}
+    orders = [q for q in pv.requests if q[0] != "hold"]  # (MAVSDK may ask for Hold first)
+    (goto, goal, *_), rtl = orders
+    assert goto == "goto" and np.allclose(goal, (4.0, 2.0, 6.0), atol=0.01), goal  # (COMMAND_INT: exact)
+    assert rtl == ("rtl", 1.0, 0.5)
+
+
 if __name__ == "__main__":
-    print(json.dumps(asyncio.run(asyncio.wait_for(client(int(sys.argv[1])), 500))))
+    job = action_client if sys.argv[2:] == ["action"] else client
+    print(json.dumps(asyncio.run(asyncio.wait_for(job(int(sys.argv[1])), 100 if job is action_client else 500))))

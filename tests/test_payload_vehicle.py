@@ -271,7 +271,7 @@ def test_an_operator_widens_the_formation_sends_the_payload_elsewhere_rejoins_an
     height is refused; a second one streamed as SET_POSITION_TARGET_GLOBAL_INT is flown too;
     Mission rejoins the route where it was left and its next waypoint is reached; RTL
     (MAV_CMD_NAV_RETURN_TO_LAUNCH) sets the payload down where it lifted off, the fleet lands."""
-    offset = 2500
+    offset = 2550
     link = GcsLink(14550 + offset)
     fly = start_fly(tmp_path, offset, "--lockstep")
     first, second = np.array([6.0, 6.0, 8.0]), np.array([6.0, 1.0, 7.0])
