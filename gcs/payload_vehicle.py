@@ -5,17 +5,18 @@ The ground station speaks for the formation on the GCS port (where QGroundContro
 identities. It says it is a PX4 (autopilot 12) multirotor (type 2): QGroundControl then
 uses its PX4 plugin for it (PX4's mode names, its multirotor mission items), MAVSDK and
 MAVProxy treat it as a PX4 vehicle. What it sends: HEARTBEAT (1 Hz; custom_mode in PX4's
-layout: AUTO.LOITER before and after the operation and while held, AUTO.TAKEOFF from the
-take-off to the end of the climb, AUTO.MISSION along the route and the transfer, AUTO.LAND
-from the set-down on), SYS_STATUS, EXTENDED_SYS_STATE (landed state), HOME_POSITION and
-MISSION_CURRENT (1 Hz), GLOBAL_POSITION_INT, LOCAL_POSITION_NED and ATTITUDE of the payload
-(5 Hz, from the Zenoh stream; geodetic about the mission's ``[origin]``), STATUSTEXT, and
-MISSION_ITEM_REACHED as the payload passes each item. It answers the mission protocol
-(mavlink_bridge.mission_protocol; items checked by quadlift.route), parameters (a small
-table: the route's speed, acceleration and acceptance radius for uploaded missions),
-AUTOPILOT_VERSION, HOME_POSITION on request, and MAV_CMD_MISSION_START or a switch to
-AUTO.MISSION (DO_SET_MODE, SET_MODE: what QGroundControl's "Start Mission" and MAVSDK's
-``start_mission`` send) to start an uploaded mission; other commands get
+layout from the operation's phase: ``PHASES``), SYS_STATUS, EXTENDED_SYS_STATE (landed
+state), HOME_POSITION and MISSION_CURRENT (1 Hz), GLOBAL_POSITION_INT, LOCAL_POSITION_NED
+and ATTITUDE of the payload (5 Hz, from the Zenoh stream; geodetic about the mission's
+``[origin]``), STATUSTEXT (in MAVLink 2 chunks when long), and MISSION_ITEM_REACHED as the
+payload passes each item. It answers the mission protocol (mavlink_bridge.mission_protocol;
+items checked by quadlift.route), parameters (a small table: speeds, the formation's cable
+angles, the safety envelope, go-to limits; cross-checked), AUTOPILOT_VERSION, HOME_POSITION
+on request, and the operator's orders: MAV_CMD_MISSION_START or a switch to AUTO.MISSION to
+start an uploaded mission (what QGroundControl's "Start Mission" and MAVSDK's
+``start_mission`` send); in flight Hold, Mission, go-to (DO_REPOSITION,
+SET_POSITION_TARGET_GLOBAL_INT), Return (AUTO.RTL, NAV_RETURN_TO_LAUNCH) and Land, which it
+checks and queues in ``requests`` for the station (docs/QGC.md). Other commands get
 MAV_RESULT_UNSUPPORTED. Arming is the fleet's: the payload shows armed while the vehicles
 are, and MAV_CMD_COMPONENT_ARM_DISARM to it is refused (the station arms the vehicles
 itself when the mission starts).

@@ -102,8 +102,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             break
         if op is not None:
             op.observe_tensions(t, plant.tension)
-            if op.route_start_s is not None:
-                log.ref_shift = log.window_offset = op.route_start_s
+            if op.route_start_s is not None:  # (route time goes on from later after a detour's rejoin)
+                log.ref_shift, log.window_offset = op.route_zero_s, op.route_start_s
             if op.failed or op.finished:
                 reason = reason or (f"operation {op.failed}" if op.failed else None)
                 break
