@@ -105,6 +105,19 @@ def flown_route(mission, route):
     return parse_mission(data, f"{mission.source} (uploaded mission)")
 
 
+def segment_distance(point, a, b) -> float:
+    """The distance from ``point`` to the segment a-b (b alone when a is None): an item is
+    reached if the payload passed within its radius between two updates (10 ms of wall time
+    apart, up to ~10 cm of flight at a lockstep's pace), not only at one."""
+    point, b = np.asarray(point, float), np.asarray(b, float)
+    if a is None:
+        return float(np.linalg.norm(point - b))
+    ab = b - a
+    length2 = float(ab @ ab)
+    k = 0.0 if length2 == 0.0 else min(max(float((point - a) @ ab) / length2, 0.0), 1.0)
+    return float(np.linalg.norm(point - (a + k * ab)))
+
+
 class PayloadVehicle:
     """``serve(now)`` reads and answers; ``update(...)`` gives it the payload's state and the
     operation's phase (None before the fleet is engaged). ``start_asked`` is set by a mission
@@ -160,6 +173,7 @@ class PayloadVehicle:
         self._next_hb = self._next_tm = -math.inf
         self._reached = -1  # the last item reported reached
         self._text_id = 0  # the last chunked STATUSTEXT's id
+        self._came_from = None  # the payload's position at the update before (items passed between)
         self._where: list = []  # each item's position (ENU) or None
 
     # ---- the mission's items, in the ENU frame
@@ -214,6 +228,8 @@ class PayloadVehicle:
             self._fast()
 
     def update(self, t_s: float, position, velocity, quaternion, phase: str | None, armed: bool) -> None:
+        if self.state is not None:
+            self._came_from = self.state[1]
         self.state = (t_s, np.asarray(position, float), np.asarray(velocity, float), quaternion)
         if phase != self.phase and phase is not None:
             self.statustext(f"Payload: {phase}", M.MAV_SEVERITY_INFO)
@@ -322,7 +338,7 @@ class PayloadVehicle:
         if pos is None:
             return True
         radius = it.params[1] if it.params[1] > 0.0 else self.params["NAV_ACC_RAD"]
-        return float(np.linalg.norm(self.state[1] - pos)) <= radius
+        return segment_distance(pos, self._came_from, self.state[1]) <= radius
 
     # ---- commands
     def _handle(self, msg, now: float) -> None:

@@ -369,3 +369,25 @@ def test_bad_fields_are_refused_and_counted_and_the_vehicle_answers_on():
     finally:
         pv.close()
         link.close()
+
+
+def test_an_item_passed_between_two_updates_is_reached():
+    """The payload moves ~10 cm between the vehicle's updates at a lockstep's pace (and more at a
+    higher speed-up): a waypoint it passed within its radius between two of them is reached,
+    though neither position is within it."""
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+    from quadlift.mavlink_bridge.mission_protocol import MissionItem
+    from quadlift.mission import load_mission
+
+    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36690, "127.0.0.1", 36590)
+    try:
+        pv.load([MissionItem(*it[:2], it[2], *it[3:]) for it in items()])
+        zero, level = np.zeros(3), [1.0, 0.0, 0.0, 0.0]
+        pv.update(20.0, [0.0, 0.0, 5.0], zero, level, "climb", True)
+        pv.update(21.0, [0.0, 0.0, 5.0], zero, level, "route", True)  # the take-off item is reached
+        assert pv.summary()["reached"] == 1
+        pv.update(22.0, [-0.5, 2.9, 5.0], zero, level, "route", True)  # 0.51 m from (0, 3, 5)
+        pv.update(22.1, [0.5, 2.9, 5.0], zero, level, "route", True)  # 0.51 m; between: 0.1 m
+        assert pv.summary()["reached"] == 3  # (the speed change, then the waypoint: seq 2)
+    finally:
+        pv.close()
