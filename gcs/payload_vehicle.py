@@ -146,8 +146,10 @@ class PayloadVehicle:
               "the payload's acceleration limit on every such leg (m/s^2); at most the formation's "
               "quasi-static limit at QL_CABLE_ANG")
         p.add("NAV_ACC_RAD", REAL32, 0.5, 0.05, 10.0, "acceptance radius of items that give none (m)")
-        p.add("GF_MAX_HOR_DIST", REAL32, 500.0, 1.0, 10000.0, "a go-to farther than this from home is refused (m)")
-        p.add("GF_MAX_VER_DIST", REAL32, 120.0, 1.0, 1000.0, "a go-to higher than this above home is refused (m)")
+        p.add("GF_MAX_HOR_DIST", REAL32, 500.0, 1.0, 10000.0,
+              "a go-to farther than this from home is refused (m)")
+        p.add("GF_MAX_VER_DIST", REAL32, 120.0, 1.0, 1000.0,
+              "a go-to higher than this above home is refused (m)")
         p.add("QL_CABLE_ANG", REAL32, a0, min(15.0, a0), max(35.0, a0),
               "the formation's cable angles (deg): the mission's smallest roll / pitch; setting it "
               "scales them all, reached at 2 deg/s")

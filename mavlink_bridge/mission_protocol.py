@@ -7,7 +7,8 @@ MISSION_ACK: ACCEPTED once the last item is in and ``check(items)`` finds the mi
 flyable, else the result ``check`` names (the new mission is then discarded and the old one
 kept). An item whose command ``supported`` refuses ends the transfer at once with
 MAV_MISSION_UNSUPPORTED. The last item sent again after the transfer ended (its ACK was lost:
-the ground station repeats what it sent last) gets the same ACK again. Download: MISSION_REQUEST_LIST gets MISSION_COUNT; each
+the ground station repeats what it sent last) gets the same ACK again. Download:
+MISSION_REQUEST_LIST gets MISSION_COUNT; each
 MISSION_REQUEST_INT (or the older MISSION_REQUEST) gets its item, the ground station driving
 and retrying. MISSION_CLEAR_ALL empties the mission; MISSION_SET_CURRENT picks the item to go
 to. Only the mission type MISSION holds items: a geofence or rally list is empty, and an

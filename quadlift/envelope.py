@@ -24,7 +24,8 @@ class Envelope:
         self._attach = np.asarray(attach_body, float)
         self._keep: list[int] | None = None  # the vehicles still bound by it (None: all; drop)
 
-    def set_bounds(self, payload_error_m: float | None = None, max_cable_angle_deg: float | None = None) -> None:
+    def set_bounds(self, payload_error_m: float | None = None,
+                   max_cable_angle_deg: float | None = None) -> None:
         """An operator's new bounds in flight (the payload vehicle's QL_ENV_ERR, QL_ENV_CABLE)."""
         sf = self.safety
         self.safety = replace(sf, payload_error_m=sf.payload_error_m if payload_error_m is None

@@ -12,8 +12,8 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 from quadlift.gcs.payload_vehicle import PayloadVehicle
 from quadlift.mavlink_bridge.gcs_link import GcsLink
-from quadlift.mission import load_mission
 
+from quadlift.mission import load_mission
 from tests.sitl_proc import ROOT
 from tests.test_payload_vehicle import item_msg, items
 
@@ -90,8 +90,9 @@ def download(link) -> list:
         count = m.count if m is not None else None
     got = []
     while len(got) < count:
-        link.send(100, M.MAVLink_mission_request_int_message(100, 1, len(got), 0))
-        m = link.recv_match("MISSION_ITEM_INT", 100, lambda m, k=len(got): m.seq == k, RETRY_S)
+        seq = len(got)
+        link.send(100, M.MAVLink_mission_request_int_message(100, 1, seq, 0))
+        m = link.recv_match("MISSION_ITEM_INT", 100, lambda m, k=seq: m.seq == k, RETRY_S)
         if m is not None:
             got.append(m)
     link.send(100, M.MAVLink_mission_ack_message(100, 1, M.MAV_MISSION_ACCEPTED, 0))
@@ -127,12 +128,14 @@ def test_uploads_and_downloads_survive_a_link_that_loses_30_percent_each_way(see
         pv.close()
         link.close()
         relay.close()
-    assert [(m.command, m.frame, m.x, m.y, m.z) for m in back] == [(c, f, x, y, z) for c, f, _, x, y, z in mission]
+    sent = [(c, f, x, y, z) for c, f, _, x, y, z in mission]
+    assert [(m.command, m.frame, m.x, m.y, m.z) for m in back] == sent
     assert len(pv.missions.items) == len(mission)
     c = pv.missions.counters
     assert c["uploads"] == 1 and c["timeouts"] == 0
     print(f"seed {seed}: {relay.dropped} of {relay.dropped + relay.passed} datagrams dropped; "
-          f"vehicle re-requests {c['re_requests']}, repeated ACKs {c['re_acks']}; ground station repeats {repeats}")
+          f"vehicle re-requests {c['re_requests']}, repeated ACKs {c['re_acks']}; "
+          f"ground station repeats {repeats}")
     assert relay.dropped > 0 and c["re_requests"] + repeats > 0, (relay.dropped, c, repeats)
 
 

@@ -8,10 +8,13 @@ in its own process (this file as a script) and prints what it saw as one JSON li
 """
 
 import asyncio
+import contextlib
 import json
 import math
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -135,18 +138,15 @@ async def client(port: int) -> dict:
     return out
 
 
-def test_mavproxy_sends_the_payload_vehicle_a_go_to_and_a_return(tmp_path):
-    """In flight (the payload vehicle told the route flies), MAVProxy's typed `long DO_REPOSITION`
-    (its `guided` is ArduPilot's guided-mode item, which PX4 does not take) and `long
-    NAV_RETURN_TO_LAUNCH` are acknowledged and become the orders the station carries out."""
-    import threading
-    import time
-
+@contextlib.contextmanager
+def vehicle_on_route(port: int, gcs_port: int):
+    """A payload vehicle alone (no fleet, no station), told the route flies, served in a thread."""
     from quadlift.gcs.payload_vehicle import PayloadVehicle
-    from quadlift.mission import load_mission
-    from tests.sitl_proc import MavproxySession
 
-    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36660, "127.0.0.1", 36570)
+    from quadlift.mission import load_mission
+
+    mission = load_mission(ROOT / "missions" / "lift.toml")
+    pv = PayloadVehicle(mission, "127.0.0.1", port, "127.0.0.1", gcs_port)
     pv.update(30.0, [0.0, 3.0, 5.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], "route", True)
     done = threading.Event()
 
@@ -157,19 +157,31 @@ def test_mavproxy_sends_the_payload_vehicle_a_go_to_and_a_return(tmp_path):
 
     worker = threading.Thread(target=serve, daemon=True)
     worker.start()
-    mp = MavproxySession(tmp_path / "mp", 36570, ["--target-system", "100"])
     try:
-        assert mp.expect("Detected vehicle 100:1", 60.0), mp.text[-3000:]
-        lat, lon = geo(4.0, 2.0)
-        mp.send(f"long DO_REPOSITION -1 0 0 nan {lat:.7f} {lon:.7f} {488.0 + 6.0}")  # AMSL
-        assert mp.expect("DO_REPOSITION: ACCEPTED", 20.0), mp.text[-3000:]
-        mp.send("long NAV_RETURN_TO_LAUNCH")
-        assert mp.expect("NAV_RETURN_TO_LAUNCH: ACCEPTED", 20.0), mp.text[-3000:]
+        yield pv
     finally:
-        mp.close()
         done.set()
         worker.join()
         pv.close()
+
+
+def test_mavproxy_sends_the_payload_vehicle_a_go_to_and_a_return(tmp_path):
+    """In flight (the payload vehicle told the route flies), MAVProxy's typed `long DO_REPOSITION`
+    (its `guided` is ArduPilot's guided-mode item, which PX4 does not take) and `long
+    NAV_RETURN_TO_LAUNCH` are acknowledged and become the orders the station carries out."""
+    from tests.sitl_proc import MavproxySession
+
+    with vehicle_on_route(36660, 36570) as pv:
+        mp = MavproxySession(tmp_path / "mp", 36570, ["--target-system", "100"])
+        try:
+            assert mp.expect("Detected vehicle 100:1", 60.0), mp.text[-3000:]
+            lat, lon = geo(4.0, 2.0)
+            mp.send(f"long DO_REPOSITION -1 0 0 nan {lat:.7f} {lon:.7f} {488.0 + 6.0}")  # AMSL
+            assert mp.expect("DO_REPOSITION: ACCEPTED", 20.0), mp.text[-3000:]
+            mp.send("long NAV_RETURN_TO_LAUNCH")
+            assert mp.expect("NAV_RETURN_TO_LAUNCH: ACCEPTED", 20.0), mp.text[-3000:]
+        finally:
+            mp.close()
     (goto, goal, speed, accel), rtl = pv.requests
     # (COMMAND_LONG carries degrees as float32: 47.4 deg to ~4e-6 deg, 0.4 m; COMMAND_INT is exact)
     assert goto == "goto" and np.allclose(goal, (4.0, 2.0, 6.0), atol=0.5) and (speed, accel) == (1.0, 0.5)
@@ -216,30 +228,9 @@ def test_mavsdk_sends_the_payload_vehicle_a_go_to_and_a_return():
     """MAVSDK's action plugin (goto_location, return_to_launch) against a payload vehicle told
     the route flies: both succeed (acknowledged ACCEPTED) and become the station's orders."""
     pytest.importorskip("mavsdk")
-    import threading
-    import time
-
-    from quadlift.gcs.payload_vehicle import PayloadVehicle
-    from quadlift.mission import load_mission
-
-    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36680, "127.0.0.1", 36580)
-    pv.update(30.0, [0.0, 3.0, 5.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], "route", True)
-    done = threading.Event()
-
-    def serve():
-        while not done.is_set():
-            pv.serve(time.monotonic())
-            time.sleep(0.005)
-
-    worker = threading.Thread(target=serve, daemon=True)
-    worker.start()
-    try:
+    with vehicle_on_route(36680, 36580) as pv:
         r = subprocess.run([sys.executable, "-m", "tests.test_payload_peers", "36580", "action"], cwd=ROOT,
                            capture_output=True, text=True, timeout=120)
-    finally:
-        done.set()
-        worker.join()
-        pv.close()
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert json.loads(r.stdout.strip().splitlines()[-1]) == {"goto": True, "rtl": True}
     orders = [q for q in pv.requests if q[0] != "hold"]  # (MAVSDK may ask for Hold first)
@@ -249,5 +240,5 @@ def test_mavsdk_sends_the_payload_vehicle_a_go_to_and_a_return():
 
 
 if __name__ == "__main__":
-    job = action_client if sys.argv[2:] == ["action"] else client
-    print(json.dumps(asyncio.run(asyncio.wait_for(job(int(sys.argv[1])), 100 if job is action_client else 500))))
+    job, limit_s = (action_client, 100) if sys.argv[2:] == ["action"] else (client, 500)
+    print(json.dumps(asyncio.run(asyncio.wait_for(job(int(sys.argv[1])), limit_s))))

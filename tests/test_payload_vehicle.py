@@ -302,8 +302,8 @@ def test_an_operator_widens_the_formation_sends_the_payload_elsewhere_rejoins_an
 
         lat, lon, _ = ned_to_geodetic((second[1], second[0], 0.0), LAT0, LON0, ALT0)
         target = M.MAVLink_set_position_target_global_int_message(
-            0, 100, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000, round(lat * 1e7), round(lon * 1e7),
-            second[2], 0, 0, 0, 0, 0, 0, 0, 0)
+            0, 100, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000, round(lat * 1e7),
+            round(lon * 1e7), second[2], 0, 0, 0, 0, 0, 0, 0, 0)
         end = time.monotonic() + 5.0
         while time.monotonic() < end:  # streamed, as an offboard script would
             link.send(100, target)
@@ -313,7 +313,8 @@ def test_an_operator_widens_the_formation_sends_the_payload_elsewhere_rejoins_an
         link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 4, 0, 0, 0, 0))
         assert ack(link, M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_ACCEPTED
         assert wait(link, "MISSION_ITEM_REACHED", lambda m: m.seq == 4, timeout=60.0)
-        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, 0, 0, 0, 0, 0))
+        link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0,
+                                                      0, 0, 0, 0, 0, 0, 0))
         assert ack(link, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
         rtl = (4 << 16) | (5 << 24)
         assert wait(link, "HEARTBEAT", lambda m: m.custom_mode == rtl, timeout=5.0)
@@ -377,6 +378,7 @@ def test_an_item_passed_between_two_updates_is_reached():
     though neither position is within it."""
     from quadlift.gcs.payload_vehicle import PayloadVehicle
     from quadlift.mavlink_bridge.mission_protocol import MissionItem
+
     from quadlift.mission import load_mission
 
     pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36690, "127.0.0.1", 36590)

@@ -235,7 +235,8 @@ class Operation:
 
     def _leg(self, p0, p1, speed: float, accel: float) -> float:
         """The quintic law's time (quadlift.route) from p0 to p1 within speed and accel."""
-        return max(leg_time(float(np.linalg.norm(np.asarray(p1) - np.asarray(p0))), speed, accel), MIN_PHASE_S)
+        distance = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0)))
+        return max(leg_time(distance, speed, accel), MIN_PHASE_S)
 
     def _transfer(self, t: float, p, v, a, duration: float | None) -> None:
         """The transfer's path: from (p, v, a) to rest above the set-down point, over ``duration``
