@@ -217,6 +217,14 @@ class GroundStation:
         sys.stderr.write(f"\rgcs: {text}\n")
         sys.stderr.flush()
 
+    def _alarm(self, text: str, severity: int = M.MAV_SEVERITY_WARNING) -> None:
+        """A fault, or the flight's end: said, and sent as the payload vehicle's STATUSTEXT, so a
+        ground station's operator reads it where the payload is (the vehicles' own words they
+        see from the vehicles themselves)."""
+        self._say(text)
+        if self.vehicle is not None:
+            self.vehicle.statustext(text, severity)
+
     def connect(self) -> None:
         """Heartbeats, identity, parameters, telemetry rates, and the payload stream.
 
@@ -583,12 +591,12 @@ class GroundStation:
                     self._stale_since = self._clock()
                     self._held_from_us = self.answered_us
                     self.counters["stale_events"] += 1
-                    self._say(f"{why}: commanding Hold")
+                    self._alarm(f"{why}: commanding Hold")
                     self._hold = self.fleet.set_mode(px4.AUTO, px4.AUTO_LOITER, None, self._clock(),
                                                      **self._retry)
                     self._offboard = None
                 elif self._clock() - self._stale_since > cfg.give_up_s:
-                    self._say(f"{why}: giving up after {cfg.give_up_s:g} s")
+                    self._alarm(f"{why}: giving up after {cfg.give_up_s:g} s", M.MAV_SEVERITY_CRITICAL)
                     self.reason = f"{why} (gave up after {cfg.give_up_s:g} s)"
                     if t_us is not None:
                         self._answer_clock(t_us)
@@ -613,7 +621,7 @@ class GroundStation:
                 self._resume = True
             self._control(t_us, now)
             if self._stale_since is not None:  # after the tick's setpoints: PX4 wants a stream
-                self._say("data fresh again: re-engaging OFFBOARD")
+                self._alarm("data fresh again: re-engaging OFFBOARD", M.MAV_SEVERITY_NOTICE)
                 # a Hold still being retried (its sends were lost in the outage) would land after
                 # the OFFBOARD request and hold the fleet again: measured, 2 s of sim time lost
                 self._hold = None
@@ -627,7 +635,7 @@ class GroundStation:
                 return "lost"
             if (why := self._envelope(t_us)) is not None:
                 self.reason = why
-                self._say(f"safety envelope left: {why}")
+                self._alarm(f"safety envelope left: {why}", M.MAV_SEVERITY_CRITICAL)
                 return "diverged"
             if self.op is not None and (end := self._operation_end()) is not None:
                 return end
@@ -722,7 +730,7 @@ class GroundStation:
             if out and now < self._next_offboard:
                 self._hb_checked = -1  # look again once the pause is over
             elif out:
-                self._say(f"vehicle(s) {[i + 1 for i in out]} left OFFBOARD: asking them back")
+                self._alarm(f"vehicle(s) {[i + 1 for i in out]} left OFFBOARD: asking them back")
                 self.counters["reengaged"] += 1
                 self.losses.rearm()
                 self._request_offboard(out)
@@ -742,7 +750,7 @@ class GroundStation:
             self._phases_said += 1
         if op.failed:
             self.reason = f"operation {op.failed}"
-            self._say(self.reason)
+            self._alarm(self.reason, M.MAV_SEVERITY_CRITICAL)
             return "diverged"
         if op.finished and self._lost_reason is not None:  # set down early, landed: still a loss
             self.reason = self._lost_reason
@@ -772,7 +780,7 @@ class GroundStation:
             self._set_down = r.released  # the flight goes on to land, then ends lost
         if not r.released:
             return
-        self._say(f"{r.what}: releasing its cable and terminating it; {r.why}"
+        self._alarm(f"{r.what}: releasing its cable and terminating it; {r.why}"
                   + ("" if r.carry_on else "; setting the payload down where it is"))
         now = self._clock()
         self._releases += [self.fleet.start_command(M.MAV_CMD_DO_GRIPPER, (1, M.GRIPPER_ACTION_RELEASE),
@@ -955,14 +963,15 @@ class GroundStation:
             self._progress(self.latest.t)
             sys.stderr.write("\n")
         self._keeping_up(self.answered_us, final=True)
+        severity = M.MAV_SEVERITY_INFO if status == "completed" else M.MAV_SEVERITY_CRITICAL
         if self.reason:
-            self._say(f"{status}: {self.reason}")
+            self._alarm(f"{status}: {self.reason}", severity)
         if self.op is not None and self.op.finished:
             self.status = self._land_and_disarm(status)
             return
         res = self._final(px4.AUTO, px4.AUTO_LOITER)
         held = [i + 1 for i, r in res.items() if r == M.MAV_RESULT_ACCEPTED]
-        self._say(f"{status}; Hold accepted by vehicle(s) {held}")
+        self._alarm(f"{status}; Hold accepted by vehicle(s) {held}", severity)
         self.held = held
         if self.cfg.at_end == "disarm":
             res = self._final(None, None, M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))
@@ -984,10 +993,11 @@ class GroundStation:
         self._relay_statustexts()
         if armed:
             self.reason = f"vehicle(s) {armed} still armed 15 s after landing"
-            self._say(f"{self.reason}: force-disarming")
+            self._alarm(f"{self.reason}: force-disarming", M.MAV_SEVERITY_CRITICAL)
             self._final(None, None, M.MAV_CMD_COMPONENT_ARM_DISARM, (0, 21196))
             return "diverged"
-        self._say(f"{status}: the payload set down, every vehicle landed and disarmed")
+        self._alarm(f"{status}: the payload set down, every vehicle landed and disarmed",
+                    M.MAV_SEVERITY_INFO if status == "completed" else M.MAV_SEVERITY_CRITICAL)
         return status
 
     def _stand_down(self, vehicles) -> None:

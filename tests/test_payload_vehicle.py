@@ -84,6 +84,44 @@ def wait(link, kind, pred=lambda m: True, timeout=10.0):
     return m
 
 
+def fly_watching(link, fly, kinds) -> tuple[str, str, list]:
+    """``fly``'s stdout and stderr once it exits (600 s at most), and the payload vehicle's
+    messages of ``kinds`` meanwhile (read in a thread: the pipes must be read too)."""
+    seen, done = [], threading.Event()
+
+    def watch():
+        while not done.is_set():
+            m = link.recv_match(kinds, 100, None, 0.5)
+            if m is not None:
+                seen.append(m)
+
+    worker = threading.Thread(target=watch, daemon=True)
+    worker.start()
+    try:
+        out, err = fly.communicate(timeout=600)
+    finally:
+        done.set()
+        worker.join()
+    while (m := link.recv_match(kinds, 100, None, 0.2)) is not None:  # what came last
+        seen.append(m)
+    return out, err, seen
+
+
+def joined_texts(msgs) -> list[str]:
+    """STATUSTEXTs with their MAVLink 2 chunks (same id, chunk_seq in order) joined."""
+    out, parts = [], {}
+    for m in msgs:
+        if m.get_type() != "STATUSTEXT":
+            continue
+        if not m.id:
+            out.append(m.text)
+            continue
+        parts.setdefault(m.id, []).append(m.text)
+        if len(m.text) < 50:
+            out.append("".join(parts.pop(m.id)))
+    return out
+
+
 def upload(link, mission):
     link.send(100, M.MAVLink_mission_count_message(100, 1, len(mission), 0))
     sent = set()
@@ -142,35 +180,17 @@ def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_bac
             M.MAV_RESULT_ACCEPTED
         link.send(100, M.MAVLink_mission_clear_all_message(100, 1, 0))  # not under a flying mission
         assert wait(link, "MISSION_ACK").type == M.MAV_MISSION_DENIED
-        reached, current, modes = [], set(), set()
-        done = threading.Event()
-
-        def watch():
-            while not done.is_set():
-                m = link.recv_match(("MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT"), 100, None, 0.5)
-                if m is None:
-                    continue
-                if m.get_type() == "MISSION_ITEM_REACHED":
-                    reached.append(m.seq)
-                elif m.get_type() == "MISSION_CURRENT":
-                    current.add(m.seq)
-                else:
-                    modes.add(m.custom_mode)
-
-        t = threading.Thread(target=watch, daemon=True)
-        t.start()
-        out, err = fly.communicate(timeout=600)
-        done.set()
-        t.join()
+        out, err, seen = fly_watching(link, fly, ("MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT"))
     finally:
         stop(fly)
         link.close()
     assert fly.returncode == 0 and out.splitlines()[0] == "status: completed", out + err[-3000:]
     assert "mission started: 8 items" in err
     nav = [k for k, it in enumerate(mission) if it[0] != M.MAV_CMD_DO_CHANGE_SPEED]
+    reached = [m.seq for m in seen if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == nav, reached  # every item reached, in order
-    assert current >= set(range(len(mission)))
-    assert {TAKEOFF, MISSION, LAND} <= modes
+    assert {m.seq for m in seen if m.get_type() == "MISSION_CURRENT"} >= set(range(len(mission)))
+    assert {TAKEOFF, MISSION, LAND} <= {m.custom_mode for m in seen if m.get_type() == "HEARTBEAT"}
     s = json.loads((tmp_path / "fly" / "summary.json").read_text())
     assert all(p["outcome"] == "completed" for p in s["operation"]["phases"])
     assert s["payload_vehicle"]["uploads"] == 1 and s["payload_vehicle"]["refused"] == 1
@@ -318,11 +338,15 @@ def test_an_operator_widens_the_formation_sends_the_payload_elsewhere_rejoins_an
         assert ack(link, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == M.MAV_RESULT_ACCEPTED
         rtl = (4 << 16) | (5 << 24)
         assert wait(link, "HEARTBEAT", lambda m: m.custom_mode == rtl, timeout=5.0)
-        out, err = fly.communicate(timeout=600)
+        out, err, said_then = fly_watching(link, fly, "STATUSTEXT")
     finally:
         stop(fly)
         link.close()
     assert fly.returncode == 0 and out.splitlines()[0] == "status: completed", out + err[-3000:]
+    # the operator reads the end where the payload is (and each phase on the way)
+    texts = joined_texts(said_then)
+    assert "completed: the payload set down, every vehicle landed and disarmed" in texts, texts
+    assert {"Payload: setdown", "Payload: done"} <= set(texts), texts
     s = json.loads((tmp_path / "fly" / "summary.json").read_text())
     orders = [(o["order"], o["done"]) for o in s["operator_orders"]]
     assert orders == [("set QL_CABLE_ANG = 30", True), ("goto", True), ("goto", True), ("resume", True),
