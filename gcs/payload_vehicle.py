@@ -543,7 +543,11 @@ class PayloadVehicle:
         return None
 
     def _deny(self, what: str) -> int:
-        self.statustext(f"{what} denied in phase {self.phase or 'before the start'}", M.MAV_SEVERITY_WARNING)
+        if self.phase in FLYING and not self.mission.operation.enabled:
+            why = "the mission has no [operation] (no ground to set the payload down on)"
+        else:
+            why = f"in phase {self.phase or 'before the start'}"
+        self.statustext(f"{what} denied {why}", M.MAV_SEVERITY_WARNING)
         return M.MAV_RESULT_DENIED
 
     def _start(self) -> int:

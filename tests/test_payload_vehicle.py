@@ -417,3 +417,44 @@ def test_an_item_passed_between_two_updates_is_reached():
         assert pv.summary()["reached"] == 3  # (the speed change, then the waypoint: seq 2)
     finally:
         pv.close()
+
+
+def test_orders_that_need_an_operation_are_denied_on_a_mission_without_one():
+    """The paper's in-air flight (missions/paper.toml, no [operation], no ground): a go-to, a
+    return and a landing are denied over a real socket, each with the reason."""
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+
+    from quadlift.mission import load_mission
+
+    link = GcsLink(36595)
+    paper = load_mission(ROOT / "missions" / "paper.toml")
+    pv = PayloadVehicle(paper, "127.0.0.1", 36695, "127.0.0.1", 36595)
+    try:
+        pv.update(30.0, [0.0, 4.0, 16.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0], "route", True)
+        pv.serve(time.monotonic())
+        assert wait(link, "HEARTBEAT", timeout=2.0)
+        commands = [M.MAVLink_command_int_message(100, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                                  M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan,
+                                                  round(LAT0 * 1e7), round(LON0 * 1e7), 16.0),
+                    *(M.MAVLink_command_long_message(100, 1, cmd, 0, 0, 0, 0, 0, 0, 0, 0)
+                      for cmd in (M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LAND))]
+        results, texts = [], []
+        for msg in commands:
+            link.send(100, msg)
+            end = time.monotonic() + 2.0
+            while time.monotonic() < end and len(results) < len(texts) + 1:
+                pv.serve(time.monotonic())
+                m = link.recv_match(("COMMAND_ACK", "STATUSTEXT"), 100, None, 0.05)
+                if m is not None and m.get_type() == "COMMAND_ACK":
+                    results.append(m.result)
+            while (m := link.recv_match("STATUSTEXT", 100, None, 0.1)) is not None:
+                texts.append(m)
+        assert results == [M.MAV_RESULT_DENIED] * 3, results
+        said = joined_texts(texts)
+        assert [t.split(" denied ")[0] for t in said] == ["Go-to", "Return", "Land"], said
+        assert all(t.endswith("the mission has no [operation] (no ground to set the payload down on)")
+                   for t in said), said
+        assert not pv.requests
+    finally:
+        pv.close()
+        link.close()
