@@ -544,10 +544,10 @@ class PayloadVehicle:
 
     def _deny(self, what: str) -> int:
         if self.phase in FLYING and not self.mission.operation.enabled:
-            why = "the mission has no [operation] (no ground to set the payload down on)"
+            why = ": the mission has no [operation] (no ground to set the payload down on)"
         else:
-            why = f"in phase {self.phase or 'before the start'}"
-        self.statustext(f"{what} denied {why}", M.MAV_SEVERITY_WARNING)
+            why = f" in phase {self.phase or 'before the start'}"
+        self.statustext(f"{what} denied{why}", M.MAV_SEVERITY_WARNING)
         return M.MAV_RESULT_DENIED
 
     def _start(self) -> int:
@@ -569,7 +569,8 @@ class PayloadVehicle:
 
     def summary(self) -> dict:
         return {"sysid": self.sysid, "mission_items": len(self.missions.items), "started": self.start_asked,
-                "reached": self._reached + 1, **self.counters, **self.missions.counters}
+                "reached": self._reached + 1, **self.counters, **self.missions.counters,
+                "link_counters": dict(self.link.stats)}
 
     def close(self) -> None:
         self.link.close()

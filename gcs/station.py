@@ -89,7 +89,8 @@ class GcsConfig:
     predict: bool = True  # carry states forward to the time the command acts (control.align)
     command_timeout_s: float = 0.15  # a request unanswered this long is sent again (> a radio round trip)
     command_tries: int = 25  # sends per request before it counts as unanswered
-    sign_passphrase: str | None = None  # MAVLink 2 signing on every vehicle link (mavlink_bridge.signing)
+    # MAVLink 2 signing on every vehicle link and the payload vehicle's (mavlink_bridge.signing)
+    sign_passphrase: str | None = None
     gcs_host: str = "127.0.0.1"  # where the payload vehicle sends until a ground station talks to it
     gcs_port: int = 14550  # ... on this port (QGroundControl listens there)
     payload_port: int = 18620  # the payload vehicle's own port (past the vehicles' 18570 + i, clear of
@@ -305,6 +306,8 @@ class GroundStation:
         except OSError as e:
             raise GcsError(f"cannot bind the payload vehicle's port {cfg.bind}:{cfg.payload_port}: "
                            f"{e.strerror}") from None
+        if cfg.sign_passphrase is not None:  # it takes orders (Land, go-to, parameters): as the vehicles do
+            self.vehicle.link.enable_signing(cfg.sign_passphrase)
         if not cfg.await_mission_s:
             self.vehicle.load(route_mission_items(self.mission))
 
@@ -1009,7 +1012,9 @@ class GroundStation:
     def _keep_ticking(self, timeout: float) -> None:
         """Read the links and keep a lockstep simulator ticking after the flight (so the vehicles'
         own modes fly on sim time): impaired, clock answers only; perfect, idle setpoints stamped
-        with the tick (a vehicle not in OFFBOARD ignores them)."""
+        with the tick (a vehicle not in OFFBOARD ignores them). The payload vehicle answers on
+        (its phase done, the fleet landing and disarming)."""
+        self._serve_payload_vehicle()
         if not self._pump(timeout):
             return
         if self._beat_mode and self._clock_us > self.beat_us:

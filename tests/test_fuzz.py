@@ -1,9 +1,10 @@
-"""The fuzz campaign: 100,000 bad datagrams at every vehicle port and at the station during a
-signed lockstep flight. Random bytes, mutated valid frames (bit flips, truncation), valid
-frames of other systems (sysid 200-250: a quadrotor's HEARTBEAT, LOCAL_POSITION_NED,
-SET_ATTITUDE_TARGET, STATUSTEXT, a forced disarm), frames signed with a wrong key, and the
-station's own signed frames replayed from an earlier flight. Nothing crashes, the bad
-frames are counted, and the flight's numbers are those of the same flight left alone."""
+"""The fuzz campaign: 100,000 bad datagrams at every vehicle port, at the station and at the
+payload vehicle during a signed lockstep flight. Random bytes, mutated valid frames (bit flips,
+truncation), valid frames of other systems (sysid 200-250: a quadrotor's HEARTBEAT,
+LOCAL_POSITION_NED, SET_ATTITUDE_TARGET, STATUSTEXT, a forced disarm), frames signed with a
+wrong key, and the station's own signed frames replayed from an earlier flight. Nothing
+crashes, the bad frames are counted, and the flight's numbers are those of the same flight left
+alone."""
 
 import json
 import os
@@ -70,7 +71,8 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
     replay = _replayed_frames(tmp_path / "calm" / "gcs.tlog")
     assert len(replay) > 1000
     ports = ([p + off + i for p in (18570, 14580) for i in range(4)]  # the vehicles' GCS and API links
-             + [api_port(14540 + off, i) for i in range(4)])  # the station's links
+             + [api_port(14540 + off, i) for i in range(4)]  # the station's links
+             + [18620 + off])  # the payload vehicle's (signed too: it takes orders)
     stop, sent = threading.Event(), {"n": 0}
 
     def fuzz():
@@ -105,15 +107,20 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
     assert sent["n"] == FRAMES, f"the flight ended after {sent['n']} of {FRAMES} fuzz frames"
     calm = json.loads((tmp_path / "calm" / "summary.json").read_text())
     fuzzed = json.loads((tmp_path / "fuzzed" / "summary.json").read_text())
+    payload, payload_calm = fuzzed.pop("payload_vehicle"), calm.pop("payload_vehicle")
     assert {k: v for k, v in fuzzed.items() if k not in WALL_FIELDS} == \
         {k: v for k, v in calm.items() if k not in WALL_FIELDS}
+    untouched = ("mission_items", "started", "reached", "commands", "bad_input", "uploads")
+    assert {k: payload[k] for k in untouched} == {k: payload_calm[k] for k in untouched}  # no order got in
     sim = json.loads((tmp_path / "fuzzed" / "sitl_summary.json").read_text())["link_counters"]
-    station = fuzzed["link_counters"]
-    bad = sum(sim.get(k, 0) + station.get(k, 0) for k in BAD_KINDS)
+    station, at_payload = fuzzed["link_counters"], payload["link_counters"]
+    bad = sum(sim.get(k, 0) + station.get(k, 0) + at_payload.get(k, 0) for k in BAD_KINDS)
     calm_sim = json.loads((tmp_path / "calm" / "sitl_summary.json").read_text())["link_counters"]
     heard = (sim["rx_datagrams"] - calm_sim["rx_datagrams"]
-             + station["rx_datagrams"] - calm["link_counters"]["rx_datagrams"])
+             + station["rx_datagrams"] - calm["link_counters"]["rx_datagrams"]
+             + at_payload.get("rx_datagrams", 0) - payload_calm["link_counters"].get("rx_datagrams", 0))
     assert heard > 0.95 * FRAMES, (heard, sim, station)  # (UDP may drop a few under load)
     assert bad >= 0.95 * heard, (bad, heard, sim, station)  # every bad datagram counted, once or more
     assert sim["bad_signature"] > 0 and sim["unsigned_refused"] > 0 and station["unsigned_refused"] > 0
+    assert at_payload["unsigned_refused"] > 0 and at_payload["bad_signature"] > 0
     assert os.path.getsize(tmp_path / "fuzzed" / "flight.npz") > 0

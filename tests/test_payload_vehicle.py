@@ -441,19 +441,21 @@ def test_orders_that_need_an_operation_are_denied_on_a_mission_without_one():
         results, texts = [], []
         for msg in commands:
             link.send(100, msg)
-            end = time.monotonic() + 2.0
-            while time.monotonic() < end and len(results) < len(texts) + 1:
+            end, acked = time.monotonic() + 2.0, False
+            while time.monotonic() < end and not acked:
                 pv.serve(time.monotonic())
                 m = link.recv_match(("COMMAND_ACK", "STATUSTEXT"), 100, None, 0.05)
                 if m is not None and m.get_type() == "COMMAND_ACK":
                     results.append(m.result)
-            while (m := link.recv_match("STATUSTEXT", 100, None, 0.1)) is not None:
-                texts.append(m)
+                    acked = True
+                elif m is not None:
+                    texts.append(m)
+        while (m := link.recv_match("STATUSTEXT", 100, None, 0.1)) is not None:
+            texts.append(m)
         assert results == [M.MAV_RESULT_DENIED] * 3, results
-        said = joined_texts(texts)
-        assert [t.split(" denied ")[0] for t in said] == ["Go-to", "Return", "Land"], said
-        assert all(t.endswith("the mission has no [operation] (no ground to set the payload down on)")
-                   for t in said), said
+        said = [t for t in joined_texts(texts) if not t.startswith("Payload: ")]
+        why = "denied: the mission has no [operation] (no ground to set the payload down on)"
+        assert said == [f"{what} {why}" for what in ("Go-to", "Return", "Land")], said
         assert not pv.requests
     finally:
         pv.close()

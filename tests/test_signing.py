@@ -171,3 +171,40 @@ def test_mavproxy_with_the_key_reads_parameters_and_without_it_is_refused(tmp_pa
     assert got not in bare, bare[-2000:]
     assert "Unsigned MAVLink refused: signing on" in bare, bare[-2000:]
     assert status.get("unsigned_refused", 0) > 0, status
+
+
+def test_with_signing_on_the_payload_vehicle_takes_orders_signed_with_the_key_only():
+    """The payload vehicle takes orders (Land, go-to, parameters): with signing on, as the
+    station turns it on with --sign, an unsigned or wrongly signed Land is refused and counted,
+    never carried out; the same Land signed with the key is acknowledged and queued."""
+    import numpy as np
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+
+    from quadlift.mission import load_mission
+
+    pv = PayloadVehicle(load_mission(ROOT / "missions" / "lift.toml"), "127.0.0.1", 36710, "127.0.0.1", 36711)
+    pv.link.enable_signing("payload key")
+    pv.update(30.0, [0.0, 3.0, 5.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0], "route", True)
+    land = M.MAVLink_command_long_message(100, 1, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0)
+    try:
+        for port, key in ((36712, None), (36713, "another key"), (36714, "payload key")):
+            client = UdpLink("127.0.0.1", port, "127.0.0.1", 36710, 255, name="qgc")
+            if key is not None:
+                client.enable_signing(key)
+            client.send(GCS_HB)  # (a ground station's heartbeat: the vehicle answers where it comes from)
+            client.send(land)
+            acks = []
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end and not acks:
+                pv.serve(time.monotonic())
+                acks = [m for m in client.receive() if m.get_type() == "COMMAND_ACK"]
+                time.sleep(0.01)
+            client.close()
+            if key == "payload key":
+                assert [a.result for a in acks] == [M.MAV_RESULT_ACCEPTED]
+            else:
+                assert not acks and not pv.requests, (key, acks, pv.requests)
+        assert pv.requests == [("land",)]
+        assert pv.link.stats["unsigned_refused"] >= 1 and pv.link.stats["bad_signature"] >= 1, pv.link.stats
+    finally:
+        pv.close()
