@@ -569,8 +569,7 @@ class PayloadVehicle:
 
     def summary(self) -> dict:
         return {"sysid": self.sysid, "mission_items": len(self.missions.items), "started": self.start_asked,
-                "reached": self._reached + 1, **self.counters, **self.missions.counters,
-                "link_counters": dict(self.link.stats)}
+                "reached": self._reached + 1, **self.counters, **self.missions.counters}
 
     def close(self) -> None:
         self.link.close()

@@ -1073,6 +1073,7 @@ class GroundStation:
             "link_counters": dict(self.fleet.link_counters()),
             "payload_counters": dict(self.payload.counters) if self.payload else {},
             "payload_vehicle": self.vehicle.summary() if self.vehicle else None,
+            "payload_vehicle_link_counters": dict(self.vehicle.link.stats) if self.vehicle else {},
             "operator_orders": self.operator_orders,
             **({"operation": self.op.summary()} if self.op is not None else {}),
         }

@@ -113,12 +113,13 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
     untouched = ("mission_items", "started", "reached", "commands", "bad_input", "uploads")
     assert {k: payload[k] for k in untouched} == {k: payload_calm[k] for k in untouched}  # no order got in
     sim = json.loads((tmp_path / "fuzzed" / "sitl_summary.json").read_text())["link_counters"]
-    station, at_payload = fuzzed["link_counters"], payload["link_counters"]
+    station, at_payload = fuzzed["link_counters"], fuzzed["payload_vehicle_link_counters"]
     bad = sum(sim.get(k, 0) + station.get(k, 0) + at_payload.get(k, 0) for k in BAD_KINDS)
     calm_sim = json.loads((tmp_path / "calm" / "sitl_summary.json").read_text())["link_counters"]
     heard = (sim["rx_datagrams"] - calm_sim["rx_datagrams"]
              + station["rx_datagrams"] - calm["link_counters"]["rx_datagrams"]
-             + at_payload.get("rx_datagrams", 0) - payload_calm["link_counters"].get("rx_datagrams", 0))
+             + at_payload.get("rx_datagrams", 0)
+             - calm["payload_vehicle_link_counters"].get("rx_datagrams", 0))
     assert heard > 0.95 * FRAMES, (heard, sim, station)  # (UDP may drop a few under load)
     assert bad >= 0.95 * heard, (bad, heard, sim, station)  # every bad datagram counted, once or more
     assert sim["bad_signature"] > 0 and sim["unsigned_refused"] > 0 and station["unsigned_refused"] > 0

@@ -30,7 +30,8 @@ ENV = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT))
 # everything else in summary.json must be identical between two lockstep flights
 WALL_FIELDS = {"wall_s", "realtime_factor", "loop_jitter_p99_ms", "loop_period_median_ms",
                "latency_median_ms", "latency_p99_ms", "fly_wall_s", "sim", "mission_source",
-               "link_counters", "payload_counters", "resent_ticks", "keeping_up"}
+               "link_counters", "payload_counters", "payload_vehicle_link_counters", "resent_ticks",
+               "keeping_up"}
 
 
 def short_paper(tmp_path, duration=14.0):
@@ -513,7 +514,9 @@ def test_fly_in_real_time_takes_over_at_sim_time_zero(tmp_path):
     r = fly(mission, tmp_path / "rt", "--speedup", "2", offset=1800)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "rt" / "summary.json").read_text())
-    assert s["status"] == "completed" and s["control_start_s"] == 0.0
+    # (0.0 on a quiet machine; under load the OFFBOARD acks can be read a tick after the clock
+    # started: 0.005 s seen once in a CI run)
+    assert s["status"] == "completed" and s["control_start_s"] <= 0.010
     assert s["sim"]["crashes"] == [] and s["held_vehicles"] == [1, 2, 3, 4]
     assert s["keeping_up"]["payload_samples_per_tick"] > 0.5  # ticks on its clock, on the newest samples
     assert "force-disarm" not in r.stderr
