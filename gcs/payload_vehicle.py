@@ -136,7 +136,7 @@ class PayloadVehicle:
         self.home_z = mission.ground.altitude_m if mission.ground.enabled else self.launch[2]
         f, sf = mission.formation, mission.safety
         self._angles = np.array([f.desired_roll_rad, f.desired_pitch_rad], float)
-        self.angle0_deg = math.degrees(float(np.abs(self._angles).min()))  # QL_CABLE_ANG's default
+        self.angle0_deg = math.degrees(float(np.abs(self._angles).max()))  # QL_CABLE_ANG's default
         a0 = self.angle0_deg
         self.params = p = ParamTable()
         p.add("QL_RT_SPEED", REAL32, DEFAULT_SPEED_M_S, 0.05, 5.0,
@@ -151,8 +151,9 @@ class PayloadVehicle:
         p.add("GF_MAX_VER_DIST", REAL32, 120.0, 1.0, 1000.0,
               "a go-to higher than this above home is refused (m)")
         p.add("QL_CABLE_ANG", REAL32, a0, min(15.0, a0), max(35.0, a0),
-              "the formation's cable angles (deg): the mission's smallest roll / pitch; setting it "
-              "scales them all, reached at 2 deg/s")
+              "the formation's cable angles (deg): the mission's largest roll / pitch; setting it "
+              "scales them all, reached at 2 deg/s (read-only for a formation of vertical cables)",
+              readonly=a0 < 1e-6)
         p.add("QL_ENV_ERR", REAL32, sf.payload_error_m, 0.1, 10.0,
               "safety envelope: the payload's largest distance from its path (m)")
         p.add("QL_ENV_CABLE", REAL32, sf.max_cable_angle_deg, 20.0, 89.0,
@@ -384,6 +385,8 @@ class PayloadVehicle:
         """PARAM_SET: within the parameter's bounds and the ones between them (the cable angles
         against the acceleration limit and the envelope), or refused with a STATUSTEXT saying
         why (the PARAM_VALUE that answers it then holds the value unchanged, as PX4 does)."""
+        if p.readonly:
+            return
         v = float(wire)
         params = self.params
         angle = v if p.name == "QL_CABLE_ANG" else params["QL_CABLE_ANG"]

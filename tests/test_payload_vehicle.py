@@ -460,3 +460,30 @@ def test_orders_that_need_an_operation_are_denied_on_a_mission_without_one():
     finally:
         pv.close()
         link.close()
+
+
+def test_the_cable_angle_parameter_scales_an_uneven_formation_by_its_largest_angle():
+    """missions/hexa.toml's cables lean 8.5 to 33.9 deg in roll and pitch: QL_CABLE_ANG shows
+    the largest, 33.9, and 30 asks the station for every angle times 30 / 33.9 (scaling by the
+    smallest, 8.5, would have asked for 106 deg)."""
+    from quadlift.gcs.payload_vehicle import PayloadVehicle
+
+    from quadlift.mission import load_mission
+
+    link = GcsLink(36596)
+    pv = PayloadVehicle(load_mission(ROOT / "missions" / "hexa.toml"), "127.0.0.1", 36696, "127.0.0.1", 36596)
+    try:
+        assert pv.params["QL_CABLE_ANG"] == pytest.approx(33.85, abs=0.01)
+        pv.serve(time.monotonic())
+        assert wait(link, "HEARTBEAT", timeout=2.0)
+        link.send(100, M.MAVLink_param_set_message(100, 1, b"QL_CABLE_ANG", 30.0, M.MAV_PARAM_TYPE_REAL32))
+        end, value = time.monotonic() + 2.0, None
+        while value is None and time.monotonic() < end:
+            pv.serve(time.monotonic())
+            m = link.recv_match("PARAM_VALUE", 100, None, 0.05)
+            value = None if m is None else m.param_value
+        assert value == 30.0 and pv.requests == [("set", "QL_CABLE_ANG", 30.0)]
+        assert 30.0 / pv.angle0_deg == pytest.approx(0.886, abs=0.001)
+    finally:
+        pv.close()
+        link.close()
