@@ -90,26 +90,28 @@ def test_mavproxy_loads_lists_and_starts_a_route_on_the_payload_vehicle(tmp_path
 
 
 # ---------------------------------------------------------------- the MAVSDK client (own process)
-async def payload_system(m):
-    """MAVSDK's system 100, once discovered (10 s)."""
-    for _ in range(100):
-        for s in await m.get_systems():
-            if await s.get_system_id() == 100:
-                return s
-        await asyncio.sleep(0.1)
-    raise AssertionError("system 100 not discovered")
+@contextlib.asynccontextmanager
+async def payload_system(port: int):
+    """MAVSDK as a ground station on ``port``, and its system 100 once discovered (10 s)."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        for _ in range(100):
+            for system in await m.get_systems():
+                if await system.get_system_id() == 100:
+                    yield system
+                    return
+            await asyncio.sleep(0.1)
+        raise AssertionError("system 100 not discovered")
 
 
 async def client(port: int) -> dict:
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission import MissionAsync
     from mavsdk.plugins.mission import MissionItem, MissionPlan
 
     out: dict = {}
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(cfg) as m:
-        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
-        payload = await payload_system(m)
+    async with payload_system(port) as payload:
         out["autopilot"] = int(await payload.autopilot_type())
         mission = MissionAsync(payload)
 
@@ -207,14 +209,10 @@ def test_mavsdk_uploads_and_starts_a_mission_on_the_payload_vehicle(tmp_path):
 
 async def action_client(port: int) -> dict:
     """MAVSDK's action plugin: a go-to (its goto_location), then a return (return_to_launch)."""
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
 
     out: dict = {}
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(cfg) as m:
-        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
-        payload = await payload_system(m)
+    async with payload_system(port) as payload:
         action = ActionAsync(payload)
         lat, lon = geo(4.0, 2.0)
         await action.goto_location(lat, lon, 488.0 + 6.0, math.nan)
