@@ -82,14 +82,17 @@ def upload(link, mission) -> tuple[int, int]:
 
 
 def download(link) -> list:
-    """As QGroundControl downloads: the list, then each item, each asked again until it comes."""
-    count = None
+    """As QGroundControl downloads: the list, then each item, each asked again until it comes
+    (60 s at most)."""
+    count, end = None, time.monotonic() + 60.0
     while count is None:
+        assert time.monotonic() < end, "no MISSION_COUNT in 60 s"
         link.send(100, M.MAVLink_mission_request_list_message(100, 1, 0))
         m = link.recv_match("MISSION_COUNT", 100, None, RETRY_S)
         count = m.count if m is not None else None
     got = []
     while len(got) < count:
+        assert time.monotonic() < end, f"download not done in 60 s: {len(got)} of {count} items"
         seq = len(got)
         link.send(100, M.MAVLink_mission_request_int_message(100, 1, seq, 0))
         m = link.recv_match("MISSION_ITEM_INT", 100, lambda m, k=seq: m.seq == k, RETRY_S)
