@@ -60,6 +60,8 @@ class Envelope:
             return (f"payload at z = {p_p[2]:.2f} m below the floor "
                     f"{sf.altitude_floor_m:g} m at t = {t:.2f} s")
         keep = self._keep
+        if keep == []:  # every vehicle released: no vehicle or cable left to bound
+            return None
         if keep is None:
             low, low_z, steep, cos = lowest_and_steepest(quad_p, p_p, q_p, self._attach)
         else:
