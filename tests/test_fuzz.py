@@ -57,6 +57,12 @@ def _replayed_frames(tlog) -> list[bytes]:
     return out
 
 
+def bound_udp_ports() -> set[int]:
+    """The local ports of this machine's bound IPv4 UDP sockets (Linux's /proc/net/udp)."""
+    with open("/proc/net/udp") as f:
+        return {int(line.split()[1].rsplit(":", 1)[1], 16) for line in f.readlines()[1:]}
+
+
 def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
     # 90 s of sim: the fuzzer needs ~13 s wall, and a 60 s lockstep flight took as little as
     # 12 s on a quiet machine (the flight ended with 99,300 of the 100,000 sent)
@@ -76,7 +82,13 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
     stop, sent = threading.Event(), {"n": 0}
 
     def fuzz():
-        time.sleep(3.0)  # the station flies (and its signed streams are newer than the replays)
+        # a datagram to a port not yet bound is lost, never heard: wait for the last of them (the
+        # station's, ~6 s after the launch on a quiet machine), then for the station to fly (its
+        # signed streams newer than the replays)
+        end = time.monotonic() + 120.0
+        while not stop.is_set() and not set(ports) <= bound_udp_ports() and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(1.0)
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         while not stop.is_set() and sent["n"] < FRAMES:
             kind = rnd.randrange(5)
@@ -120,7 +132,7 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
              + station["rx_datagrams"] - calm["link_counters"]["rx_datagrams"]
              + at_payload.get("rx_datagrams", 0)
              - calm["payload_vehicle_link_counters"].get("rx_datagrams", 0))
-    assert heard > 0.95 * FRAMES, (heard, sim, station)  # (UDP may drop a few under load)
+    assert heard > 0.99 * FRAMES, (heard, sim, station)  # (UDP may drop a few under load)
     assert bad >= 0.95 * heard, (bad, heard, sim, station)  # every bad datagram counted, once or more
     assert sim["bad_signature"] > 0 and sim["unsigned_refused"] > 0 and station["unsigned_refused"] > 0
     assert at_payload["unsigned_refused"] > 0 and at_payload["bad_signature"] > 0

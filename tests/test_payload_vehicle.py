@@ -134,10 +134,12 @@ def upload(link, mission):
         link.send(100, item_msg(m.seq, mission[m.seq]))
 
 
-@pytest.mark.parametrize("clock, offset", [(["--lockstep"], 2300), (["--speedup", "4"], 2350)],
-                         ids=["lockstep", "speedup-4"])
+@pytest.mark.parametrize("clock, offset", [(["--lockstep"], 2300), (["--speedup", "1"], 2350)],
+                         ids=["lockstep", "real-time"])
 def test_a_mission_uploaded_to_the_payload_vehicle_flies_from_the_ground_and_back(tmp_path, clock, offset):
-    """In lockstep, and in real time at 4x (the simulator's clock starts as the fleet is armed)."""
+    """In lockstep, and in real time (the simulator's clock starts as the fleet is armed). Not
+    at a speed-up: the chain through MAVLink and Zenoh flies ~6x real time in lockstep on a quiet
+    machine of two cores and 2.3x on a loaded one, where a 4x flight missed ticks and diverged."""
     link = GcsLink(14550 + offset)
     fly = start_fly(tmp_path, offset, *clock)
     try:
@@ -260,14 +262,24 @@ def ack(link, command):
     return wait(link, "COMMAND_ACK", lambda m: m.command == command).result
 
 
-def settle(link, goal, seconds):
-    """The payload's (east, north, height over home) fixes for ``seconds`` of wall time."""
-    fixes, end = [], time.monotonic() + seconds
-    while time.monotonic() < end:
-        m = link.recv_match("GLOBAL_POSITION_INT", 100, None, 0.5)
+def settle(link, goal, sim_s, send=None):
+    """The sim times and the distances from ``goal`` (east, north, height over home) of the
+    payload's fixes over the next ``sim_s`` of simulated time. GLOBAL_POSITION_INT's
+    time_boot_ms is the flight's clock, so a loaded machine's slower lockstep measures the same
+    stretch of flight. ``send`` (a streamed target) is called every 0.2 s of wall time. The
+    fixes read earlier and kept while waiting for other messages are left out: they are old."""
+    for m in [m for m in link.backlog if m.get_type() == "GLOBAL_POSITION_INT"]:
+        link.backlog.remove(m)
+    fixes, end, next_send = [], time.monotonic() + 120.0, 0.0
+    while time.monotonic() < end and (len(fixes) < 2 or fixes[-1][0] - fixes[0][0] < sim_s):
+        if send is not None and time.monotonic() >= next_send:
+            send()
+            next_send = time.monotonic() + 0.2
+        m = link.recv_match("GLOBAL_POSITION_INT", 100, None, 0.2)
         if m is not None:
-            fixes.append((*enu(m), m.relative_alt * 1e-3))
-    return np.linalg.norm(np.array(fixes) - goal, axis=1)
+            fixes.append((m.time_boot_ms * 1e-3, *enu(m), m.relative_alt * 1e-3))
+    fixes = np.array(fixes)
+    return fixes[:, 0], np.linalg.norm(fixes[:, 1:] - goal, axis=1)
 
 
 def said(link, start: str) -> str:
@@ -317,18 +329,16 @@ def test_an_operator_widens_the_formation_sends_the_payload_elsewhere_rejoins_an
         assert ack(link, M.MAV_CMD_DO_REPOSITION) == M.MAV_RESULT_DENIED
         assert said(link, "Go-to") == \
             "Go-to refused: 0.5 m over the ground is below the set-down height (1.5 m)"  # in two chunks
-        off = settle(link, first, 5.0)  # ~25 s of sim time: the 5 m leg takes ~10 s
-        assert off[-10:].max() < 0.3, off
+        t, off = settle(link, first, 20.0)  # the 5 m leg takes ~10 s
+        assert off[t > t[-1] - 5.0].max() < 0.3, off  # the last 5 s of the hold
 
         lat, lon, _ = ned_to_geodetic((second[1], second[0], 0.0), LAT0, LON0, ALT0)
         target = M.MAVLink_set_position_target_global_int_message(
             0, 100, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000, round(lat * 1e7),
             round(lon * 1e7), second[2], 0, 0, 0, 0, 0, 0, 0, 0)
-        end = time.monotonic() + 5.0
-        while time.monotonic() < end:  # streamed, as an offboard script would
-            link.send(100, target)
-            off = settle(link, second, 0.2)
-        assert off.max() < 0.3, off
+        # streamed, as an offboard script would
+        t, off = settle(link, second, 20.0, send=lambda: link.send(100, target))
+        assert off[t > t[-1] - 5.0].max() < 0.3, off
 
         link.send(100, M.MAVLink_command_long_message(100, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 4, 0, 0, 0, 0))
         assert ack(link, M.MAV_CMD_DO_SET_MODE) == M.MAV_RESULT_ACCEPTED
