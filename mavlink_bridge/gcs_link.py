@@ -2,15 +2,21 @@
 
 It binds ``port``, remembers the address each system id sends from, and sends to a
 vehicle at that address. ``recv_match`` waits for a message by type, system id and an
-optional predicate, keeping everything else it reads in a short backlog.
+optional predicate, keeping everything else it reads in a backlog of the newest
+``BACKLOG_PER_TYPE`` of each type. Kept by type, a wait looks only at the kind it waits for: a
+single list of everything (four vehicles' telemetry) took each wait through 20,000 messages,
+and a test reading a lockstep flight fell seconds behind it (3 MB queued in the socket).
 """
 
 import select
 import socket
 import time
 from collections import deque
+from itertools import count
 
 from pymavlink.dialects.v20 import common as mavlink
+
+BACKLOG_PER_TYPE = 2000
 
 
 class _Sink:
@@ -33,7 +39,8 @@ class GcsLink:
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
         self.peers: dict[int, tuple] = {}
-        self.backlog: deque = deque(maxlen=20000)
+        self.backlog: dict[str, deque] = {}  # type -> (arrival number, message), oldest first
+        self._arrivals = count()
 
     def encode(self, msg) -> bytes:
         self.mav.send(msg)
@@ -63,7 +70,14 @@ class GcsLink:
         return out
 
     def pump(self, timeout: float = 0.0) -> None:
-        self.backlog.extend(self._read(timeout))
+        for m in self._read(timeout):
+            self._keep(m)
+
+    def _keep(self, m) -> None:
+        kept = self.backlog.get(t := m.get_type())
+        if kept is None:
+            kept = self.backlog[t] = deque(maxlen=BACKLOG_PER_TYPE)
+        kept.append((next(self._arrivals), m))
 
     def recv_match(self, mtype=None, sysid=None, cond=None, timeout: float = 3.0):
         types = (mtype,) if isinstance(mtype, str) else mtype
@@ -74,19 +88,30 @@ class GcsLink:
                     and (sysid is None or m.get_srcSystem() == sysid)
                     and (cond is None or cond(m)))
 
-        for m in list(self.backlog):
-            if ok(m):
-                self.backlog.remove(m)
-                return m
+        oldest = None  # (arrival, kept deque, entry) of the earliest kept match
+        for name in list(self.backlog) if types is None else types:
+            for entry in self.backlog.get(name, ()):
+                if ok(entry[1]):
+                    if oldest is None or entry[0] < oldest[0]:
+                        oldest = (entry[0], self.backlog[name], entry)
+                    break
+        if oldest is not None:
+            oldest[1].remove(oldest[2])
+            return oldest[2][1]
         while True:
             left = end - time.monotonic()
             if left <= 0:
                 return None
             for k, m in enumerate(msgs := self._read(min(left, 0.05))):
                 if ok(m):
-                    self.backlog.extend(msgs[k + 1:])
+                    for rest in msgs[k + 1:]:
+                        self._keep(rest)
                     return m
-                self.backlog.append(m)
+                self._keep(m)
+
+    def drop(self, mtype: str) -> None:
+        """Forget the kept messages of one type (older than what a wait is about)."""
+        self.backlog.pop(mtype, None)
 
     def drain(self) -> None:
         self.backlog.clear()

@@ -268,8 +268,7 @@ def settle(link, goal, sim_s, send=None):
     time_boot_ms is the flight's clock, so a loaded machine's slower lockstep measures the same
     stretch of flight. ``send`` (a streamed target) is called every 0.2 s of wall time. The
     fixes read earlier and kept while waiting for other messages are left out: they are old."""
-    for m in [m for m in link.backlog if m.get_type() == "GLOBAL_POSITION_INT"]:
-        link.backlog.remove(m)
+    link.drop("GLOBAL_POSITION_INT")
     fixes, end, next_send = [], time.monotonic() + 120.0, 0.0
     while time.monotonic() < end and (len(fixes) < 2 or fixes[-1][0] - fixes[0][0] < sim_s):
         if send is not None and time.monotonic() >= next_send:
