@@ -776,7 +776,7 @@ class GroundStation:
         its cable is gone) and fly on, or set the payload down where it is; otherwise end the
         flight (the fleet is then held) saying why."""
         s = self.latest
-        r = respond(self.mission, self.losses.lost, i, t, self.ctrl, self.op, s.position, s.velocity)
+        r = respond(self.mission, self.losses, i, t, self.ctrl, self.op, s.position, s.velocity)
         self.lost_events.append({"t_s": t, "vehicle": i + 1, **r.event})
         if r.reason is not None:
             self._lost_reason = r.reason
@@ -909,15 +909,23 @@ class GroundStation:
         """Say once, after 2 s of sim time (or at the end of a shorter flight), if the station
         answers fewer than 95 % of its ticks (real time: a tick it reaches late is skipped, its
         interval integrated over)."""
-        if self._said_behind or self.cfg.lockstep or self.control_start_us is None \
-                or not self.counters["ticks"] or (t_us - self.control_start_us < 2e6 and not final):
+        if self._said_behind or self.control_start_us is None or not self.counters["ticks"] \
+                or (t_us - self.control_start_us < 2e6 and not final):
             return
-        rate, _ = self._answer_stats()
-        if rate < 0.95:
-            hz = self.mission.rates.ground_hz
-            self._say(f"cannot keep up at speedup {self.cfg.speedup:g}: control at {rate * hz:.0f} of "
-                      f"{hz:g} Hz sim ({rate:.0%} of the ticks); missed ticks are integrated over")
+        if (behind := self._behind()) is not None:
+            self._say(f"cannot keep up {behind}; missed ticks are integrated over")
         self._said_behind = True
+
+    def _behind(self) -> str | None:
+        """In real time, how far a station answering fewer than 95 % of its ticks is behind; else None."""
+        if self.cfg.lockstep or self.control_start_us is None or not self.counters["ticks"]:
+            return None
+        rate, _ = self._answer_stats()
+        if rate >= 0.95:
+            return None
+        hz = self.mission.rates.ground_hz
+        return (f"at speedup {self.cfg.speedup:g}: control at {rate * hz:.0f} of {hz:g} Hz sim "
+                f"({rate:.0%} of the ticks)")
 
     def _record(self, quad_p: np.ndarray) -> None:
         """Log the newest payload sample at its own time (behind a delayed link, the tick's
@@ -967,6 +975,8 @@ class GroundStation:
             sys.stderr.write("\n")
         self._keeping_up(self.answered_us, final=True)
         severity = M.MAV_SEVERITY_INFO if status == "completed" else M.MAV_SEVERITY_CRITICAL
+        if self.reason and status != "completed" and (behind := self._behind()) is not None:
+            self.reason += f"; the station could not keep up {behind}: fly slower, or in --lockstep"
         if self.reason:
             self._alarm(f"{status}: {self.reason}", severity)
         if self.op is not None and self.op.finished:

@@ -90,7 +90,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
         watched = losses.update(t, ctrl.tick.formation_error) if op is None or op.flying_payload else []
         for i in watched:  # a vehicle stopped flying its setpoints (control.loss)
-            r = respond(mission, losses.lost, i, t, ctrl, op, p_p, v_p)
+            r = respond(mission, losses, i, t, ctrl, op, p_p, v_p)
             lost_events.append({"t_s": t, "vehicle": i + 1, **r.event})
             if r.released:  # its cable released (the plant's cut), left to fall
                 plant.cut_cable(i)

@@ -62,3 +62,49 @@ def test_who_can_carry_on():
     assert not ok and why.startswith("the 3 cables left cannot hold the payload still"), why
     ok, why = carry_on_without(load_mission("missions/hexa.toml"), [0, 1, 2, 3])
     assert not ok and why == "2 cable(s) left; at least 3 are needed"
+
+
+class _SettingDown:
+    """The two calls respond makes of a runner's controller and phase machine."""
+
+    def __init__(self):
+        self.dropped, self.set_down = [], 0
+
+    def drop_vehicle(self, i):
+        self.dropped.append(i)
+        return True
+
+    def set_down_now(self, t, p_p, v_p):
+        self.set_down += 1
+        return True
+
+
+def test_once_the_cables_left_cannot_hold_the_payload_the_watch_stands_down():
+    """The payload is then set down on cables that cannot hold it still, which pull the vehicles
+    left off their slots: none of them is judged lost, nor released (a loaded CI run released
+    all four one after another and dropped the payload)."""
+    from quadlift.control.loss import respond
+
+    mission = load_mission("missions/lift.toml")
+    w, ctrl = LossWatch(4, check_from_s=0.0), _SettingDown()
+    w.update(0.0, _err(4))
+    assert w.update(0.01, _err(4, [2])) == [] and w.update(0.01 + LOSS_HOLD_S, _err(4, [2])) == [2]
+    r = respond(mission, w, 2, 0.06, ctrl, ctrl, np.zeros(3), np.zeros(3))
+    assert r.released and not r.carry_on and ctrl.set_down == 1 and ctrl.dropped == [2]
+    assert r.reason.startswith("vehicle 3 stopped flying its setpoints at t = 0.06 s; the 3 cables left")
+    for t in np.arange(0.1, 2.0, 0.01):  # vehicle 2 pulled off its slot alone, then vehicle 4
+        assert w.update(t, _err(4, [1] if t < 1.0 else [3])) == []
+    assert w.lost == [2] and ctrl.dropped == [2]
+
+
+def test_while_the_cables_left_carry_the_payload_the_watch_goes_on():
+    from quadlift.control.loss import respond
+
+    mission = load_mission("missions/hexa.toml")
+    w, ctrl = LossWatch(6, check_from_s=0.0), _SettingDown()
+    w.update(0.0, _err(6))
+    assert w.update(0.01, _err(6, [1])) == [] and w.update(0.01 + LOSS_HOLD_S, _err(6, [1])) == [1]
+    r = respond(mission, w, 1, 0.06, ctrl, ctrl, np.zeros(3), np.zeros(3))
+    assert r.released and r.carry_on and r.reason is None and ctrl.set_down == 0
+    w.update(0.5, _err(6, [1]))  # (the released one is out of its slot for good)
+    assert w.update(0.6, _err(6, [1, 4])) == [] and w.update(0.6 + LOSS_HOLD_S, _err(6, [1, 4])) == [4]

@@ -42,6 +42,7 @@ class LossWatch:
         self.lost: list[int] = []
         self._since: list[float | None] = [None] * n  # when each vehicle left its slot (None: in it)
         self._was_in = [False] * n  # has it been in its slot since the watch began?
+        self.standing_down = False  # (stand_down)
 
     def rearm(self) -> None:
         """Watch each vehicle again only once it is back in its slot: after the station held the
@@ -51,8 +52,15 @@ class LossWatch:
         self._was_in = [False] * len(self._was_in)
         self._since = [None] * len(self._since)
 
+    def stand_down(self) -> None:
+        """Judge no vehicle from now on: the payload is being set down on cables that cannot
+        hold it still, which pull every vehicle left off its slot, and releasing them would drop
+        it (measured, a loaded CI run: after a first loss, the three others were released one
+        after another within 1.1 s, down to no cable at all)."""
+        self.standing_down = True
+
     def update(self, t: float, formation_error: np.ndarray, heard=None) -> list[int]:
-        if t < self.check_from_s:
+        if t < self.check_from_s or self.standing_down:
             return []
         out = []
         for i, (x, y, z) in enumerate(formation_error.tolist()):
@@ -108,14 +116,17 @@ class Response:
         return {"released": self.released, "why": self.why}
 
 
-def respond(mission, lost, i: int, t: float, ctrl, op, p_p, v_p) -> Response:
-    """Vehicle i was lost at t (``lost``: every one so far): the others fly on without it when
-    they can carry the payload; otherwise, in an [operation] over a ground, they set it down
-    where it is (``Operation.set_down_now``); otherwise the flight ends. ``ctrl`` drops the
-    vehicle's cable (``GroundControl.drop_vehicle``) whenever it is released. The same for
-    every runner; what releasing means (a plant's cut, a gripper command) is the runner's."""
-    ok, why = carry_on_without(mission, lost)
+def respond(mission, watch: LossWatch, i: int, t: float, ctrl, op, p_p, v_p) -> Response:
+    """Vehicle i was lost at t (``watch.lost``: every one so far): the others fly on without it
+    when they can carry the payload; otherwise, in an [operation] over a ground, they set it
+    down where it is (``Operation.set_down_now``) and the watch stands down; otherwise the
+    flight ends. ``ctrl`` drops the vehicle's cable (``GroundControl.drop_vehicle``) whenever it
+    is released. The same for every runner; what releasing means (a plant's cut, a gripper
+    command) is the runner's."""
+    ok, why = carry_on_without(mission, watch.lost)
     down = not ok and mission.ground.enabled and op is not None and op.set_down_now(t, p_p, v_p)
+    if not ok:
+        watch.stand_down()
     released = (ok or down) and ctrl.drop_vehicle(i)
     what = f"vehicle {i + 1} stopped flying its setpoints at t = {t:.2f} s"
     reason = None if ok else f"{what}; {why}" + ("; the payload set down where it was" if released else "")
