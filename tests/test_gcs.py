@@ -520,3 +520,16 @@ def test_fly_in_real_time_takes_over_at_sim_time_zero(tmp_path):
     assert s["sim"]["crashes"] == [] and s["held_vehicles"] == [1, 2, 3, 4]
     assert s["keeping_up"]["payload_samples_per_tick"] > 0.5  # ticks on its clock, on the newest samples
     assert "force-disarm" not in r.stderr
+
+
+def test_a_flight_too_fast_for_the_machine_says_so_in_its_status_line(tmp_path):
+    """At 60x real time (the chain flies ~6x in lockstep on two cores) the station answers about
+    half its ticks and the payload swings out of the envelope: the status line gives the breach,
+    then that the station could not keep up, and what to do."""
+    r = fly(short_paper(tmp_path), tmp_path / "fast", "--speedup", "60", offset=2200)
+    first = r.stdout.splitlines()[0]
+    assert r.returncode != 0 and not first.startswith("status: completed"), r.stdout
+    assert first.endswith(": fly slower, or in --lockstep") and \
+        "; the station could not keep up at speedup 60: control at " in first, first
+    s = json.loads((tmp_path / "fast" / "summary.json").read_text())
+    assert "could not keep up" in s["reason"]
