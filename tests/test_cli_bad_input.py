@@ -5,14 +5,22 @@ The commands and their numeric flags are read from the parser, so a new command 
 bad values without a change here (and a new command must be classified in INPUTS: which files it
 reads). A case that a bug lets through would fly, so every flying case also carries guard() flags
 that keep such a flight to half a simulated second on ports no other test uses.
+
+The cases call the console script's ``main`` in this process (``quadlift_here``), its output
+captured: the same code, exit status and text, without a Python start-up and its imports per
+case (264 subprocesses took 177 s, an eighth of the suite). The console script itself, as a
+process, is run by the first test and by tests/test_plan.py.
 """
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import re
 import subprocess
 import sys
+import traceback
 
 import numpy as np
 import pytest
@@ -70,6 +78,22 @@ def quadlift(*args, timeout=60):
     """``python -m quadlift ARGS`` (the console script's code) from the repository's top."""
     return subprocess.run([sys.executable, "-m", "quadlift", *map(str, args)], cwd=ROOT, env=ENV,
                           stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=timeout)
+
+
+def quadlift_here(*args) -> subprocess.CompletedProcess:
+    """``quadlift ARGS`` by the console script's ``main``, in this process, from the repository's
+    top: its exit status and what it printed (an exception escaping it is printed as the
+    interpreter would, a traceback, and exits 1)."""
+    from quadlift.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(ROOT), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except Exception:  # noqa: BLE001  what a user would see as a traceback
+            traceback.print_exc()
+            code = 1
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def error_line(r) -> str:
@@ -192,14 +216,14 @@ def test_the_commands_are_those_help_lists_and_each_is_classified():
 
 @pytest.mark.parametrize("cmd", COMMANDS)
 def test_an_unknown_flag(cmd):
-    r = quadlift(cmd, *placeholders(COMMANDS[cmd]), "--no-such-flag")
+    r = quadlift_here(cmd, *placeholders(COMMANDS[cmd]), "--no-such-flag")
     assert error_line(r) == "quadlift: error: unrecognized arguments: --no-such-flag"
 
 
 @pytest.mark.parametrize("cmd, flag, kind", [(c, f, k.__name__) for k in (int, float)
                                               for c, f in numeric_flags(k)])
 def test_a_word_for_a_number(cmd, flag, kind):
-    r = quadlift(cmd, *placeholders(COMMANDS[cmd]), flag, "abc")
+    r = quadlift_here(cmd, *placeholders(COMMANDS[cmd]), flag, "abc")
     assert error_line(r) == f"quadlift {cmd}: error: argument {flag}: invalid {kind} value: 'abc'"
 
 
@@ -213,14 +237,14 @@ def operands(cmd: str, p: dict) -> list:
     (cmd, flag)
     for cmd, flag in numeric_flags(float)])
 def test_nan(cmd, flag, p, tmp_path):
-    line = error_line(quadlift(cmd, *operands(cmd, p), *guard(cmd, tmp_path, [flag]), flag, "nan"))
+    line = error_line(quadlift_here(cmd, *operands(cmd, p), *guard(cmd, tmp_path, [flag]), flag, "nan"))
     assert "got nan" in line and any(n in line for n in names(flag)), line
 
 
 @pytest.mark.parametrize("cmd, flag", numeric_flags(int))
 def test_a_negative_integer(cmd, flag, p, tmp_path):
     """Every integer flag (seeds, ports, counts, workers) must be >= 0."""
-    line = error_line(quadlift(cmd, *operands(cmd, p), *guard(cmd, tmp_path), flag, "-1"))
+    line = error_line(quadlift_here(cmd, *operands(cmd, p), *guard(cmd, tmp_path), flag, "-1"))
     assert "-1" in line and any(n in line for n in names(flag)), line
 
 
@@ -239,7 +263,7 @@ MISSION_CASES = {
 @pytest.mark.parametrize("case", MISSION_CASES)
 @pytest.mark.parametrize("cmd", [c for c, kind in INPUTS.items() if kind == "mission"])
 def test_a_bad_mission_file(cmd, case, p):
-    assert_message(quadlift(cmd, p[case]), MISSION_CASES[case](p[case]))
+    assert_message(quadlift_here(cmd, p[case]), MISSION_CASES[case](p[case]))
 
 
 CAMPAIGN_CASES = {
@@ -258,7 +282,7 @@ CAMPAIGN_CASES = {
 
 @pytest.mark.parametrize("case", CAMPAIGN_CASES)
 def test_a_bad_campaign_file(case, p, tmp_path):
-    assert_message(quadlift("sweep", p[case], "--out", tmp_path / "out"), CAMPAIGN_CASES[case](p[case]))
+    assert_message(quadlift_here("sweep", p[case], "--out", tmp_path / "out"), CAMPAIGN_CASES[case](p[case]))
     assert not (tmp_path / "out").exists()
 
 
@@ -282,13 +306,13 @@ RUN_CASES = {
 @pytest.mark.parametrize("cmd", [c for c, kind in INPUTS.items() if kind == "run"])
 def test_a_bad_run_folder(cmd, case, p, tmp_path):
     out = ["--out", tmp_path / "figures"] if cmd == "plot" else []
-    assert_message(quadlift(cmd, p[case], *out), RUN_CASES[case](p[case]))
+    assert_message(quadlift_here(cmd, p[case], *out), RUN_CASES[case](p[case]))
     assert not (tmp_path / "figures").exists()
 
 
 def test_health_refuses_a_summary_whose_numbers_are_words(p):
     sj = p["summary_mass"] / "summary.json"
-    line = error_line(quadlift("health", p["summary_mass"]))
+    line = error_line(quadlift_here("health", p["summary_mass"]))
     assert line == f'error: {sj}: mass_error: got "big"; must be a number'
 
 
@@ -312,13 +336,13 @@ RESULTS_CASES = {
 
 @pytest.mark.parametrize("case", RESULTS_CASES)
 def test_a_bad_results_folder(case, p):
-    assert_message(quadlift("report", p[case]), RESULTS_CASES[case](p[case]))
+    assert_message(quadlift_here("report", p[case]), RESULTS_CASES[case](p[case]))
     assert not (p[case] / "report.md").exists()
 
 
 def test_a_results_file_beside_a_bad_campaign_json(p):
     d = p["results_meta_garbage"]
-    assert error_line(quadlift("report", p["results_good"], d / "results.parquet")) == RESULTS_CASES[
+    assert error_line(quadlift_here("report", p["results_good"], d / "results.parquet")) == RESULTS_CASES[
         "results_meta_garbage"](d)
     assert not (p["results_good"] / "report.md").exists()  # every folder checked before any is written
 
@@ -404,4 +428,4 @@ def not_a_folder(flag):
 ])
 def test_a_bad_flag(cmd, rest, expected, p, tmp_path):
     args = rest(p)
-    assert_message(quadlift(cmd, *guard(cmd, tmp_path, args), *args), expected(p))
+    assert_message(quadlift_here(cmd, *guard(cmd, tmp_path, args), *args), expected(p))
