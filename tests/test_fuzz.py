@@ -47,12 +47,12 @@ def _replayed_frames(tlog) -> list[bytes]:
     """The station's own signed frames from an earlier flight's gcs.tlog (8-byte stamp + frame)."""
     data, out, pos = tlog.read_bytes(), [], 0
     while pos + 8 + 12 <= len(data):
-        frame = data[pos + 8:]
-        if frame[0] != 0xFD:
+        at = pos + 8  # (indexed, not sliced: a slice of the rest per frame took 50 s of a 90 s log)
+        if data[at] != 0xFD:
             break
-        size = 12 + frame[1] + (13 if frame[2] & 1 else 0)
-        if frame[2] & 1:
-            out.append(bytes(frame[:size]))
+        size = 12 + data[at + 1] + (13 if data[at + 2] & 1 else 0)
+        if data[at + 2] & 1:
+            out.append(data[at:at + size])
         pos += 8 + size
     return out
 
