@@ -267,7 +267,10 @@ def test_the_viewer_shows_a_live_lockstep_flight(tmp_path):
         return int((np.abs(scene - np.array(colour)).sum(axis=2) < tol).sum())
 
     assert pixels((205, 133, 63), 60) > 200  # the payload box (lit: its faces vary)
-    assert pixels((60, 60, 200), 60) > 20  # the vehicles' bodies
+    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+    # the vehicles' bodies: blue, lit from a side (their shade varies with the camera's distance,
+    # which follows the path drawn so far: one exact colour matched 5 pixels in a later shot)
+    assert ((b > r + 60) & (b > g + 40)).sum() > 200
     if os.environ.get("QUADLIFT_VIEW_PNG"):  # how docs/img/view.png was made
         shutil.copy(shot, os.environ["QUADLIFT_VIEW_PNG"])
 
