@@ -15,7 +15,7 @@ from quadlift.mission import load_mission
 from quadlift.reference import reference_track
 from quadlift.route import PEAK_ACCEL, PEAK_SPEED, leg_time
 from tests.sitl_proc import ROOT
-from tests.test_cli_bad_input import error_line, quadlift
+from tests.test_cli_bad_input import error_line, quadlift, quadlift_here
 
 PLAN = ROOT / "tests" / "data" / "qgc_route.plan"
 POINTS = [(0, 0, 8), (0, 6, 8), (6, 6, 8), (6, 6, 8), (6, -2, 10), (0, -3, 8)]  # ENU, the hold twice
@@ -133,32 +133,33 @@ def test_bad_plans_are_one_line_errors_naming_the_item(tmp_path):
     ]
     for items, message in cases:
         path = _plan(tmp_path, items)
-        assert error_line(quadlift("plan", "import", path, "-o", out)) == f"error: {path}: {message}"
+        assert error_line(quadlift_here("plan", "import", path, "-o", out)) == f"error: {path}: {message}"
     path = _plan(tmp_path, _items(), plannedHomePosition=[47.4, 8.5])
-    assert error_line(quadlift("plan", "import", path, "-o", out)) == \
+    assert error_line(quadlift_here("plan", "import", path, "-o", out)) == \
         f"error: {path}: mission.plannedHomePosition is [47.4, 8.5], not [lat, lon, alt]"
     path.write_text('{"fileType": "Plan", "version": 2}')
-    assert error_line(quadlift("plan", "import", path, "-o", out)) == \
+    assert error_line(quadlift_here("plan", "import", path, "-o", out)) == \
         f"error: {path}: plan version 2; only version 1 is read"
     path.write_text("{")
-    assert error_line(quadlift("plan", "import", path, "-o", out)).startswith(f"error: {path}: not JSON (")
-    assert error_line(quadlift("plan", "import", tmp_path / "none.plan", "-o", out)) == \
+    line = error_line(quadlift_here("plan", "import", path, "-o", out))
+    assert line.startswith(f"error: {path}: not JSON ("), line
+    assert error_line(quadlift_here("plan", "import", tmp_path / "none.plan", "-o", out)) == \
         f"error: {tmp_path / 'none.plan'}: cannot read (No such file or directory)"
-    assert error_line(quadlift("plan", "import", PLAN, "-o", out, "--accel", "3")) == \
+    assert error_line(quadlift_here("plan", "import", PLAN, "-o", out, "--accel", "3")) == \
         "error: --accel: got 3; must be > 0 and <= 2.29"
-    assert error_line(quadlift("plan", "import", PLAN, "-o", out, "--speed", "nan")) == \
+    assert error_line(quadlift_here("plan", "import", PLAN, "-o", out, "--speed", "nan")) == \
         "error: --speed: got nan; must be > 0 and <= 10.00"
-    assert error_line(quadlift("plan", "import", PLAN, "-o", tmp_path / "no" / "m.toml")) == \
+    assert error_line(quadlift_here("plan", "import", PLAN, "-o", tmp_path / "no" / "m.toml")) == \
         f"error: --out: directory of {tmp_path / 'no' / 'm.toml'} does not exist"
     assert not out.exists()
 
 
 def test_a_mission_that_flies_no_route_from_the_ground_is_not_exported(tmp_path):
     paper = ROOT / "missions" / "paper.toml"
-    assert error_line(quadlift("plan", "export", paper, "-o", tmp_path / "p.plan")) == \
+    assert error_line(quadlift_here("plan", "export", paper, "-o", tmp_path / "p.plan")) == \
         (f"error: {paper}: not an operation from the ground ([initial] on_ground and [operation]): "
          "a plan starts with a take-off")
     lift = ROOT / "missions" / "lift.toml"
-    assert error_line(quadlift("plan", "export", lift, "-o", tmp_path / "p.plan")) == \
+    assert error_line(quadlift_here("plan", "export", lift, "-o", tmp_path / "p.plan")) == \
         f"error: {lift}: reference kind 'paper'; a plan holds waypoints ([reference] kind = \"waypoints\")"
     assert not (tmp_path / "p.plan").exists()
