@@ -64,8 +64,9 @@ def bound_udp_ports() -> set[int]:
 
 
 def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
-    # 90 s of sim: the fuzzer needs ~13 s wall, and a 60 s lockstep flight took as little as
-    # 12 s on a quiet machine (the flight ended with 99,300 of the 100,000 sent)
+    # 90 s of sim: the fuzzer needs ~6 s of wall time from when the ports are bound (4-6 s after
+    # the launch), and a 90 s lockstep flight takes 12 s or more (at 10,000 frames a second, a
+    # 60 s flight once ended with 99,300 of the 100,000 sent)
     mission = short_paper(tmp_path, duration=90.0)
     key = tmp_path / "key"
     key.write_text(PASSPHRASE + "\n")
@@ -83,8 +84,8 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
 
     def fuzz():
         # a datagram to a port not yet bound is lost, never heard: wait for the last of them (the
-        # station's, ~6 s after the launch on a quiet machine), then for the station to fly (its
-        # signed streams newer than the replays)
+        # payload vehicle's, 4-6 s after the launch), then for the station to fly (its signed
+        # streams newer than the replays)
         end = time.monotonic() + 120.0
         while not stop.is_set() and not set(ports) <= bound_udp_ports() and time.monotonic() < end:
             time.sleep(0.05)
@@ -105,8 +106,8 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
                 data = rnd.choice(replay)
             sock.sendto(data, ("127.0.0.1", rnd.choice(ports)))
             sent["n"] += 1
-            if sent["n"] % 100 == 0:
-                time.sleep(0.009)  # ~10,000 a second: what the receivers parse without the kernel dropping
+            if sent["n"] % 200 == 0:
+                time.sleep(0.009)  # ~20,000 a second: the receivers parse them without the kernel dropping
 
     th = threading.Thread(target=fuzz, daemon=True)
     th.start()

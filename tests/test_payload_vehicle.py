@@ -277,6 +277,7 @@ def settle(link, goal, sim_s, send=None):
         m = link.recv_match("GLOBAL_POSITION_INT", 100, None, 0.2)
         if m is not None:
             fixes.append((m.time_boot_ms * 1e-3, *enu(m), m.relative_alt * 1e-3))
+    assert len(fixes) >= 2, f"{len(fixes)} payload fixes in 120 s"
     fixes = np.array(fixes)
     return fixes[:, 0], np.linalg.norm(fixes[:, 1:] - goal, axis=1)
 
