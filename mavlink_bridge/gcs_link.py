@@ -88,16 +88,17 @@ class GcsLink:
                     and (sysid is None or m.get_srcSystem() == sysid)
                     and (cond is None or cond(m)))
 
-        oldest = None  # (arrival, kept deque, entry) of the earliest kept match
+        oldest = None  # (kept deque, (arrival, message)) of the earliest kept match
         for name in list(self.backlog) if types is None else types:
             for entry in self.backlog.get(name, ()):
                 if ok(entry[1]):
-                    if oldest is None or entry[0] < oldest[0]:
-                        oldest = (entry[0], self.backlog[name], entry)
+                    if oldest is None or entry[0] < oldest[1][0]:
+                        oldest = (self.backlog[name], entry)
                     break
         if oldest is not None:
-            oldest[1].remove(oldest[2])
-            return oldest[2][1]
+            kept, entry = oldest
+            kept.remove(entry)
+            return entry[1]
         while True:
             left = end - time.monotonic()
             if left <= 0:
