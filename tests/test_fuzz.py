@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as M
 from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.signing import secret
 
+from quadlift.commands.fly import ports as fly_ports
 from tests.test_gcs import WALL_FIELDS, fly, short_paper
 
 FRAMES = 100_000
@@ -77,9 +78,10 @@ def test_a_fuzzed_signed_flight_flies_as_if_left_alone(tmp_path):
     foreign = _foreign_frames(rnd)
     replay = _replayed_frames(tmp_path / "calm" / "gcs.tlog")
     assert len(replay) > 1000
-    ports = ([p + off + i for p in (18570, 14580) for i in range(4)]  # the vehicles' GCS and API links
-             + [api_port(14540 + off, i) for i in range(4)]  # the station's links
-             + [18620 + off])  # the payload vehicle's (signed too: it takes orders)
+    at = fly_ports(off)
+    ports = ([at[link] + i for link in ("gcs_local", "vehicle") for i in range(4)]  # the vehicles' GCS
+             + [api_port(at["api"], i) for i in range(4)]  # and API links; the station's links
+             + [at["payload"]])  # the payload vehicle's (signed too: it takes orders)
     stop, sent = threading.Event(), {"n": 0}
 
     def fuzz():
