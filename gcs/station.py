@@ -40,7 +40,7 @@ from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
-from quadlift.control.clock import MissionClock
+from quadlift.control.clock import EASE_S, MissionClock
 from quadlift.control.loss import HEARD_WITHIN_S, LossWatch, respond
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
@@ -56,7 +56,6 @@ QUAD = M.MAV_TYPE_QUADROTOR
 
 
 CLOCK_RESET_S = 0.1  # s of sim time: a sample this much later than the clock estimate resets it
-RESUME_EASE_S = 3.0  # s of sim time over which the mission clock, resumed after a hold, regains speed
 RESUME_SEARCH_S = (-1.0, 3.0)  # where on the path, from the pause, a resume looks for the payload
 
 
@@ -147,7 +146,7 @@ class GroundStation:
         self._stale_since = None  # station clock when the data went stale (it holds the fleet)
         # The mission's clock pauses while the fleet holds and eases back in (control.clock)
         self._held_from_us = -1  # the last tick controlled before the hold (-1: none yet)
-        self.clock = MissionClock(RESUME_EASE_S)
+        self.clock = MissionClock(EASE_S)
         self._t_mission = 0.0  # the mission time of the last control tick
         self._resume = False  # the next control tick is the first after a hold
         self._shift_s = 0.0  # sim time less mission time at the last control tick

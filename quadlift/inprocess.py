@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from quadlift.control.clock import EASE_S, MissionClock, take_over, take_over_summary
 from quadlift.control.loss import LossWatch, respond
 from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
@@ -82,12 +83,18 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     losses = LossWatch(n, mission.safety.check_time(mission) or 0.0)  # (control.loss)
     lost_events, dropped = [], []  # (dropped: the vehicles released, left to fall)
     lost_reason, stop = None, False
+    clock = MissionClock(EASE_S)  # the mission's time: eased in from rest if the start joins the route there
+    joined = None if op is not None else take_over(clock, ctrl.path_at, p_p, 0.0)
     wall0 = time.perf_counter()
     for tick in range(n_ticks):
         t = plant.t
         quad_p = x[pos_idx]
         quad_v = x[vel_idx]
-        targets = ctrl.update(t, p_p, v_p, q_p, quad_p, quad_v)
+        t_m, rate, rate_dot = clock.at(t)
+        if op is None:
+            ctrl.clock_rate(rate, rate_dot)
+            log.ref_shift = t - t_m
+        targets = ctrl.update(t_m, p_p, v_p, q_p, quad_p, quad_v)
         watched = losses.update(t, ctrl.tick.formation_error) if op is None or op.flying_payload else []
         for i in watched:  # a vehicle stopped flying its setpoints (control.loss)
             r = respond(mission, losses, i, t, ctrl, op, p_p, v_p)
@@ -158,6 +165,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
         "crashes": crashes,
         "faults": faults,
         "lost_vehicles": lost_events,
+        "take_over": take_over_summary(joined, ctrl),
         "final_gains": {
             "payload": ctrl.gains_p.tolist(),
             "formation": ctrl.gains_f.tolist(),

@@ -21,6 +21,24 @@ def window_rms(t: np.ndarray, err: np.ndarray, t0: float, t1: float) -> dict:
             "samples": int(sel.sum())}
 
 
+TRANSIENT_S = 10.0  # s after the start, a mass event or a formation change over which its peak is taken
+
+
+def transients(mission, t: np.ndarray, err: np.ndarray) -> list[dict]:
+    """The largest distance from the reference over the ``TRANSIENT_S`` after the start, each
+    payload mass event and each formation change (what a start, a drop, a pickup or a new
+    formation costs, where a window's RMS would average it away). ``t`` on the mission's time."""
+    marks = [("start", 0.0)] + [(f"event {j}", e.t_s) for j, e in enumerate(mission.events)] + [
+        (f"formation change {j}", c.t_s) for j, c in enumerate(mission.formation.changes)]
+    out = []
+    for what, t0 in sorted(marks, key=lambda m: m[1]):
+        sel = (t >= t0 - 1e-9) & (t < t0 + TRANSIENT_S - 1e-9)
+        peak = float(np.linalg.norm(err[sel], axis=1).max()) if sel.any() else None
+        out.append({"at": what, "t_s": float(t0), "max_error_m": peak if peak is None or np.isfinite(peak)
+                    else None})
+    return out
+
+
 def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: dict) -> dict:
     """The run's summary: windows from the per-tick payload error, plus health counters.
 
@@ -51,6 +69,7 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
         "windows": windows,
         "events": [{"t_s": e.t_s, "payload_mass_kg": e.payload_mass_kg} for e in mission.events],
         "max_error_m": max_err if np.isfinite(max_err) else None,
+        "transients": transients(mission, t, err),
         "finite": bool(finite),
         **counters,
     }

@@ -51,6 +51,7 @@ __all__ = [
     "Controller",
     "Event",
     "Formation",
+    "FormationChange",
     "Initial",
     "Link",
     "LoopGains",
@@ -260,6 +261,16 @@ class Cables:
 
 
 @dataclass(frozen=True)
+class FormationChange:
+    """At mission time ``t_s`` the formation is asked for new desired cable angles (rad): the
+    ground controller moves its cables there along a planned path (``quadlift.control.formation``)."""
+
+    t_s: float
+    desired_roll_rad: tuple[float, ...]
+    desired_pitch_rad: tuple[float, ...]
+
+
+@dataclass(frozen=True)
 class Formation:
     """Desired and initial cable angles (rad), one entry per cable.
 
@@ -271,6 +282,8 @@ class Formation:
     desired_pitch_rad: tuple[float, ...] = _rad((25.0, 25.0, -25.0, -25.0))
     initial_roll_rad: tuple[float, ...] = _rad((10.0, -10.0, -10.0, 10.0))
     initial_pitch_rad: tuple[float, ...] = _rad((10.0, 10.0, -10.0, -10.0))
+    # new desired angles in flight, sorted by time (the controller flies each as a planned move)
+    changes: tuple[FormationChange, ...] = ()
 
     def desired_directions(self) -> np.ndarray:
         """(N, 3) unit cable directions; the paper's D_d is the transpose."""
@@ -450,7 +463,8 @@ class LoopGains:
 
 PAPER_PAYLOAD_GAINS = LoopGains(
     lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001, 0.001, 0.001),
-    epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q_max=(30.0, 30.0, 30.0),
+    epsilon=(0.1, 0.1, 0.2), mu=(0.5, 0.5, 0.5), q0=(1.0, 1.0, 10.0), k0=(1.5, 1.5, 2.25),
+    q_max=(30.0, 30.0, 30.0),
     k_max=(3.0, 3.0, 3.0), tau_b=(5.0, 5.0, 1.0), b_max=(30.0, 30.0, 30.0),
 )
 PAPER_FORMATION_GAINS = LoopGains(
@@ -504,6 +518,13 @@ class Controller:
     formation loop's horizontal feedforward acceleration is r_Pd'' plus this factor times
     the payload loop's feedback acceleration (lam e' + k^ s + q^ sat(s)), so the vehicles
     move with the payload as commanded instead of being dragged along by the cables.
+    ``formation_rate_deg_s`` (ours): the formation never steps to new cable angles (the start's,
+    a ``[[formation.changes]]`` entry's, an operator's): it moves there along a minimum-jerk path
+    whose fastest angle peaks at this rate (``quadlift.control.formation``).
+    ``join_speed_m_s``, ``join_accel_m_s2`` (ours; 0 = off, the paper's raw step): a payload off its
+    path when control begins (a start away from the reference, at rest on a moving one, a
+    take-over) flies a correction from where it is, as it moves, onto the path, the shortest
+    within these limits (``quadlift.reference.join_path``).
     ``cable_hold_omega_rad_s`` (ours; 0 = off): a cable measured shorter than
     ``cables.rest_length_m`` is slack; its vehicle then aims at the rest length and
     pushes outward along the cable with a PD of this natural frequency
@@ -534,8 +555,11 @@ class Controller:
     feedforward_mass_tau_s: float = 5.0
     formation_command_feedforward: float = 1.0
     cable_hold_omega_rad_s: float = 20.0
+    formation_rate_deg_s: float = 5.0
+    join_speed_m_s: float = 3.0
+    join_accel_m_s2: float = 1.0
     formation_tilt: bool = True
-    formation_tilt_tau_s: float = 0.1
+    formation_tilt_tau_s: float = 0.5
     formation_tilt_max_deg: float = 25.0
     formation_tilt_disturbance_gain: float = 0.4
     formation_tilt_disturbance_tau_s: float = 1.5
@@ -895,6 +919,9 @@ class Mission:
                 "desired_pitch_deg": [_deg(a) for a in f.desired_pitch_rad],
                 "initial_roll_deg": [_deg(a) for a in f.initial_roll_rad],
                 "initial_pitch_deg": [_deg(a) for a in f.initial_pitch_rad],
+                **({"changes": [{"t_s": float(c.t_s), "desired_roll_deg": [_deg(a) for a in c.desired_roll_rad],
+                                 "desired_pitch_deg": [_deg(a) for a in c.desired_pitch_rad]}
+                                for c in f.changes]} if f.changes else {}),
             },
             "initial": {
                 "payload_position_m": lst(i.payload_position_m),
@@ -945,6 +972,9 @@ class Mission:
                 "feedforward_mass_tau_s": float(self.controller.feedforward_mass_tau_s),
                 "formation_command_feedforward": float(self.controller.formation_command_feedforward),
                 "cable_hold_omega_rad_s": float(self.controller.cable_hold_omega_rad_s),
+                "formation_rate_deg_s": float(self.controller.formation_rate_deg_s),
+                "join_speed_m_s": float(self.controller.join_speed_m_s),
+                "join_accel_m_s2": float(self.controller.join_accel_m_s2),
                 "payload": gains(self.controller.payload),
                 "formation": {**gains(self.controller.formation),
                               "tilt": bool(self.controller.formation_tilt),
@@ -1218,7 +1248,7 @@ class _Parser:
         cnote = f" (one per vehicle, vehicles.count = {count})"
         payload = self.payload(d.get("payload", {}), count, cnote)
         cables = self.cables(d.get("cables", {}))
-        formation = self.formation(d.get("formation", {}), count, cnote)
+        formation = self.formation(d.get("formation", {}), count, cnote, duration)
         initial = self.initial(d.get("initial", {}))
         reference = self.reference(d.get("reference", {}), duration)
         events = self.events(d.get("events", _MISSING), duration)
@@ -1327,22 +1357,46 @@ class _Parser:
                       "lower too")
         return c
 
-    def formation(self, data, n: int, cnote: str) -> Formation:
+    def formation(self, data, n: int, cnote: str, duration: float) -> Formation:
         keys = ("desired_roll_deg", "desired_pitch_deg", "initial_roll_deg", "initial_pitch_deg")
-        t = self.table(data, "formation", keys)
+        t = self.table(data, "formation", keys + ("changes",))
         d_roll, d_pitch = default_formation(n, 25.0)
         i_roll, i_pitch = default_formation(n, 10.0)
         defaults = dict(zip(keys, (d_roll, d_pitch, i_roll, i_pitch), strict=True))
-        out = {}
-        for k in keys:
-            deg = self.vector(t.get(k, defaults[k]), f"formation.{k}", n, self.number,
-                              count_note=cnote, lo=-90.0, hi=90.0, hi_open=True,
-                              what="must be a cable angle in (-90, 90) degrees")
-            out[k] = _rad(deg)
+        out = {k: self.cable_angles(t.get(k, defaults[k]), f"formation.{k}", n, cnote) for k in keys}
         return Formation(desired_roll_rad=out["desired_roll_deg"],
                          desired_pitch_rad=out["desired_pitch_deg"],
                          initial_roll_rad=out["initial_roll_deg"],
-                         initial_pitch_rad=out["initial_pitch_deg"])
+                         initial_pitch_rad=out["initial_pitch_deg"],
+                         changes=self.formation_changes(t.get("changes", []), n, cnote, duration))
+
+    def cable_angles(self, v: Any, key: str, n: int, cnote: str) -> tuple[float, ...]:
+        return _rad(self.vector(v, key, n, self.number, count_note=cnote, lo=-90.0, hi=90.0, hi_open=True,
+                                what="must be a cable angle in (-90, 90) degrees"))
+
+    def formation_changes(self, data, n: int, cnote: str, duration: float) -> tuple[FormationChange, ...]:
+        if not isinstance(data, list):
+            self.bad("formation.changes", data, "must be an array of tables ([[formation.changes]])",
+                     typed=True)
+        keys = ("t_s", "desired_roll_deg", "desired_pitch_deg")
+        out: list[FormationChange] = []
+        for j, c in enumerate(data):
+            p = f"formation.changes[{j}]"
+            t = self.table(c, p, keys)
+            for k in keys:
+                if k not in t:
+                    self.fail(f"{p}.{k}", "missing; every [[formation.changes]] entry needs " + ", ".join(keys))
+            ts = self.nonneg(t["t_s"], p + ".t_s")
+            if ts > duration:
+                self.bad(p + ".t_s", ts, f"must be within [0, duration_s = {duration:g}]")
+            if out and ts <= out[-1].t_s:
+                self.bad(p + ".t_s", ts, f"must be later than formation.changes[{j - 1}].t_s = "
+                         f"{out[-1].t_s:g} (changes sorted by time)")
+            change = FormationChange(ts, self.cable_angles(t["desired_roll_deg"], p + ".desired_roll_deg", n, cnote),
+                                     self.cable_angles(t["desired_pitch_deg"], p + ".desired_pitch_deg", n, cnote))
+            self.check_directions(cable_direction(change.desired_roll_rad, change.desired_pitch_rad).T, p)
+            out.append(change)
+        return tuple(out)
 
     def initial(self, data) -> Initial:
         keys = ("payload_position_m", "payload_velocity_m_s", "payload_attitude_deg", "on_ground")
@@ -1535,7 +1589,8 @@ class _Parser:
         t = self.table(data, "controller", ("kind", "yaw_deg", "max_tilt_deg", "rotor_lag_target_s",
                                             "fallback_vertical_weight", "formation_heading_tau_s",
                                             "feedforward_mass_tau_s", "formation_command_feedforward",
-                                            "cable_hold_omega_rad_s", "payload", "formation",
+                                            "cable_hold_omega_rad_s", "formation_rate_deg_s",
+                                            "join_speed_m_s", "join_accel_m_s2", "payload", "formation",
                                             "attitude"))
         b = Controller()
         form = t.get("formation", {})
@@ -1580,6 +1635,12 @@ class _Parser:
                 what="must be a factor in [0, 2] (0 = the reference acceleration only)"),
             cable_hold_omega_rad_s=top("cable_hold_omega_rad_s", lo=0.0, lo_open=False, hi=200.0,
                                        what="must be a natural frequency in [0, 200] rad/s (0 = off)"),
+            formation_rate_deg_s=top("formation_rate_deg_s", lo=0.0, hi=90.0,
+                                     what="must be a cable-angle rate in (0, 90] deg/s"),
+            join_speed_m_s=top("join_speed_m_s", lo=0.0, lo_open=False, hi=20.0,
+                               what="must be a speed in [0, 20] m/s (0 = no join: the raw step)"),
+            join_accel_m_s2=top("join_accel_m_s2", lo=0.0, lo_open=False, hi=20.0,
+                                what="must be an acceleration in [0, 20] m/s^2 (0 = no join)"),
             payload=self.gains(t.get("payload", {}), "controller.payload", b.payload),
             formation=gains_f,
             attitude=self.gains(t.get("attitude", {}), "controller.attitude", b.attitude),
@@ -1852,17 +1913,19 @@ class _Parser:
 
     # ---- cross-field checks
     def check_formation(self, m: Mission) -> None:
-        dirs = m.formation.desired_directions()  # (N, 3)
-        D = dirs.T
+        self.check_directions(m.formation.desired_directions().T, "formation")
+
+    def check_directions(self, D: np.ndarray, key: str) -> None:
+        """Desired cable directions (3 x N) that span 3-D and can hold a weight."""
         rank = int(np.linalg.matrix_rank(D, tol=_RANK_TOL))
         if rank < 3:
-            self.fail("formation", f"desired cable directions do not span 3-D (rank {rank}); "
+            self.fail(key, f"desired cable directions do not span 3-D (rank {rank}); "
                       "cables must not all lie in one plane through the payload")
         from scipy.optimize import nnls  # imported here: scipy is slow to import
 
         f, residual = nnls(D, np.array([0.0, 0.0, 1.0]))
         if residual > _NNLS_TOL:
-            self.fail("formation", "desired cable directions cannot hold the payload's weight "
+            self.fail(key, "desired cable directions cannot hold the payload's weight "
                       f"with non-negative tensions (residual {residual:.3g} of a unit load); "
                       "cables must lean so that straight up lies inside the cone they span, "
                       "e.g. each leaning outward from the payload's centre")

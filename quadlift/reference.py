@@ -61,12 +61,14 @@ def eased_start(t: float, duration: float) -> tuple[float, float, float]:
     return duration * tau**4 * (2.5 - 3.0 * tau + tau * tau), float(s), float(ds) / duration
 
 
-def quintic_path(p0, v0, a0, p1, duration: float, v1=(0.0, 0.0, 0.0), a1=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """(6, 3) coefficients, in tau = t / duration, of the quintic that leaves (p0, v0, a0) and
-    arrives at (p1, v1, a1), at rest by default: a minimum-jerk path that starts as the body is
-    already moving, so a loop that takes over on it sees no step in position or velocity
-    (``quintic_state``), and may end on a moving path (an operation's rejoin of its route)."""
-    c = np.zeros((6, 3))
+def quintic_path(p0, v0, a0, p1, duration: float, v1=0.0, a1=0.0) -> np.ndarray:
+    """(6, K) coefficients, in tau = t / duration, of the quintics that leave (p0, v0, a0) and
+    arrive at (p1, v1, a1), each of K components (a point: K = 3), at rest by default: a
+    minimum-jerk path that starts as the body is already moving, so a loop that takes over on
+    it sees no step in position or velocity (``quintic_state``), and may end on a moving path
+    (an operation's rejoin of its route)."""
+    p0 = np.asarray(p0, float)
+    c = np.zeros((6, p0.size))
     c[0], c[1], c[2] = p0, np.asarray(v0, float) * duration, 0.5 * np.asarray(a0, float) * duration**2
     # the end: p(1) = p1, p'(1) = v1 T, p''(1) = a1 T^2, in c3, c4, c5
     m = np.array([[1.0, 1.0, 1.0], [3.0, 4.0, 5.0], [6.0, 12.0, 20.0]])
@@ -75,6 +77,36 @@ def quintic_path(p0, v0, a0, p1, duration: float, v1=(0.0, 0.0, 0.0), a1=(0.0, 0
                     np.asarray(a1, float) * duration**2 - 2.0 * c[2]])
     c[3:] = np.linalg.solve(m, rhs)
     return c
+
+
+JOIN_MIN_S = 1.0  # the shortest join (s)
+
+
+def join_path(dp, dv, da, v_max: float, a_max: float) -> tuple[float, np.ndarray]:
+    """(duration, coefficients) of the shortest quintic correction from an offset (position
+    ``dp``, velocity ``dv``, acceleration ``da`` from a path) to none, at rest relative to the
+    path, whose speed stays within ``v_max`` (or the offset's own speed, if faster) and whose
+    acceleration within ``a_max``: added to the path, it starts where the body is, as it moves,
+    and joins the path without a step (``GroundController``'s join)."""
+    dp, dv, da = (np.asarray(x, float) for x in (dp, dv, da))
+    v_cap = max(v_max, float(np.linalg.norm(dv)))
+    a_cap = max(a_max, float(np.linalg.norm(da)))
+    taus = np.linspace(0.0, 1.0, 65)
+
+    def fits(duration: float) -> bool:
+        c = quintic_path(dp, dv, da, np.zeros(3), duration)
+        v = np.array([quintic_state(c, duration, tau * duration)[1:] for tau in taus])
+        return bool((np.linalg.norm(v[:, 0], axis=1) <= v_cap * 1.0001).all()
+                    and (np.linalg.norm(v[:, 1], axis=1) <= a_cap * 1.0001).all())
+
+    lo, hi = JOIN_MIN_S, JOIN_MIN_S
+    while not fits(hi):
+        lo, hi = hi, 2.0 * hi
+    if hi > JOIN_MIN_S:
+        for _ in range(20):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+    return hi, quintic_path(dp, dv, da, np.zeros(3), hi)
 
 
 def quintic_state(coeffs: np.ndarray, duration: float, t: float):

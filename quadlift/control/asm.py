@@ -15,19 +15,20 @@ Our additions, each a named parameter (docs/DEVIATIONS.md):
   gains may fall but not rise, since a larger gain cannot buy more force.
 - an adaptive bias b^ (``tau_b`` > 0; 0 = off, the paper's law): an acceleration
   added to the bracket that learns the mean of the robust term,
-      b^' = (k^ s + q^ sat(s)) / tau_b     while |s| < mu (inside the boundary layer),
+      b^' = (k^ sat_mu(s) + q^ sat(s)) / tau_b     (s clipped to the boundary layer),
   |b^| <= b_max. A constant force error (the 50 % nominal-mass error in the gravity
   compensation, the quadrotors' mass error reaching the payload through the cables)
   otherwise has to be carried by q^ sat(s) alone, which needs q^ ~ mu * error / eps
   (a very stiff loop that chatters against the rotor lag); with b^ carrying the
-  mean, q^ and k^ only handle what changes. Outside the boundary layer (the
-  start-up climb, the payload drop) b^ may only unwind, toward zero and never
-  through it, at the rate (k^ s + q^ sign(s)) / tau_b; it never grows there, and the
-  adaptive gains act as in the paper. (Holding it there instead froze whatever a
-  passing gust had taught it: after a 10 N gust on the dropped 2.5 kg payload the
-  held b^ cancelled q^ sat(s) and the payload sat ~1 m off for 5 s.) Integrating the
-  robust term rather than s itself gives the bias the same time constant tau_b
-  whatever q^ has adapted to.
+  mean, q^ and k^ only handle what changes. Outside the boundary layer it goes on
+  learning at the rate it has at the layer's edge: it neither winds up on a large error
+  nor loses what it knows. (It used to unwind toward zero there: a formation change at
+  take-over pushed both loops out of their layers for 2 s, the vertical bias that held
+  the 50 % weight error unwound from 9.8 to 7.4 m/s^2, and the payload then sank 3 m
+  under a weight no longer compensated, the bias locked out of relearning until the
+  error was back within mu / lam = 0.22 m; docs/DEVIATIONS.md, "Robust on missions it
+  has never seen".) Integrating the robust term rather than s itself gives the bias
+  the same time constant tau_b whatever q^ has adapted to.
 
 - feedforward mass adaptation of the payload loop (``adapt_feedforward_mass``; the
   mission's ``controller.feedforward_mass_tau_s`` > 0): see that function.
@@ -102,24 +103,22 @@ def adapt(j, s, par, gains, dt, mode, may_rise):
 
 @njit(cache=True)
 def adapt_bias(j, s, par, gains, bias, dt, mode, may_rise):
-    """Integrate axis j's adaptive bias over dt: b^' = (k^ s + q^ sat(s)) / tau_b.
+    """Integrate axis j's adaptive bias over dt: b^' = (k^ sat_mu(s) + q^ sat(s)) / tau_b.
 
-    ASM only, and only with ``tau_b`` > 0. Inside the boundary layer (|s| < mu) b^
-    follows the law; outside it, and while the actuator is saturated (``may_rise``
-    False), |b^| may shrink but not grow, and outside the layer it stops at zero
-    (unwinds, never changes sign). |b^| <= b_max.
+    ASM only, and only with ``tau_b`` > 0. The integrand is the robust term with s clipped to
+    the boundary layer (``sat_mu(s)`` = s within [-mu, mu]): outside the layer the bias goes on
+    learning, at most at the rate it has at the layer's edge, so a large error (the start-up
+    climb) cannot wind it up. While the actuator is saturated (``may_rise`` False) |b^| may
+    shrink but not grow. |b^| <= b_max.
     """
     tau = par[TAUB, j]
     if mode != ASM or tau <= 0.0:
         return
     mu = par[MU, j]
-    inside = abs(s) < mu
-    d = (gains[1, j] * s + gains[0, j] * sat(s, mu)) / tau * dt
+    d = (gains[1, j] * min(max(s, -mu), mu) + gains[0, j] * sat(s, mu)) / tau * dt
     b = bias[j]
-    if (not may_rise or not inside) and d * b >= 0.0:
+    if not may_rise and d * b >= 0.0:
         return
-    if not inside and abs(d) > abs(b):
-        d = -b  # outside the layer the bias unwinds toward zero, never through it
     cap = par[BMAX, j]
     bias[j] = min(max(b + d, -cap), cap)
 

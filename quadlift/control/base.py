@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadlift.geometry import cable_directions
+from quadlift.reference import reference_state
 
 
 @dataclass
@@ -79,6 +80,11 @@ class GroundControl:
 
     def update(self, t, p_p, v_p, q_p, quad_p, quad_v, dt: float | None = None) -> np.ndarray:
         raise NotImplementedError(f"{type(self).__name__} must implement update()")
+
+    def path_at(self, t: float):
+        """(p, v, a) of the path the payload is to fly at mission time t: ``path`` when set (an
+        operation's), else the mission's reference (where a take-over joins it: control.clock)."""
+        return self.path(t) if self.path is not None else reference_state(self.mission.reference, t)
 
     @property
     def desired_directions(self) -> np.ndarray:

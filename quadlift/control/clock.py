@@ -11,7 +11,13 @@ so that its path's velocity and acceleration are the eased ones. An operator's H
 it is, and ``resume`` takes it on from there. Pure: no I/O.
 """
 
+import numpy as np
+
 from quadlift.reference import eased_start
+
+EASE_S = 3.0  # s of sim time over which the mission clock, resumed from rest, regains speed
+TAKEOVER_NEAR_M = 1.0  # a payload within this of its route when control begins joins it there
+TAKEOVER_SEARCH_S = 15.0  # how far back along its route a take-over looks for the payload
 
 
 class MissionClock:
@@ -55,3 +61,37 @@ class MissionClock:
             self._ease = None
             self.shift_s = t_sim - t_mission
         return t_mission, rate, rate_dot
+
+
+def nearest_time(path, p, times) -> tuple[float, float]:
+    """(time, distance) of the point of ``path`` (t -> (p, v, a)) at ``times`` nearest to ``p``."""
+    far = [float(np.linalg.norm(path(float(tm))[0] - p)) for tm in times]
+    k = int(np.argmin(far))
+    return float(times[k]), far[k]
+
+
+def take_over(clock: MissionClock, path, p, t_sim: float) -> tuple[float, float] | None:
+    """Control begins at sim time ``t_sim`` with the payload at ``p`` (a start, or a ground station
+    started again while its fleet held): where on its route (``path``: t -> (p, v, a)) it joins.
+
+    If the route passes within TAKEOVER_NEAR_M of the payload in the TAKEOVER_SEARCH_S before
+    ``t_sim`` (the route time the fleet was left at lies there), the clock resumes at the
+    nearest point, from rest, as after an outage: returns (that route time, the distance). A
+    payload farther off (the paper's start 16 m below its route) returns None: the clock runs
+    on, and the controller's join (``GroundController``) brings it to where the route is."""
+    times = np.arange(max(t_sim - TAKEOVER_SEARCH_S, 0.0), t_sim + 1e-9, 0.02)
+    if times.size == 0:
+        times = np.array([t_sim])
+    tm, far = nearest_time(path, np.asarray(p, float), times)
+    if far > TAKEOVER_NEAR_M:
+        return None
+    clock.resume(t_sim, tm)
+    return tm, far
+
+
+def take_over_summary(joined: tuple[float, float] | None, ctrl) -> dict:
+    """How control began, for the summary and the status output: where on the route the payload
+    joined it (``take_over``'s answer), or how long the controller's join to it took."""
+    if joined is not None:
+        return {"route_time_s": joined[0], "distance_m": joined[1], "join_s": float(getattr(ctrl, "join_s", 0.0))}
+    return {"route_time_s": None, "distance_m": None, "join_s": float(getattr(ctrl, "join_s", 0.0))}

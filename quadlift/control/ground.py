@@ -14,6 +14,7 @@ from numba import njit
 from quadlift.control.allocation import OPTIMAL, TensionAllocator, allocate
 from quadlift.control.asm import MODES, adapt_feedforward_mass, initial_gains, law_params
 from quadlift.control.base import GroundControl
+from quadlift.control.formation import FormationPlan, directions, measured_angles
 from quadlift.control.loops import (
     formation_frame,
     formation_targets,
@@ -22,10 +23,10 @@ from quadlift.control.loops import (
     tilt_residual,
 )
 from quadlift.geometry import cable_directions
-from quadlift.reference import minimum_jerk, reference_state
+from quadlift.reference import join_path, minimum_jerk, quintic_state, reference_state
 
+JOIN_TOL_M, JOIN_TOL_M_S = 0.02, 0.02  # a payload this close to its path (m, m/s) needs no join
 HOLD_PHASE_RAD = 0.5  # the slack-cable hold's frequency times the loop delay, at most (link_delay)
-CABLE_ANGLE_RATE = math.radians(2.0)  # rad/s: an operator's new cable angles are reached at this
 
 
 class GroundController(GroundControl):
@@ -53,10 +54,24 @@ class GroundController(GroundControl):
         f = mission.formation
         self._d_body = cable_directions(f.desired_roll_rad, f.desired_pitch_rad)
         self._nd_body = self._d_body.T.copy()
-        # an operator's scale of the mission's cable angles (set_cable_scale), and where it goes
-        self._angles0 = np.array([f.desired_roll_rad, f.desired_pitch_rad], float)
-        self._scale = np.array([1.0, 1.0])  # [now, goal]
-        self._scale_rate = CABLE_ANGLE_RATE / max(float(np.abs(self._angles0).max()), 1e-3)
+        self._nd_body_dot = np.zeros((n, 3))  # their rates while the formation moves
+        self._nd_body_ddot = np.zeros((n, 3))
+        # The formation moves, never steps (quadlift.control.formation): from the one the vehicles
+        # fly at the first update to the mission's desired angles, then to each of its
+        # [[formation.changes]] and an operator's scale of them (set_cable_scale).
+        self._goal = np.array([f.desired_roll_rad, f.desired_pitch_rad], float)  # the mission's now
+        self._changes = list(f.changes)
+        self._cable_scale = 1.0
+        self._plan: FormationPlan | None = None
+        self._formation_rate = math.radians(ctl.formation_rate_deg_s)
+        self._t = 0.0  # the last update's time
+        # The join (``join_path``): a payload that is not on its path when control begins (a start
+        # away from the reference, at rest on a moving one, a take-over) flies a correction that
+        # starts where it is, as it moves, and fades into the path within the speed and
+        # acceleration limits; (t0, duration, coefficients), or None. 0 = off: the raw step.
+        self._join_limits = (float(ctl.join_speed_m_s), float(ctl.join_accel_m_s2))
+        self._join = None
+        self.join_s = 0.0  # how long the join takes (0: none was needed)
         cab = mission.cables
         self.allocator = TensionAllocator(n, cab.tension_max_n, cab.tension_min_n,
                                           row_weights=(1.0, 1.0, ctl.fallback_vertical_weight))
@@ -126,7 +141,8 @@ class GroundController(GroundControl):
         k = self.tick
         self._pre = (self.m_p_hat, self.g, self.par_p, self.gains_p, self.bias_p, self._bias_prev,
                      self.mode, k.error, k.s, k.force, self._a_form, self._cmd_ff, self.ff_mass,
-                     self._ff_tau, self.attach_body, self._nd_body, self._heading, self._heading_tau,
+                     self._ff_tau, self.attach_body, self._nd_body, self._nd_body_dot, self._nd_body_ddot,
+                     self._heading, self._heading_tau,
                      self._r_p, self._att_w, self._lvl_w, self._nd, self._u_local, self._tilt,
                      self._tilt_state, self._tilt_omega, self._tilt_max, self._lvl_dot, self._lvl_ddot,
                      self._nd_dot, self._nd_ddot, self._tilt_rot, self._u_bal, self._v_meas,
@@ -143,6 +159,23 @@ class GroundController(GroundControl):
         and the reference's first point fades out along a quintic minimum-jerk law, so
         the start is a feasible climb rather than a 16 m step (see docs/DEVIATIONS.md).
         """
+        p, v, a = self._route(t)
+        if self._join is not None:
+            elapsed, duration, coeffs = self._join
+            dp, dv, da = quintic_state(coeffs, duration, elapsed)
+            p, v, a = p + dp, v + dv, a + da
+        return p, v, a
+
+    def _route(self, t: float):
+        """The path at mission time t, its rates on the mission clock's (eased) rate."""
+        p, v, a = self.path_at(t)
+        rate, rate_dot = self._clock_rate
+        if rate != 1.0 or rate_dot != 0.0:
+            v, a = v * rate, a * rate * rate + v * rate_dot
+        return p, v, a
+
+    def path_at(self, t: float):
+        """(p, v, a) of the path itself: the operation's, or the mission's reference (blended)."""
         if self.path is not None:
             p, v, a = self.path(t)
         else:
@@ -152,10 +185,19 @@ class GroundController(GroundControl):
                 p = p + (1.0 - s) * self._start_offset
                 v = v - ds / self._blend_s * self._start_offset
                 a = a - dds / self._blend_s**2 * self._start_offset
-        rate, rate_dot = self._clock_rate
-        if rate != 1.0 or rate_dot != 0.0:
-            v, a = v * rate, a * rate * rate + v * rate_dot
         return p, v, a
+
+    def _plan_join(self, t: float, p_p, v_p) -> None:
+        """At the first update: the join from the payload's state onto its path, if it is off it."""
+        v_max, a_max = self._join_limits
+        if v_max <= 0.0 or a_max <= 0.0:
+            return
+        p, v, a = self._route(t)
+        dp, dv = np.asarray(p_p, float) - p, np.asarray(v_p, float) - v
+        if np.linalg.norm(dp) < JOIN_TOL_M and np.linalg.norm(dv) < JOIN_TOL_M_S:
+            return
+        self.join_s, coeffs = join_path(dp, dv, -a, v_max, a_max)
+        self._join = [0.0, self.join_s, coeffs]  # (sim seconds into it, duration, coefficients)
 
     def clock_rate(self, rate: float, rate_dot: float) -> None:
         self._clock_rate = (float(rate), float(rate_dot))
@@ -167,27 +209,41 @@ class GroundController(GroundControl):
         station that missed ticks integrates its adaptive laws over the real interval)."""
         if dt is not None:
             self.dt = dt
-        if self._scale[0] != self._scale[1]:
-            self._step_formation()
+        self._t = t
+        if self._plan is None:
+            self._plan_join(t, p_p, v_p)
+            self._plan = FormationPlan(*measured_angles(quad_p, p_p, _yaw(q_p), self.attach_body),
+                                       self._formation_rate)
+            self._plan.move_to(t, *(self._goal * self._cable_scale))
+        while self._changes and self._changes[0].t_s <= t:
+            c = self._changes.pop(0)
+            self._goal = np.array([c.desired_roll_rad, c.desired_pitch_rad], float)
+            self._plan.move_to(t, *(self._goal * self._cable_scale))
+        if self._plan.moving:
+            self._step_formation(t)
         ref_p, ref_v, ref_a = self.reference(t)
+        if self._join is not None:  # (on sim time: the mission's clock may be easing in)
+            self._join[0] += self.dt
+            if self._join[0] >= self._join[1]:
+                self._join = None
         self.tick.ref[:] = ref_p
         self.allocator.account(_tick(p_p, v_p, np.asarray(q_p, dtype=float), quad_p, quad_v, ref_p, ref_v,
                                      ref_a, self.dt, self._flags, *self._pre))
         return self.tick.targets
 
     def set_cable_scale(self, scale: float) -> bool:
-        self._scale[1] = float(scale)
+        self._cable_scale = float(scale)
+        if self._plan is not None:
+            self._plan.move_to(self._t, *(self._goal * self._cable_scale))
         return True
 
-    def _step_formation(self) -> None:
-        """One tick toward the operator's cable angles, at CABLE_ANGLE_RATE on the largest one
-        (slow against the formation loop: its feed-forward of the change is left out)."""
-        now, goal = self._scale
-        step = self._scale_rate * self.dt
-        self._scale[0] = now + min(max(goal - now, -step), step)
-        roll, pitch = self._angles0 * self._scale[0]
-        self._d_body[:] = cable_directions(roll, pitch)
-        self._nd_body[:] = self._d_body.T
+    def _step_formation(self, t: float) -> None:
+        """The formation move's directions at t, with their rates for the formation loop."""
+        now = self._plan.at(t)
+        if now is not None:
+            n, n_dot, n_ddot = directions(*now)
+            self._nd_body[:], self._nd_body_dot[:], self._nd_body_ddot[:] = n, n_dot, n_ddot
+            self._d_body[:] = n.T
 
     def engage(self, thrust_n: np.ndarray, quad_q: np.ndarray) -> None:
         """Bumpless take-over (ours; ASM only): start the adaptive biases from the load the
@@ -293,10 +349,17 @@ class GroundController(GroundControl):
         return self.allocator.fallbacks
 
 
+def _yaw(q) -> float:
+    """Heading of the (w, x, y, z) quaternion ``q``."""
+    w, x, y, z = (float(v) for v in q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 @njit(cache=True)
 def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
           m_p_hat, g, par_p, gains_p, bias_p, bias_prev, mode, error, s_p, force, a_f, cmd_ff, ff_mass,
-          ff_tau, attach_body, nd_body, heading, heading_tau, r_p, att_w, lvl_w, nd, u_local, tilt,
+          ff_tau, attach_body, nd_body, nd_body_dot, nd_body_ddot, heading, heading_tau, r_p, att_w, lvl_w, nd,
+          u_local, tilt,
           tilt_state, tilt_omega, tilt_max, lvl_dot, lvl_ddot, nd_dot, nd_ddot, tilt_rot, u_bal, v_meas,
           dist_gain, dist_tau, dist_gated, d_body, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid,
           tension_d, residual, m_q_hat, yaw, max_tilt, max_thrust, par_f, gains_f, bias_f, targets,
@@ -322,8 +385,8 @@ def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
     if ff_tau > 0.0:
         adapt_feedforward_mass(ref_a, s_p, par_p, gains_p, ff_mass, m_p_hat, ff_tau, dt, mode, payload_ok,
                                force)
-    c, s = formation_frame(q_p, attach_body, nd_body, heading, heading_tau, dt, force, r_p, att_w, lvl_w,
-                           nd, u_local)
+    c, s = formation_frame(q_p, attach_body, nd_body, nd_body_dot, nd_body_ddot, heading, heading_tau, dt,
+                           force, r_p, att_w, lvl_w, nd, nd_dot, nd_ddot, lvl_dot, lvl_ddot, u_local)
     # solved in the formation-heading frame, where the desired directions never change (tensions
     # are frame-free); a tilted formation R_T Rz D is solved as D f = Rz^T R_T^T u_P (the same D).
     u = u_local

@@ -20,7 +20,7 @@ def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, bias, mode, d
     """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) + b^ - g).
 
     b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0; it
-    unwinds toward zero outside the boundary layer). The feedforward mass adaptation
+    goes on learning outside the boundary layer at its edge's rate). The feedforward mass adaptation
     (``asm.adapt_feedforward_mass``) is added to ``u_out`` by the caller.
     """
     for j in range(3):
@@ -136,13 +136,16 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, lvl_dot, lvl_dd
 
 
 @njit(cache=True)
-def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w, lvl_w, nd, u_local):
+def formation_frame(q, attach_body, nd_body, nd_body_dot, nd_body_ddot, heading, tau, dt, force, r_p, att_w,
+                    lvl_w, nd, nd_dot, nd_ddot, lvl_dot, lvl_ddot, u_local):
     """Frames of one ground tick, compiled (the per-tick Python overhead matters).
 
     From the payload quaternion ``q`` (scalar first): ``r_p`` = R_P; the formation heading
     (the payload's yaw through a first-order filter of time constant ``tau``, state in
     ``heading`` = [initialised flag, value]; ``tau`` <= 0: no filter); ``att_w`` = R_P b_i,
-    ``lvl_w`` = Rz b_i, ``nd`` = Rz n_di (rows); ``u_local`` = Rz^T ``force``. Returns the
+    ``lvl_w`` = Rz b_i, ``nd`` = Rz n_di (rows) and ``nd_dot``, ``nd_ddot`` its rates in a formation
+    move (``nd_body_dot``, ``nd_body_ddot``: quadlift.control.formation; zero otherwise), ``lvl_dot``,
+    ``lvl_ddot`` zero (the tilt adds its own rates); ``u_local`` = Rz^T ``force``. Returns the
     heading's cosine and sine.
     """
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -172,6 +175,13 @@ def formation_frame(q, attach_body, nd_body, heading, tau, dt, force, r_p, att_w
         lvl_w[i, 0], lvl_w[i, 1], lvl_w[i, 2] = c * bx - s * by, s * bx + c * by, bz
         nx, ny, nz = nd_body[i, 0], nd_body[i, 1], nd_body[i, 2]
         nd[i, 0], nd[i, 1], nd[i, 2] = c * nx - s * ny, s * nx + c * ny, nz
+        nx, ny, nz = nd_body_dot[i, 0], nd_body_dot[i, 1], nd_body_dot[i, 2]
+        nd_dot[i, 0], nd_dot[i, 1], nd_dot[i, 2] = c * nx - s * ny, s * nx + c * ny, nz
+        nx, ny, nz = nd_body_ddot[i, 0], nd_body_ddot[i, 1], nd_body_ddot[i, 2]
+        nd_ddot[i, 0], nd_ddot[i, 1], nd_ddot[i, 2] = c * nx - s * ny, s * nx + c * ny, nz
+        for j in range(3):
+            lvl_dot[i, j] = 0.0
+            lvl_ddot[i, j] = 0.0
     u_local[0] = c * force[0] + s * force[1]
     u_local[1] = -s * force[0] + c * force[1]
     u_local[2] = force[2]
@@ -215,8 +225,9 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     correction is applied only while ``dist_on`` (the caller: the tension QP was infeasible on
     the previous tick, unless ``tilt_disturbance_infeasible_only`` is false).
 
-    In: ``nd`` rows Rz(psi) n_di (the untilted desired directions, world) and ``lvl`` rows
-    Rz(psi) b_i (the level payload's attachment points). Out: both rotated by R_T, with their
+    In: ``nd`` rows Rz(psi) n_di (the untilted desired directions, world; ``nd_dot``, ``nd_ddot``
+    their rates in a formation move) and ``lvl`` rows Rz(psi) b_i (the level payload's attachment
+    points; ``lvl_dot``, ``lvl_ddot`` zero). Out: both rotated by R_T, with their
     first and second time derivatives (``*_dot``, ``*_ddot``; the formation heading's rotation
     neglected, as in ``formation_targets``): the desired configuration is the hovering one
     turned as a whole, payload attachments included (with the level attachments untilted the
@@ -230,6 +241,8 @@ def formation_tilt(acc, g, force, state, omega, max_tilt, dt, lvl, lvl_dot, lvl_
     if ok:
         if state[6] != 0.0:  # the target's rate, for the lead (none on the first tick)
             state[7], state[8] = (phi_t - state[4]) / dt, (th_t - state[5]) / dt
+        else:  # the first tick: the filter starts on its target (a step from level kicked the vehicles)
+            state[0], state[2] = phi_t, th_t
         state[4], state[5], state[6] = phi_t, th_t, 1.0
     else:
         state[7], state[8] = 0.0, 0.0
@@ -290,24 +303,29 @@ def tilt_angles(fx, fy, fz, max_tilt):
 
 @njit(cache=True)
 def _tilt_rows(v, v_dot, v_ddot, cp, sp, ct, st, dphi, ddphi, dth, ddth):
-    """Rows of ``v`` rotated in place by Ry(theta) Rx(phi), and their time derivatives."""
+    """Rows m of ``v`` (with their own rates m', m'' in ``v_dot``, ``v_ddot``: a formation move)
+    turned in place by R = Ry(theta) Rx(phi): R m, R' m + R m', R'' m + 2 R' m' + R m''."""
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
+    rx1 = np.array([[0.0, 0.0, 0.0], [0.0, -sp, -cp], [0.0, cp, -sp]])  # d Rx / d phi
+    rx2 = np.array([[0.0, 0.0, 0.0], [0.0, -cp, sp], [0.0, -sp, -cp]])
+    ry = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
+    ry1 = np.array([[-st, 0.0, ct], [0.0, 0.0, 0.0], [-ct, 0.0, -st]])  # d Ry / d theta
+    ry2 = np.array([[-ct, 0.0, -st], [0.0, 0.0, 0.0], [st, 0.0, -ct]])
+    r = ry @ rx
+    r1 = dth * (ry1 @ rx) + dphi * (ry @ rx1)
+    r2 = ((dth * dth) * ry2 + ddth * ry1) @ rx + (2.0 * dth * dphi) * (ry1 @ rx1) \
+        + ry @ ((dphi * dphi) * rx2 + ddphi * rx1)
     for i in range(v.shape[0]):
-        mx, my, mz = v[i, 0], v[i, 1], v[i, 2]
-        # a = Rx(phi) m, a' = phi' e1 x a, a'' = phi'' e1 x a + phi'^2 e1 x (e1 x a)
-        ax, ay, az = mx, cp * my - sp * mz, sp * my + cp * mz
-        a1x, a1y, a1z = 0.0, -dphi * az, dphi * ay
-        a2x, a2y, a2z = 0.0, -ddphi * az - dphi * dphi * ay, ddphi * ay - dphi * dphi * az
-        # b = Ry(theta) a (and of a', a''); e2 x w = (w_z, 0, -w_x)
-        b1x, b1y, b1z = ct * ax + st * az, ay, -st * ax + ct * az
-        b2x, b2y, b2z = ct * a1x + st * a1z, a1y, -st * a1x + ct * a1z
-        b3x, b3y, b3z = ct * a2x + st * a2z, a2y, -st * a2x + ct * a2z
-        # n = b, n' = theta' e2 x b + b2, n'' = theta'' e2 x b + theta' e2 x n' + theta' e2 x b2 + b3
-        n1x, n1y, n1z = dth * b1z + b2x, b2y, -dth * b1x + b2z
-        v[i, 0], v[i, 1], v[i, 2] = b1x, b1y, b1z
-        v_dot[i, 0], v_dot[i, 1], v_dot[i, 2] = n1x, n1y, n1z
-        v_ddot[i, 0] = ddth * b1z + dth * n1z + dth * b2z + b3x
-        v_ddot[i, 1] = b3y
-        v_ddot[i, 2] = -ddth * b1x - dth * n1x - dth * b2x + b3z
+        m0, m1, m2 = v[i, 0], v[i, 1], v[i, 2]
+        d0, d1, d2 = v_dot[i, 0], v_dot[i, 1], v_dot[i, 2]
+        e0, e1, e2 = v_ddot[i, 0], v_ddot[i, 1], v_ddot[i, 2]
+        for j in range(3):
+            v[i, j] = r[j, 0] * m0 + r[j, 1] * m1 + r[j, 2] * m2
+            v_dot[i, j] = (r1[j, 0] * m0 + r1[j, 1] * m1 + r1[j, 2] * m2
+                           + r[j, 0] * d0 + r[j, 1] * d1 + r[j, 2] * d2)
+            v_ddot[i, j] = (r2[j, 0] * m0 + r2[j, 1] * m1 + r2[j, 2] * m2
+                            + 2.0 * (r1[j, 0] * d0 + r1[j, 1] * d1 + r1[j, 2] * d2)
+                            + r[j, 0] * e0 + r[j, 1] * e1 + r[j, 2] * e2)
 
 
 @njit(cache=True)
