@@ -46,6 +46,7 @@ class VehicleState:
         self.heartbeat = None
         self.rotor_speeds = np.full(4, np.nan)
         self.q = np.full(4, np.nan)  # attitude (w, x, y, z; FLU -> ENU) of the newest ATTITUDE_QUATERNION
+        self.q_ms = -1  # its time_boot_ms
         self.gains = np.full((2, 3), np.nan)
         self.acks: dict[int, int] = {}  # command -> result of the newest COMMAND_ACK
         self.params: dict[str, float] = {}
@@ -198,6 +199,7 @@ def update_state(v: VehicleState, msg, counters: Counter) -> None:
         q = (msg.q1, msg.q2, msg.q3, msg.q4)
         if all(math.isfinite(c) for c in q) and abs(sum(c * c for c in q) - 1.0) < 1e-3:
             v.q[:] = frames.quat_ned_frd_to_enu_flu(q)
+            v.q_ms = msg.time_boot_ms
         else:
             counters["bad_state"] += 1
     elif t == "DEBUG_FLOAT_ARRAY":

@@ -41,7 +41,7 @@ from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
 from quadlift.control.clock import EASE_S, MissionClock
-from quadlift.control.loss import HEARD_WITHIN_S, LossWatch, respond
+from quadlift.control.loss import HEARD_WITHIN_S, LossWatch, TargetHistory, respond, tilt_errors
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
 from quadlift.flightlog import FlightLog
@@ -196,6 +196,8 @@ class GroundStation:
         self._env = Envelope(mission, self.ctrl.attach_body)
         # vehicles that stop flying their setpoints (quadlift.control.loss)
         self.losses = LossWatch(self.n, mission.safety.check_time(mission) or 0.0)
+        self._sent = TargetHistory(self.n)  # what each vehicle was told to fly, by when (its tilt error)
+        self._tilt_err = np.zeros(self.n)
 
     def _warm_up(self) -> None:
         """Compile (or load) the controller's kernels on a throwaway copy, before connecting:
@@ -847,7 +849,9 @@ class GroundStation:
         targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
         if self.op is None or self.op.flying_payload:
             heard = (h_q <= HEARD_WITHIN_S).tolist()  # (an unheard vehicle's state is extrapolated)
-            for i in self.losses.update(t_mission, self.ctrl.tick.formation_error, heard):
+            flown = self._sent.in_force([v.q_ms * 1e-3 for v in fl.vehicles])
+            tilt_errors(np.array([v.q for v in fl.vehicles]), flown, self._tilt_err)
+            for i in self.losses.update(t_mission, self.ctrl.tick.formation_error, self._tilt_err, heard):
                 self._lose(i, t_mission)
         route0 = 0.0
         if self.op is not None:
@@ -859,6 +863,7 @@ class GroundStation:
         if self.cfg.predict and t_act_us != t_us:
             self._history.add(t, self.ctrl.accelerations(p_p, quad_p))
         fl.send_attitude_targets(t_us // 1000, targets, self.max_thrust)
+        self._sent.add(t, targets)
         sent = time.perf_counter()
         self.latencies.append(sent - self.latest_wall)
         if self.counters["ticks"]:

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from quadlift.control.clock import EASE_S, MissionClock, take_over, take_over_summary
-from quadlift.control.loss import LossWatch, respond
+from quadlift.control.loss import LossWatch, respond, tilt_errors
 from quadlift.control.registry import make_controller, onboard_kind
 from quadlift.envelope import Envelope
 from quadlift.flightlog import FlightLog
@@ -81,6 +81,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     crashes = []
     schedule, faults = FaultSchedule(mission.faults), []
     losses = LossWatch(n, mission.safety.check_time(mission) or 0.0)  # (control.loss)
+    tilt_err = np.zeros(n)
     lost_events, dropped = [], []  # (dropped: the vehicles released, left to fall)
     lost_reason, stop = None, False
     clock = MissionClock(EASE_S)  # the mission's time: eased in from rest if the start joins the route there
@@ -95,7 +96,9 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
             ctrl.clock_rate(rate, rate_dot)
             log.ref_shift = t - t_m
         targets = ctrl.update(t_m, p_p, v_p, q_p, quad_p, quad_v)
-        watched = losses.update(t, ctrl.tick.formation_error) if op is None or op.flying_payload else []
+        tilt_errors(x[quat_idx], onboard.targets, tilt_err)  # (the targets flown since the last tick)
+        watched = (losses.update(t, ctrl.tick.formation_error, tilt_err) if op is None or op.flying_payload
+                   else [])
         for i in watched:  # a vehicle stopped flying its setpoints (control.loss)
             r = respond(mission, losses, i, t, ctrl, op, p_p, v_p)
             lost_events.append({"t_s": t, "vehicle": i + 1, **r.event})

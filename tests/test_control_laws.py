@@ -52,8 +52,8 @@ def test_sm_and_fl_freeze_adaptation_and_fl_drops_the_switching_term(payload_law
         assert np.array_equal(g, initial_gains(par))
     e, ed = 0.3, -0.1
     s = ed + par[0, 0] * e
-    v_sm, _ = bracket(0, e, ed, 0.0, par, g, SM)
-    v_fl, _ = bracket(0, e, ed, 0.0, par, g, FL)
+    v_sm, _ = bracket(0, e, ed, 0.0, par, g, SM, 1.0)
+    v_fl, _ = bracket(0, e, ed, 0.0, par, g, FL, 1.0)
     assert v_sm - v_fl == pytest.approx(g[0, 0] * sat(s, par[4, 0]))
     assert v_fl == pytest.approx(par[0, 0] * ed + g[1, 0] * s)
 

@@ -57,7 +57,8 @@ def test_four_vehicles_losing_one_end_the_flight_lost_saying_why():
     s, log = run_mission(mission_with("missions/paper.toml", {"faults": [
         {"t_s": 20.0, "vehicle": 3, "kind": "motor_off", "motor": 2}]}))
     assert s["status"] == "lost", s
-    assert s["reason"].startswith("vehicle 3 stopped flying its setpoints at t = 20.3"), s["reason"]
+    assert s["reason"].startswith("vehicle 3 stopped flying its setpoints at t = "), s["reason"]
+    assert 20.0 < s["lost_vehicles"][0]["t_s"] <= 20.5  # issue 28: a motor off found within 0.5 s
     assert "the 3 cables left cannot hold the payload still" in s["reason"]
     assert [e["released"] for e in s["lost_vehicles"]] == [False]
 

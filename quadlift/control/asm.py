@@ -76,13 +76,25 @@ def sat(s, mu):
 
 
 @njit(cache=True)
-def bracket(j, e, ed, acc_d, par, gains, mode):
-    """Axis j of x_d'' + lam e' + k^ s + q^ sat(s); returns (value, s)."""
+def bracket(j, e, ed, acc_d, par, gains, mode, q_scale):
+    """Axis j of x_d'' + lam e' + k^ s + q_scale q^ sat(s); returns (value, s)."""
     s = ed + par[LAM, j] * e
     v = acc_d + par[LAM, j] * ed + gains[1, j] * s
     if mode != FL:
-        v += gains[0, j] * sat(s, par[MU, j])
+        v += q_scale * gains[0, j] * sat(s, par[MU, j])
     return v, s
+
+
+RHO_MIN, RHO_MAX = 0.25, 4.0  # the bounds of the learnt true-over-nominal weight (weight_ratio)
+
+
+@njit(cache=True)
+def weight_ratio(g, par, bias_z, mode):
+    """The true-over-nominal weight a loop's vertical bias has learnt: m^ (g + b^_z) = m g, so
+    rho = (g + b^_z) / g (1 without a bias, and for the baselines), within [RHO_MIN, RHO_MAX]."""
+    if mode != ASM or par[TAUB, 2] <= 0.0:
+        return 1.0
+    return min(max((g + bias_z) / g, RHO_MIN), RHO_MAX)
 
 
 @njit(cache=True)

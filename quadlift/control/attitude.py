@@ -38,7 +38,7 @@ def attitude_torque(q, w, target, rate_ff, j_hat, par, gains, mode, dt, may_rise
         e = target[j] - ang[j]
         if j == 2:
             e = wrap_pi(e)
-        v, s = bracket(j, e, rate_ff[j] - w[j], 0.0, par, gains, mode)
+        v, s = bracket(j, e, rate_ff[j] - w[j], 0.0, par, gains, mode, 1.0)
         tau[j] = j_hat[j] * v
         adapt(j, s, par, gains, dt, mode, may_rise)
     # + w x (J^ w)

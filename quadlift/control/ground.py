@@ -26,6 +26,7 @@ from quadlift.geometry import cable_directions
 from quadlift.reference import join_path, minimum_jerk, quintic_state, reference_state
 
 JOIN_TOL_M, JOIN_TOL_M_S = 0.02, 0.02  # a payload this close to its path (m, m/s) needs no join
+FLOOR_SHARE = 0.7  # the tension floor is at most this share of a cable's part of the asked weight
 HOLD_PHASE_RAD = 0.5  # the slack-cable hold's frequency times the loop delay, at most (link_delay)
 
 
@@ -150,7 +151,7 @@ class GroundController(GroundControl):
                      *self.allocator.kernel_args, k.tension_d, k.residual, self.m_q_hat, self.yaw,
                      self.max_tilt, self.max_thrust, self.par_f, self.gains_f, self.bias_f, k.targets,
                      k.formation_error, k.thrust_vector, k.limited, self._active, self._rest_length,
-                     self._hold_w)
+                     self._hold_w, float(cab.tension_min_n))
 
     def reference(self, t: float):
         """(p, v, a) the payload loop tracks: the mission's reference, blended in from the start.
@@ -293,7 +294,7 @@ class GroundController(GroundControl):
             w = min(w, HOLD_PHASE_RAD / delay_s)
         if w != self._hold_w:
             self._hold_w = w
-            self._pre = self._pre[:-1] + (w,)
+            self._pre = self._pre[:-2] + (w, self._pre[-1])
 
     def accelerations(self, p_p: np.ndarray, quad_p: np.ndarray) -> np.ndarray:
         """(1 + N, 3) the acceleration the last targets give the payload (row 0) and each
@@ -363,7 +364,7 @@ def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
           tilt_state, tilt_omega, tilt_max, lvl_dot, lvl_ddot, nd_dot, nd_ddot, tilt_rot, u_bal, v_meas,
           dist_gain, dist_tau, dist_gated, d_body, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid,
           tension_d, residual, m_q_hat, yaw, max_tilt, max_thrust, par_f, gains_f, bias_f, targets,
-          formation_error, thrust_vector, limited, active, rest_length, hold_w):
+          formation_error, thrust_vector, limited, active, rest_length, hold_w, lo0):
     """One ground tick of ``GroundController`` in one compiled call (the per-tick cost of
     several kernel calls and their Python glue was a third of the in-process loop). Returns
     the tension distribution's outcome code."""
@@ -396,6 +397,18 @@ def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
                        nd, nd_dot, nd_ddot, tilt_rot, c, s, u_bal, v_meas, dist_gain, dist_tau,
                        flags[1] or not dist_gated)
         u = u_bal
+    # The tension floor keeps the cables taut, but not above a share of what each carries: on a
+    # light payload it is the load's (2 kg on 12 cables: 1.6 N each, where a 5 N floor asked 2.5x
+    # the weight of every tick's solution, and the surplus, thrown to the vehicles' thrust, set
+    # the formation bouncing on slack cables; docs/DEVIATIONS.md).
+    nz = 0.0
+    for i in range(active.shape[0]):
+        if active[i]:
+            nz += d_body[2, i]
+    floor = min(lo0, max(FLOOR_SHARE * u[2] / nz, 0.0)) if nz > 0.0 else lo0
+    for i in range(active.shape[0]):
+        if active[i]:
+            lo[i] = floor
     code = allocate(d_body, u, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid, tension_d)
     flags[1] = code != OPTIMAL
     if tilt:

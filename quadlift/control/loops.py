@@ -11,21 +11,30 @@ compiled into these kernels: after changing ``quadlift/control/asm.py`` delete
 import numpy as np
 from numba import njit
 
-from quadlift.control.asm import adapt, adapt_bias, bracket
+from quadlift.control.asm import adapt, adapt_bias, bracket, weight_ratio
 
 
 @njit(cache=True)
 def payload_force(p, v, ref_p, ref_v, ref_a, m_hat, g, par, gains, bias, mode, dt, may_rise, e_out,
                   s_out, u_out):
-    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) + b^ - g).
+    """Total cable force the payload needs: u_P = m^ (r_d'' + lam e' + k^ s + q^ sat(s) + b^ - g),
+    the vertical switching term times rho.
 
-    b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0; it
-    goes on learning outside the boundary layer at its edge's rate). The feedforward mass adaptation
-    (``asm.adapt_feedforward_mass``) is added to ``u_out`` by the caller.
+    b^ is the adaptive bias of ``quadlift.control.asm`` (zero unless ``tau_b`` > 0; it goes on
+    learning outside the boundary layer at its edge's rate). rho (``asm.weight_ratio``) is the
+    true-over-nominal weight its vertical part has learnt: the vertical switching term is sized
+    to the weight the loop really carries, not to the nominal one. Without it, nominal masses
+    50 % high and a drop to a third left a vertical switching term of 4 g on the payload's true
+    mass, and the loop chattered on slack and snapping cables (a drawn mission, 36.8 -> 13 kg at
+    47 s); with -50 % the term was half of what the true weight needs. (Horizontally the same
+    scaling softened the loop after the paper's drop: 0.057 -> 0.083 m at +50 %.) The
+    feedforward mass adaptation (``asm.adapt_feedforward_mass``) is added to ``u_out`` by the
+    caller.
     """
+    rho = weight_ratio(g, par, bias[2], mode)
     for j in range(3):
         e = ref_p[j] - p[j]
-        val, s = bracket(j, e, ref_v[j] - v[j], ref_a[j], par, gains, mode)
+        val, s = bracket(j, e, ref_v[j] - v[j], ref_a[j], par, gains, mode, rho if j == 2 else 1.0)
         if j == 2:
             val += g
         u_out[j] = m_hat * (val + bias[j])
@@ -103,7 +112,7 @@ def formation_targets(p_p, v_p, a_pd, r_p, attach, level_attach, lvl_dot, lvl_dd
             rqd = p_p[j] + level_attach[i, j] + l_ref * nd[i, j]
             e = rqd - quad_p[i, j]
             val, s = bracket(j, e, v_p[j] + lvl_dot[i, j] + l_ref * nd_dot[i, j] - quad_v[i, j],
-                             a_pd[j] + lvl_ddot[i, j] + l_ref * nd_ddot[i, j], par, gains[i], mode)
+                             a_pd[j] + lvl_ddot[i, j] + l_ref * nd_ddot[i, j], par, gains[i], mode, 1.0)
             if j == 2:
                 val += g
             cable = (dx, dy, dz)[j] / length

@@ -1,13 +1,18 @@
 """A vehicle that stops flying its setpoints, and whether the others can carry on without it.
 
-Ours, beyond the paper. A vehicle is lost when its position leaves its formation slot (the
-formation loop's error, ``GroundTick.formation_error``) by more than ``LOSS_DISTANCE_M`` for
-``LOSS_HOLD_S``: flying its setpoints, a vehicle stays within 0.03 m (+50 %) to 0.09 m
-(-50 %) of its slot under the paper's gusts; with a motor off it is 1.3 m away 0.5 s later
-(missions/paper.toml and hexa.toml, in process), and its cable reaches the envelope's 60 deg
-0.5 s after the failure. A vehicle is watched once it has been in its slot (the start-up's
-are not), from ``safety.check_from_s`` on, and lost only while every other vehicle still
-flying is in its slot: a formation thrown off as a whole (a gust, a fall) has lost no vehicle.
+Ours, beyond the paper. A vehicle is lost on its own evidence: the attitude it flies against
+the one it was sent (``tilt_errors``: the angle between its thrust axis and the commanded one,
+the target in force when its attitude was sampled). A vehicle flying its setpoints tracks
+its thrust axis within a few degrees, and within 45 deg for at most 0.07 s when the formation
+is thrown about (drawn missions at +-50 %, gusts of half the payload's weight after a drop);
+one with a motor off tumbles: past 60 deg 0.14 s after the failure and for 0.19 s on end
+(missions/hexa.toml, in process). So a vehicle is lost once its tilt error has been beyond
+``LOSS_TILT_RAD`` for ``LOSS_TILT_HOLD_S``, or beyond ``ASIDE_TILT_RAD`` while it is also more
+than ``LOSS_DISTANCE_M`` from its formation slot for ``LOSS_HOLD_S``: the slot alone is no
+evidence (a formation loosened by a delayed link, or by a drop, moved a flying vehicle 0.5 m off
+its slot, and the watch used to end the flight for it; issue 28). A vehicle is watched from
+``safety.check_from_s`` on; for the slot test, once it has been in its slot and only while
+every other vehicle is in its own (a formation thrown off as a whole has lost no vehicle).
 
 The others carry on when the remaining cables, at their desired directions, hold the
 payload still: force and moment balanced within ``geometry.BALANCE_TOL`` of its weight by
@@ -15,12 +20,17 @@ tensions that are non-negative and within the cables' bound, the balance ``quadl
 asks of a mission's start. Pure: no I/O.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from quadlift.geometry import BALANCE_TOL, static_tensions
 
+LOSS_TILT_RAD = math.radians(60.0)
+LOSS_TILT_HOLD_S = 0.03
+ASIDE_TILT_RAD = math.radians(30.0)
 LOSS_DISTANCE_M = 0.5
 LOSS_HOLD_S = 0.05
 #: a ground station judges only the vehicles it has heard within this long (sim s): an older
@@ -29,9 +39,50 @@ LOSS_HOLD_S = 0.05
 HEARD_WITHIN_S = 0.2
 
 
+@njit(cache=True)
+def tilt_errors(quats, targets, out):
+    """``out[i]``: the angle (rad) between vehicle i's thrust axis (body z of its (w, x, y, z)
+    attitude ``quats[i]``) and the one its target (roll, pitch, yaw, thrust) ``targets[i]`` asks."""
+    for i in range(quats.shape[0]):
+        w, x, y, z = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+        n = w * w + x * x + y * y + z * z
+        bx, by, bz = 2.0 * (x * z + w * y) / n, 2.0 * (y * z - w * x) / n, 1.0 - 2.0 * (x * x + y * y) / n
+        cr, sr = math.cos(targets[i, 0]), math.sin(targets[i, 0])
+        cp, sp = math.cos(targets[i, 1]), math.sin(targets[i, 1])
+        cy, sy = math.cos(targets[i, 2]), math.sin(targets[i, 2])
+        c = bx * (cy * sp * cr + sy * sr) + by * (sy * sp * cr - cy * sr) + bz * cp * cr
+        out[i] = math.acos(min(max(c, -1.0), 1.0))
+
+
+class TargetHistory:
+    """The attitude targets a ground station sent, by the sim time each acts from, so that a
+    vehicle's attitude sampled at time t is judged against the target it was flying then (over a
+    delayed link, not the one just computed)."""
+
+    def __init__(self, n: int, size: int = 64):
+        self._t = np.full(size, -np.inf)
+        self._targets = np.zeros((size, n, 4))
+        self._k = 0
+        self._out = np.zeros((n, 4))
+
+    def add(self, t_act: float, targets: np.ndarray) -> None:
+        j = self._k % self._t.size
+        self._t[j], self._targets[j] = t_act, targets
+        self._k += 1
+
+    def in_force(self, times) -> np.ndarray:
+        """(N, 4): for each vehicle the newest target acting at or before its ``times[i]`` (the
+        oldest kept, if none)."""
+        for i, tq in enumerate(times):
+            ok = self._t <= tq
+            j = int(np.argmax(np.where(ok, self._t, -np.inf))) if ok.any() else int(np.argmin(self._t))
+            self._out[i] = self._targets[j, i]
+        return self._out
+
+
 class LossWatch:
-    """``update(t, formation_error, heard) -> [indices newly lost]``; ``lost`` holds every one so
-    far. ``heard`` (optional, one bool per vehicle): only those are judged.
+    """``update(t, formation_error, tilt_error, heard) -> [indices newly lost]``; ``lost`` holds
+    every one so far. ``heard`` (optional, one bool per vehicle): only those are judged.
     Called every ground tick of both runners: plain Python over the few vehicles (numpy's
     per-call cost was 7 us a tick, a sixth of the in-process loop)."""
 
@@ -40,7 +91,8 @@ class LossWatch:
     def __init__(self, n: int, check_from_s: float):
         self.check_from_s = float(check_from_s)
         self.lost: list[int] = []
-        self._since: list[float | None] = [None] * n  # when each vehicle left its slot (None: in it)
+        self._since: list[float | None] = [None] * n  # since when each vehicle is off its slot and tilted
+        self._tumbling: list[float | None] = [None] * n  # since when it is beyond LOSS_TILT_RAD
         self._was_in = [False] * n  # has it been in its slot since the watch began?
         self.standing_down = False  # (stand_down)
 
@@ -49,8 +101,8 @@ class LossWatch:
         fleet (an outage) or asked vehicles back into OFFBOARD, they return from where Hold left
         them, and one still on its way is not lost (measured: vehicle 3 called lost 1 s after a
         frozen simulator resumed)."""
-        self._was_in = [False] * len(self._was_in)
-        self._since = [None] * len(self._since)
+        n = len(self._was_in)
+        self._was_in, self._since, self._tumbling = [False] * n, [None] * n, [None] * n
 
     def stand_down(self) -> None:
         """Judge no vehicle from now on: the payload is being set down on cables that cannot
@@ -59,25 +111,32 @@ class LossWatch:
         after another within 1.1 s, down to no cable at all)."""
         self.standing_down = True
 
-    def update(self, t: float, formation_error: np.ndarray, heard=None) -> list[int]:
+    def update(self, t: float, formation_error: np.ndarray, tilt_error: np.ndarray, heard=None) -> list[int]:
         if t < self.check_from_s or self.standing_down:
             return []
-        out = []
+        tilts = tilt_error.tolist()
+        off = []  # judged vehicles off their slots
         for i, (x, y, z) in enumerate(formation_error.tolist()):
             if heard is not None and not heard[i]:
                 continue
+            tilt, since = tilts[i], self._tumbling[i]
+            self._tumbling[i] = (t if since is None else since) if tilt > LOSS_TILT_RAD else None
             if x * x + y * y + z * z <= self._FAR2:
                 self._was_in[i], self._since[i] = True, None
             else:
-                if self._since[i] is None:
-                    self._since[i] = t
-                if i not in self.lost:
-                    out.append(i)
-        if len(out) != 1:  # none, or the formation as a whole
-            return []
-        i = out[0]
-        if not self._was_in[i] or t - self._since[i] < LOSS_HOLD_S:
-            return []
+                off.append(i)
+                since = self._since[i]
+                self._since[i] = (t if since is None else since) if tilt > ASIDE_TILT_RAD else None
+        for i, since in enumerate(self._tumbling):
+            if since is not None and t - since >= LOSS_TILT_HOLD_S and i not in self.lost:
+                return self._lose(i)
+        if len(off) == 1:  # (more than one: the formation thrown off as a whole)
+            i, since = off[0], self._since[off[0]]
+            if since is not None and t - since >= LOSS_HOLD_S and self._was_in[i] and i not in self.lost:
+                return self._lose(i)
+        return []
+
+    def _lose(self, i: int) -> list[int]:
         self.lost.append(i)
         return [i]
 
