@@ -40,7 +40,7 @@ from quadlift.mavlink_bridge.ports import api_port
 from quadlift.mavlink_bridge.tlog import TlogWriter
 
 from quadlift.control.align import CommandHistory, predict_attitude
-from quadlift.control.clock import EASE_S, MissionClock
+from quadlift.control.clock import EASE_S, MissionClock, joined_text, take_over, take_over_summary
 from quadlift.control.loss import HEARD_WITHIN_S, LossWatch, TargetHistory, respond, tilt_errors
 from quadlift.control.registry import make_controller
 from quadlift.envelope import Envelope, lowest_and_steepest
@@ -149,6 +149,8 @@ class GroundStation:
         self.clock = MissionClock(EASE_S)
         self._t_mission = 0.0  # the mission time of the last control tick
         self._resume = False  # the next control tick is the first after a hold
+        self._take_over = False  # the next control tick is the first of all (take_over)
+        self._joined = None  # (route time, distance) where the payload joined its route
         self._shift_s = 0.0  # sim time less mission time at the last control tick
         self._next_offboard = -math.inf
         self._hb_seen = [0] * self.n
@@ -389,6 +391,7 @@ class GroundStation:
         if self.control_start_us is None:
             self.control_start_us = self.latest.t_us
             self._hand_over()
+            self._take_over = True
         self._hb_seen = [v.hb_count for v in fl.vehicles]  # modes are judged on heartbeats after this
         self._say(f"armed, OFFBOARD at sim time {self.latest.t:.3f} s")
 
@@ -843,10 +846,16 @@ class GroundStation:
         for request in self._operator:
             self._operate(request, t, p_p, v_p)
         self._operator.clear()
+        first = self._take_over
+        if first:  # control begins: where on its route the payload joins it (control.clock)
+            self._take_over = False
+            self._joined = take_over(self.clock, self.ctrl.path_at, p_p, t) if self.op is None else None
         t_mission, rate, rate_dot = self.clock.at(t)
         self.ctrl.clock_rate(rate, rate_dot)
         self._t_mission = t_mission
         targets = self.ctrl.update(t_mission, p_p, v_p, q_p, quad_p, quad_v, dt=steps * self._dt)
+        if first and self.op is None:
+            self._say(joined_text(take_over_summary(self._joined, self.ctrl), t))
         if self.op is None or self.op.flying_payload:
             heard = (h_q <= HEARD_WITHIN_S).tolist()  # (an unheard vehicle's state is extrapolated)
             flown = self._sent.in_force([v.q_ms * 1e-3 for v in fl.vehicles])
@@ -1075,6 +1084,7 @@ class GroundStation:
             "reason": self.reason,
             "held_vehicles": self.held,
             "lost_vehicles": self.lost_events,
+            "take_over": take_over_summary(self._joined, self.ctrl),
             "reference_paused_s": self._shift_s,
             "link_delay": self._delay_summary(),
             "keeping_up": self._rate_summary(),

@@ -19,7 +19,8 @@ from quadlift.mission import MissionError
 from quadlift.overrides import mission_from
 
 MODES = ("run", "fly", "fly-realtime")
-_TOP = ("name", "description", "mission", "mode", "set", "grid", "random", "report")
+_TOP = ("name", "description", "mission", "generate", "mode", "set", "grid", "random", "report")
+BASE = "base"  # a grid value that sets nothing: the flight keeps its base mission's own value
 
 
 class CampaignError(Exception):
@@ -58,14 +59,27 @@ class Campaign:
     cell_keys: tuple  # what the report groups by
     flights: tuple = field(repr=False)
     pivot: tuple = ()  # (row key, column key): the report's grid tables
+    # [generate]: (seed, count) of the drawn missions (quadlift.generate), and the draws the
+    # mission checks refused: (the draw's name, its one-line reason), counted, never flown
+    generate: tuple | None = None
+    refused: tuple = ()
 
     def overrides(self, flight: Flight) -> dict:
-        """The mission keys set for ``flight`` (the ``mission`` axis picks the base instead)."""
-        return {k: v for k, v in {**self.sets, **flight.values}.items() if k != "mission"}
+        """The mission keys set for ``flight`` (the ``mission`` axis picks the base instead; a
+        ``"base"`` grid value sets nothing)."""
+        return {k: v for k, v in {**self.sets, **flight.values}.items() if k != "mission" and v != BASE}
 
     def base(self, flight: Flight) -> tuple[str | None, str | None]:
         """(path, text) of the flight's base mission."""
         return self.missions[flight.values.get("mission", self._default)]
+
+    def drawn(self, flight: Flight) -> tuple[int, int] | None:
+        """(seed, draw) of the flight's mission when it is a drawn one."""
+        name = flight.values.get("mission", self._default)
+        if self.generate is None or not name.startswith("drawn "):
+            return None
+        seed, k = name[len("drawn "):].split(":")
+        return int(seed), int(k)
 
     @property
     def _default(self) -> str:
@@ -90,8 +104,16 @@ def load_campaign(path: str | Path) -> Campaign:
         raise CampaignError(f"{src}: mission: given both at the top and as a grid axis")
     if "mission" in sets:
         raise CampaignError(f"{src}: set.mission: the base mission is the top-level `mission` key")
-    given = axes.get("mission", [data.get("mission", "")])
-    missions = {rel: _mission_file(path, _str(rel, "mission", src), src) for rel in given}
+    generate, refused = None, ()
+    if "generate" in data:
+        if "mission" in axes or "mission" in data:
+            raise CampaignError(f"{src}: generate: the missions are drawn; give no `mission` as well")
+        generate = _generate(data["generate"], src)
+        missions, refused = _drawn(*generate)
+        axes = {"mission": list(missions), **axes}
+    else:
+        given = axes.get("mission", [data.get("mission", "")])
+        missions = {rel: _mission_file(path, _str(rel, "mission", src), src) for rel in given}
     rnd = _table(data.get("random", {}), "random", src)
     draws = rnd.pop("draws", 0)
     rseed = rnd.pop("seed", 1)
@@ -120,7 +142,7 @@ def load_campaign(path: str | Path) -> Campaign:
             drawn = {k: law(rng) for k, law in laws.items()}
             flights.append(Flight(len(flights), {**values, **drawn}, d))
     rep = _table(data.get("report", {}), "report", src)
-    default_cells = tuple(k for k in grid_keys if k != "seed")
+    default_cells = tuple(k for k in grid_keys if k != "seed" and not (generate and k == "mission"))
     cell_keys = tuple(_keys(rep.pop("cells", list(default_cells)), "report.cells", src))
     pivot = tuple(_keys(rep.pop("pivot", []), "report.pivot", src))
     for k in rep:
@@ -133,9 +155,36 @@ def load_campaign(path: str | Path) -> Campaign:
             raise CampaignError(f"{src}: report.cells: {k!r} is not a varied key "
                                 f"({', '.join([*grid_keys, *laws]) or 'none'})")
     camp = Campaign(name, _str(data.get("description", ""), "description", src), src, missions,
-                    mode, sets, tuple(grid_keys), tuple(laws), cell_keys, tuple(flights), pivot)
+                    mode, sets, tuple(grid_keys), tuple(laws), cell_keys, tuple(flights), pivot, generate,
+                    refused)
     _validate(camp)
     return camp
+
+
+def _generate(v, src) -> tuple[int, int]:
+    """[generate]: seed = S (default 1), missions = M: the drawn missions S:0 .. S:M-1."""
+    t = _table(v, "generate", src)
+    for k in t:
+        if k not in ("seed", "missions"):
+            raise CampaignError(f"{src}: generate.{k}: unknown key; allowed keys: missions, seed")
+    seed, count = t.get("seed", 1), t.get("missions")
+    for key, x, lo in (("seed", seed, 0), ("missions", count, 1)):
+        if isinstance(x, bool) or not isinstance(x, int) or x < lo:
+            raise CampaignError(f"{src}: generate.{key}: got {x!r}; must be an integer >= {lo}")
+    return seed, count
+
+
+def _drawn(seed: int, count: int) -> tuple[dict, tuple]:
+    """The drawn missions the checks accept ({name: (None, text)}), and those they refuse."""
+    from quadlift.generate import drawn_name, drawn_text
+
+    missions, refused = {}, []
+    for k in range(count):
+        try:
+            missions[drawn_name(seed, k)] = (None, drawn_text(seed, k))
+        except MissionError as e:
+            refused.append((drawn_name(seed, k), str(e)))
+    return missions, tuple(refused)
 
 
 def _read(p: Path, what: str, kind: str) -> str:
@@ -172,7 +221,8 @@ def _validate(camp: Campaign) -> None:
     for f in camp.flights:
         path, text = camp.base(f)
         try:
-            mission_from(tomllib.loads(text) if text else {}, path or "<defaults>", camp.overrides(f))
+            mission_from(tomllib.loads(text) if text else {}, path or f.values.get("mission") or "<defaults>",
+                         camp.overrides(f))
         except MissionError as e:
             what = describe(f.values)
             where = f"{e.key}: {e.problem}" if e.key else e.problem

@@ -73,6 +73,7 @@ COMMANDS: list[str] = [
     "quadlift.commands.health:register",  # quadlift health DIR...  slack, tension spread, cable angles
     "quadlift.commands.demand:register",  # quadlift demand MISSION what the gusts demand of the cables
     "quadlift.commands.plan:register",  # quadlift plan import|export   QGroundControl .plan files
+    "quadlift.commands.generate:register",  # quadlift generate         a mission drawn at random
 ]
 
 

@@ -104,7 +104,9 @@ def draw_mission(seed: int, k: int) -> dict:
         "events": events,
         "vehicles": {"count": n},
         "payload": {"size_m": size, "mass_kg": mass, "inertia_kgm2": inertia,
-                    "attachments_m": [list(a) for a in default_attachments(n, tuple(size))]},
+                    # on the rounded box, toward its centre (rounding must not put one outside)
+                    "attachments_m": [[math.trunc(x * 1e4) / 1e4 + 0.0 for x in a]
+                                      for a in default_attachments(n, tuple(size))]},
         "formation": {"desired_roll_deg": list(roll), "desired_pitch_deg": list(pitch),
                       "initial_roll_deg": list(roll0), "initial_pitch_deg": list(pitch0)},
         "initial": {"payload_position_m": p0.tolist(), "payload_velocity_m_s": [0.0, 0.0, 0.0]},
@@ -115,13 +117,25 @@ def draw_mission(seed: int, k: int) -> dict:
     }
     if changes:
         data["formation"]["changes"] = changes
-    return data
+    return _rounded(data)
+
+
+def _rounded(v):
+    """Floats to 4 decimals (0.1 mm, 0.1 g, 1e-4 deg): a mission file that reads, and that is the
+    mission (the campaign flies the rounded values, not the draw's)."""
+    if isinstance(v, float):
+        return round(v, 4) + 0.0
+    if isinstance(v, dict):
+        return {k: _rounded(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_rounded(x) for x in v]
+    return v
 
 
 def _box(rng, mass: float) -> tuple[list[float], list[float]]:
     side = PAPER_CUBE[1] * (mass / PAPER_CUBE[0]) ** (1.0 / 3.0)
-    sx, sy = (side * float(rng.uniform(0.8, 1.25)) for _ in range(2))
-    sz = side * float(rng.uniform(0.5, 1.0))
+    sx, sy = (round(side * float(rng.uniform(0.8, 1.25)), 4) for _ in range(2))
+    sz = round(side * float(rng.uniform(0.5, 1.0)), 4)
     f = float(rng.uniform(*INERTIA_FRACTION)) * mass / 12.0
     return [sx, sy, sz], [f * (sy * sy + sz * sz), f * (sx * sx + sz * sz), f * (sx * sx + sy * sy)]
 
@@ -178,3 +192,21 @@ def _windows(settle_start: float, times: list[float]) -> list[dict]:
         if end - (t + settle) >= 1.0:
             out.append({"name": f"w{len(out)}", "t0_s": round(t + settle, 2), "t1_s": round(end, 2)})
     return out
+
+
+def drawn_name(seed: int, k: int) -> str:
+    return f"drawn {seed}:{k}"
+
+
+def drawn_text(seed: int, k: int) -> str:
+    """Mission ``k`` of the set ``seed`` as a mission file's text, checked (a ``MissionError``
+    names the draw and the check it fails)."""
+    import tomli_w
+
+    from quadlift.mission import parse_mission
+
+    data = draw_mission(seed, k)
+    parse_mission(data, drawn_name(seed, k))
+    head = (f"# Mission {k} of the drawn set {seed}: `quadlift generate --seed {seed} --draw {k}` "
+            f"(quadlift/generate.py).\n# Every key not written here is the paper's value.\n\n")
+    return head + tomli_w.dumps(data)

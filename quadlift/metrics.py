@@ -24,11 +24,13 @@ def window_rms(t: np.ndarray, err: np.ndarray, t0: float, t1: float) -> dict:
 TRANSIENT_S = 10.0  # s after the start, a mass event or a formation change over which its peak is taken
 
 
-def transients(mission, t: np.ndarray, err: np.ndarray) -> list[dict]:
-    """The largest distance from the reference over the ``TRANSIENT_S`` after the start, each
-    payload mass event and each formation change (what a start, a drop, a pickup or a new
-    formation costs, where a window's RMS would average it away). ``t`` on the mission's time."""
-    marks = [("start", 0.0)] + [(f"event {j}", e.t_s) for j, e in enumerate(mission.events)] + [
+def transients(mission, t: np.ndarray, err: np.ndarray, on_route: bool = True) -> list[dict]:
+    """The largest distance from the reference over the ``TRANSIENT_S`` after the start (when it
+    began on its route: ``on_route``; a start away from it joins it, and its first seconds are
+    that offset), each payload mass event and each formation change: what a start, a drop, a
+    pickup or a new formation costs, where a window's RMS would average it away."""
+    marks = ([("start", 0.0)] if on_route else []) + [
+        (f"event {j}", e.t_s) for j, e in enumerate(mission.events)] + [
         (f"formation change {j}", c.t_s) for j, c in enumerate(mission.formation.changes)]
     out = []
     for what, t0 in sorted(marks, key=lambda m: m[1]):
@@ -69,7 +71,7 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
         "windows": windows,
         "events": [{"t_s": e.t_s, "payload_mass_kg": e.payload_mass_kg} for e in mission.events],
         "max_error_m": max_err if np.isfinite(max_err) else None,
-        "transients": transients(mission, t, err),
+        "transients": transients(mission, t, err, (counters.get("take_over") or {}).get("route_time_s") is not None),
         "finite": bool(finite),
         **counters,
     }

@@ -1274,6 +1274,7 @@ class _Parser:
         self.check_above_ground(m)
         self.check_balance(m)
         self.check_hover_thrust(m)
+        self.check_cable_load(m)
         return m
 
     def vehicles(self, data) -> tuple[int, Vehicle]:
@@ -1946,6 +1947,35 @@ class _Parser:
                       f"{np.round(t, 2).tolist()} N); the start is a static hover: give angles whose "
                       f"cables balance the payload's force and moment (the defaults do)")
 
+    def hover_tensions(self, m: Mission, mass_kg: float, roll, pitch) -> np.ndarray:
+        """The cable tensions (N) that hold a payload of ``mass_kg`` still at hover in the
+        formation (roll, pitch), its moments balanced too (geometry.static_tensions)."""
+        from quadlift.geometry import static_tensions
+
+        dirs = cable_direction(roll, pitch).T
+        return static_tensions(np.asarray(m.payload.attachments_m, float), dirs, np.eye(3),
+                               mass_kg * m.gravity_m_s2)[0]
+
+    def check_cable_load(self, m: Mission) -> None:
+        """Every cable carries more than the gusts on its vehicle, in every formation the mission
+        asks for and at the lightest payload it carries: a cable whose share of the payload is
+        below the force a gust puts on its vehicle cannot stay taut (the vehicle is pushed along
+        it harder than the payload pulls back; 16 vehicles on a 0.8 kg payload hold 0.5 N each
+        against 2 N gusts), and a flight of them is slack cables snapping taut."""
+        if not m.wind.enabled or m.wind.quad_force_n <= 0.0:
+            return
+        light = min([m.payload.mass_kg] + [e.payload_mass_kg for e in m.events])
+        f = m.formation
+        for key, roll, pitch in [("formation.desired_roll_deg", f.desired_roll_rad, f.desired_pitch_rad)] + [
+                (f"formation.changes[{j}].desired_roll_deg", c.desired_roll_rad, c.desired_pitch_rad)
+                for j, c in enumerate(f.changes)]:
+            t = self.hover_tensions(m, light, roll, pitch)
+            if t.min() <= m.wind.quad_force_n:
+                self.fail(key, f"the lightest payload ({light:g} kg) hangs {t.min():.2f} N on its least "
+                          f"loaded cable of {m.n} in this formation, not more than the {m.wind.quad_force_n:g} N "
+                          f"gusts on its vehicle (wind.quad_force_n): that cable cannot stay taut; carry it "
+                          f"with fewer vehicles, or lean the cables less")
+
     def check_hover_thrust(self, m: Mission) -> None:
         v = m.vehicle
         m_p = max([m.payload.mass_kg] + [e.payload_mass_kg for e in m.events])
@@ -1959,3 +1989,23 @@ class _Parser:
                 f"vehicle is below {HOVER_THRUST_MARGIN:g} x ({v.mass_kg:g} kg + {m_p:g} kg / "
                 f"{m.n}) x {m.gravity_m_s2:g} m/s^2 = {need:.1f} N; must be above "
                 f"{w_need:.0f} rad/s (or raise thrust_coeff, or lower the masses)")
+        self.check_formation_thrust(m, m_p)
+
+    def check_formation_thrust(self, m: Mission, m_p: float) -> None:
+        """The same margin with the cables' lean: a vehicle pulls its cable sideways as well as
+        up, so at hover it thrusts |m_Q g + T_i n_i|, more than its share of the weight."""
+        v, f = m.vehicle, m.formation
+        for key, roll, pitch in [("formation.initial_roll_deg", f.initial_roll_rad, f.initial_pitch_rad),
+                                 ("formation.desired_roll_deg", f.desired_roll_rad, f.desired_pitch_rad)] + [
+                (f"formation.changes[{j}].desired_roll_deg", c.desired_roll_rad, c.desired_pitch_rad)
+                for j, c in enumerate(f.changes)]:
+            pull = self.hover_tensions(m, m_p, roll, pitch)[:, None] * cable_direction(roll, pitch)
+            pull[:, 2] += v.mass_kg * m.gravity_m_s2
+            need = HOVER_THRUST_MARGIN * float(np.linalg.norm(pull, axis=1).max())
+            if not need < v.max_thrust_n:
+                self.fail(key, f"at hover with the heaviest payload ({m_p:g} kg) the most loaded vehicle of "
+                          f"{m.n} would thrust {need / HOVER_THRUST_MARGIN:.1f} N along its leaning cable, "
+                          f"{HOVER_THRUST_MARGIN:g} x that is above its {v.max_thrust_n:.1f} N maximum "
+                          f"(vehicles.rotor_speed_max_rad_s): carry it with more vehicles, or lean the "
+                          f"cables less")
+

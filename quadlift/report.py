@@ -64,6 +64,7 @@ def render(out: Path, image_dir: Path | None = None) -> list[str]:
               "of slack cable (median). Real time x: simulated seconds per wall second of the control "
               "loop (in process) or of the ground station (fly), median. Status counts every flight "
               "of the cell.", ""]
+    lines += transient_table(cells, meta["cells"])
     lines += worst_table(rows, windows)
     png = out / "rms.png"
     if rows and windows and plot(cells, windows, png):
@@ -145,6 +146,40 @@ def pivot_tables(rows, keys, pivot, windows) -> list[str]:
             out.append(f"| {_fmt(row)} | " + " | ".join(cells) + " |")
         out.append("")
     return out
+
+
+TRANSIENT_KINDS = (("start", "the start (on its route)"), ("event", "a mass event"),
+                   ("formation change", "a formation change"))
+
+
+def transients_of(row) -> dict[str, list[float]]:
+    """A row's largest distances after its start, mass events and formation changes, by kind."""
+    import json
+
+    out: dict[str, list[float]] = {k: [] for k, _ in TRANSIENT_KINDS}
+    for tr in json.loads(row.get("transients") or "[]"):
+        kind = tr["at"].rsplit(" ", 1)[0] if tr["at"] != "start" else "start"
+        if kind in out and tr.get("max_error_m") is not None:
+            out[kind].append(tr["max_error_m"])
+    return out
+
+
+def transient_table(cells, keys) -> list[str]:
+    """Per cell, the largest distance from the reference over the 10 s after each kind of
+    transient: median / worst, and how many (none when no flight has any)."""
+    per = {c: [transients_of(r) for r in rs] for c, rs in cells.items()}
+    if not any(v for ts in per.values() for t in ts for v in t.values()):
+        return []
+    head = [*keys, *(f"after {what}: median / worst (n)" for _, what in TRANSIENT_KINDS)]
+    out = ["## Transients", "", "The largest distance from the reference (m) over the 10 s after each.", "",
+           "| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for cell, ts in per.items():
+        row = [_fmt(v) for v in cell]
+        for kind, _ in TRANSIENT_KINDS:
+            v = [x for t in ts for x in t[kind]]
+            row.append(f"{_m(float(np.median(v)))} / {_m(max(v))} ({len(v)})" if v else "n/a")
+        out.append("| " + " | ".join(row) + " |")
+    return out + [""]
 
 
 def _order(v):

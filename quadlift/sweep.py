@@ -32,7 +32,7 @@ from quadlift.overrides import toml_literal
 
 RESULTS = "results.parquet"
 META = "campaign.json"
-DONE = ("completed", "diverged", "lost", "non-finite", "stopped")  # a flight's outcome (not "error")
+DONE = ("completed", "diverged", "lost", "non-finite", "stopped", "refused")  # an outcome (not "error")
 PORT_SLOTS = 200  # fly mode: port offsets PORT_BASE + 100 k, one per concurrently flying slot
 PORT_BASE = 20000  # above the offsets the tests and a user's single flights take
 WORKER_WAIT_S = 60.0  # --scheduler: how long to wait for its first worker
@@ -171,7 +171,7 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
     if any("key" not in r for r in rows):
         raise ResultsError(f"{results}: no key column: not a results file of `quadlift sweep`")
     done = {r["key"] for r in rows if r.get("status") in DONE}
-    rows = [r for r in rows if r["key"] in done]
+    rows = [r for r in rows if r["key"] in done] + refused_rows(camp, done)
     todo = [f for f in camp.flights if f.key not in done]
     cpus = os.cpu_count() or 1
     if workers is None:
@@ -187,18 +187,19 @@ def sweep(camp: Campaign, out: Path, *, workers: int | None = None, scheduler: s
     specs = [_spec(camp, f, out if keep_logs else None, pin=camp.mode != "run" and workers == 1
                    and not scheduler and cpus >= 2) for f in todo]
     say = (lambda s: print(s, file=sys.stderr)) if progress else (lambda s: None)
-    say(f"quadlift sweep: {camp.name}: {len(camp.flights)} flights ({len(done)} done before), mode "
+    total = len(camp.flights) + len(camp.refused)
+    say(f"quadlift sweep: {camp.name}: {total} flights ({len(done)} done before), mode "
         f"{camp.mode}, {'scheduler ' + scheduler if scheduler else f'{workers} local workers'} -> {out}/")
     interrupted = False
     if todo:
-        interrupted = _fly_all(specs, rows, results, workers, scheduler, progress, len(camp.flights))
+        interrupted = _fly_all(specs, rows, results, workers, scheduler, progress, total)
     write_rows(rows, results)
     report = write_report(out)
     counts = _counts(rows)
     line = ", ".join(f"{n} {s}" for s, n in counts.items())
     status = "interrupted" if interrupted else "done"
     code = 130 if interrupted else 1 if counts.get("error") else 0
-    return code, [f"sweep: {status}: {len(rows)} of {len(camp.flights)} flights: {line or 'none'}",
+    return code, [f"sweep: {status}: {len(rows)} of {total} flights: {line or 'none'}",
                   f"wrote {results} and {report}"]
 
 
@@ -206,13 +207,35 @@ def _spec(camp: Campaign, f: Flight, keep_root: Path | None, pin: bool) -> dict:
     over = camp.overrides(f)
     base, text = camp.base(f)
     words = ["quadlift", "run" if camp.mode == "run" else " ".join(["fly", *FLY_CLOCK[camp.mode]])]
-    if base:
+    if drawn := camp.drawn(f):
+        words = [_generate_command(*drawn), "&&", *words, _drawn_file(*drawn)]
+    elif base:
         words.append(_rel(base))
     words += [f"--set '{k}={toml_literal(v)}'" for k, v in over.items()]
     return {"index": f.index, "key": f.key, "values": f.values, "overrides": over, "mode": camp.mode,
-            "mission_text": text, "mission_name": base or "<defaults>",
+            "mission_text": text, "mission_name": base or f.values.get("mission") or "<defaults>",
             "command": " ".join(words), "pin": pin,
             "keep": str(keep_root / "flights" / f"{f.index:05d}") if keep_root else None}
+
+
+def _drawn_file(seed: int, k: int) -> str:
+    return f"drawn-{seed}-{k}.toml"
+
+
+def _generate_command(seed: int, k: int) -> str:
+    return f"quadlift generate --seed {seed} --draw {k} -o {_drawn_file(seed, k)}"
+
+
+def refused_rows(camp: Campaign, done: set) -> list[dict]:
+    """One row for each drawn mission the checks refused: counted with its reason, not flown."""
+    rows = []
+    for name, reason in camp.refused:
+        key = json.dumps({"values": {"mission": name}, "draw": None}, sort_keys=True)
+        if key not in done:
+            seed, k = (int(x) for x in name[len("drawn "):].split(":"))
+            rows.append({"flight": -1, "key": key, "mission": name, "status": "refused", "reason": reason,
+                         "error": None, "command": f"{_generate_command(seed, k)}  # refused"})
+    return rows
 
 
 def _rel(path: str) -> str:
@@ -295,9 +318,12 @@ def _counts(rows) -> dict:
 
 def _meta(camp: Campaign, workers, scheduler) -> dict:
     return {"name": camp.name, "description": camp.description, "campaign": _rel(camp.source),
-            "mission": ", ".join(_rel(p) if p else "the built-in paper scenario"
-                                 for p, _ in camp.missions.values()), "mode": camp.mode,
-            "flights": len(camp.flights), "grid": list(camp.grid_keys), "random": list(camp.random_keys),
+            "mission": (f"{len(camp.missions)} drawn missions of the set {camp.generate[0]} (quadlift generate; "
+                        f"{len(camp.refused)} more refused by the checks)" if camp.generate else
+                        ", ".join(_rel(p) if p else "the built-in paper scenario"
+                                  for p, _ in camp.missions.values())), "mode": camp.mode,
+            "flights": len(camp.flights) + len(camp.refused), "grid": list(camp.grid_keys),
+            "random": list(camp.random_keys),
             "cells": list(camp.cell_keys), "pivot": list(camp.pivot), "sets": camp.sets,
             "commit": _commit(),
             "machine": {"host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),

@@ -95,3 +95,13 @@ def take_over_summary(joined: tuple[float, float] | None, ctrl) -> dict:
     if joined is not None:
         return {"route_time_s": joined[0], "distance_m": joined[1], "join_s": float(getattr(ctrl, "join_s", 0.0))}
     return {"route_time_s": None, "distance_m": None, "join_s": float(getattr(ctrl, "join_s", 0.0))}
+
+
+def joined_text(summary: dict, t_sim: float) -> str:
+    """The take-over in one line, for the status output."""
+    if summary["route_time_s"] is not None:
+        return (f"took over at sim time {t_sim:.2f} s: joined the route at mission time "
+                f"{summary['route_time_s']:.2f} s, {summary['distance_m']:.2f} m from the payload; "
+                f"the mission clock eases in from rest over {EASE_S:g} s")
+    return (f"took over at sim time {t_sim:.2f} s: the payload is off its route, it joins it along "
+            f"a {summary['join_s']:.1f} s path")
