@@ -1948,13 +1948,10 @@ class _Parser:
                       f"cables balance the payload's force and moment (the defaults do)")
 
     def hover_tensions(self, m: Mission, mass_kg: float, roll, pitch) -> np.ndarray:
-        """The cable tensions (N) that hold a payload of ``mass_kg`` still at hover in the
-        formation (roll, pitch), its moments balanced too (geometry.static_tensions)."""
-        from quadlift.geometry import static_tensions
-
-        dirs = cable_direction(roll, pitch).T
-        return static_tensions(np.asarray(m.payload.attachments_m, float), dirs, np.eye(3),
-                               mass_kg * m.gravity_m_s2)[0]
+        """The cable tensions (N) the tension distribution asks to hold a payload of ``mass_kg``
+        at hover in the formation (roll, pitch): the least-norm ones along its directions."""
+        d = cable_direction(roll, pitch).T
+        return d.T @ np.linalg.solve(d @ d.T, np.array([0.0, 0.0, mass_kg * m.gravity_m_s2]))
 
     def check_cable_load(self, m: Mission) -> None:
         """Every cable carries more than the gusts on its vehicle, in every formation the mission
