@@ -1275,6 +1275,7 @@ class _Parser:
         self.check_balance(m)
         self.check_hover_thrust(m)
         self.check_cable_load(m)
+        self.check_gust_demand(m)
         return m
 
     def vehicles(self, data) -> tuple[int, Vehicle]:
@@ -1951,7 +1952,7 @@ class _Parser:
         """The cable tensions (N) the tension distribution asks to hold a payload of ``mass_kg``
         at hover in the formation (roll, pitch): the least-norm ones along its directions."""
         d = cable_direction(roll, pitch).T
-        return d.T @ np.linalg.solve(d @ d.T, np.array([0.0, 0.0, mass_kg * m.gravity_m_s2]))
+        return np.linalg.pinv(d) @ np.array([0.0, 0.0, mass_kg * m.gravity_m_s2])
 
     def check_cable_load(self, m: Mission) -> None:
         """Every cable carries more than the gusts on its vehicle, in every formation the mission
@@ -1972,6 +1973,24 @@ class _Parser:
                           f"loaded cable of {m.n} in this formation, not more than the {m.wind.quad_force_n:g} N "
                           f"gusts on its vehicle (wind.quad_force_n): that cable cannot stay taut; carry it "
                           f"with fewer vehicles, or lean the cables less")
+
+    def check_gust_demand(self, m: Mission) -> None:
+        """The payload's gusts (each axis within +-wind.payload_force_n) can be held by cables
+        within the safety envelope: at the lightest payload, a gust at a corner of that box (up,
+        and sideways along a diagonal) leaves the cables to pull (-sqrt(2) G sideways, W - G up),
+        which must lean less than safety.max_cable_angle_deg from the vertical (the paper's own
+        scenario needs 44 deg after its drop: 10 N on 2.5 kg)."""
+        g = m.wind.payload_force_n
+        if not m.wind.enabled or g <= 0.0:
+            return
+        light = min([m.payload.mass_kg] + [e.payload_mass_kg for e in m.events])
+        up = light * m.gravity_m_s2 - g
+        lean = math.degrees(math.atan2(math.sqrt(2.0) * g, up))
+        if lean >= m.safety.max_cable_angle_deg:
+            self.fail("wind.payload_force_n", f"got {g:g}: against the lightest payload ({light:g} kg) such "
+                      f"gusts need the cables to pull {lean:.0f} deg from the vertical, beyond the "
+                      f"{m.safety.max_cable_angle_deg:g} deg the safety envelope allows "
+                      f"(safety.max_cable_angle_deg): no formation can hold it")
 
     def check_hover_thrust(self, m: Mission) -> None:
         v = m.vehicle

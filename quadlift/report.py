@@ -43,6 +43,8 @@ def render(out: Path, image_dir: Path | None = None) -> list[str]:
     """The report's markdown lines (rms.png drawn into DIR; linked from ``image_dir``)."""
     meta = read_meta(out / META)
     rows = read_rows(out / RESULTS) if (out / RESULTS).exists() else []
+    refused = [r for r in rows if r.get("status") == "refused"]
+    rows = [r for r in rows if r.get("status") != "refused"]
     windows = window_names(rows)
     cells = group(rows, meta["cells"])
     lines = [f"# Campaign {meta['name']}", ""]
@@ -64,6 +66,7 @@ def render(out: Path, image_dir: Path | None = None) -> list[str]:
               "of slack cable (median). Real time x: simulated seconds per wall second of the control "
               "loop (in process) or of the ground station (fly), median. Status counts every flight "
               "of the cell.", ""]
+    lines += refused_list(refused)
     lines += transient_table(cells, meta["cells"])
     lines += worst_table(rows, windows)
     png = out / "rms.png"
@@ -146,6 +149,15 @@ def pivot_tables(rows, keys, pivot, windows) -> list[str]:
             out.append(f"| {_fmt(row)} | " + " | ".join(cells) + " |")
         out.append("")
     return out
+
+
+def refused_list(refused) -> list[str]:
+    """The drawn missions the mission checks refused, each with its one line (never flown)."""
+    if not refused:
+        return []
+    out = [f"## Refused by the mission checks ({len(refused)})", ""]
+    out += [f"- {r.get('mission')}: {r.get('reason')}" for r in refused]
+    return out + [""]
 
 
 TRANSIENT_KINDS = (("start", "the start (on its route)"), ("event", "a mass event"),

@@ -3,13 +3,14 @@
 Ours, beyond the paper. A vehicle is lost on its own evidence: the attitude it flies against
 the one it was sent (``tilt_errors``: the angle between its thrust axis and the commanded one,
 the target in force when its attitude was sampled). A vehicle flying its setpoints tracks
-its thrust axis within a few degrees, and within 45 deg for at most 0.07 s when the formation
-is thrown about (drawn missions at +-50 %, gusts of half the payload's weight after a drop);
-one with a motor off tumbles: past 60 deg 0.14 s after the failure and for 0.19 s on end
-(missions/hexa.toml, in process). So a vehicle is lost once its tilt error has been beyond
-``LOSS_TILT_RAD`` for ``LOSS_TILT_HOLD_S``, or beyond ``ASIDE_TILT_RAD`` while it is also more
-than ``LOSS_DISTANCE_M`` from its formation slot for ``LOSS_HOLD_S``: the slot alone is no
-evidence (a formation loosened by a delayed link, or by a drop, moved a flying vehicle 0.5 m off
+its thrust axis within a few degrees; one with a motor off tumbles alone: past 60 deg 0.14 s
+after the failure and for 0.19 s on end, while the five others stayed within 12 deg
+(missions/hexa.toml, in process). When the formation is thrown about (a drop to a sixth of the
+payload under gusts of 0.8 of its weight) several vehicles miss their targets by 60 deg and more
+at once. So a vehicle is lost once its tilt error has been beyond ``LOSS_TILT_RAD`` for
+``LOSS_TILT_HOLD_S`` while no other is beyond ``ASIDE_TILT_RAD``, or beyond ``ASIDE_TILT_RAD``
+while it alone is more than ``LOSS_DISTANCE_M`` from its formation slot for ``LOSS_HOLD_S``:
+the slot alone is no evidence (a formation loosened by a delayed link, or by a drop, moved a flying vehicle 0.5 m off
 its slot, and the watch used to end the flight for it; issue 28). A vehicle is watched from
 ``safety.check_from_s`` on; for the slot test, once it has been in its slot and only while
 every other vehicle is in its own (a formation thrown off as a whole has lost no vehicle).
@@ -29,7 +30,7 @@ from numba import njit
 from quadlift.geometry import BALANCE_TOL, static_tensions
 
 LOSS_TILT_RAD = math.radians(60.0)
-LOSS_TILT_HOLD_S = 0.03
+LOSS_TILT_HOLD_S = 0.05
 ASIDE_TILT_RAD = math.radians(30.0)
 LOSS_DISTANCE_M = 0.5
 LOSS_HOLD_S = 0.05
@@ -127,9 +128,11 @@ class LossWatch:
                 off.append(i)
                 since = self._since[i]
                 self._since[i] = (t if since is None else since) if tilt > ASIDE_TILT_RAD else None
+        tilted = [i for i, tilt in enumerate(tilts) if tilt > ASIDE_TILT_RAD and i not in self.lost
+                  and (heard is None or heard[i])]
         for i, since in enumerate(self._tumbling):
-            if since is not None and t - since >= LOSS_TILT_HOLD_S and i not in self.lost:
-                return self._lose(i)
+            if since is not None and t - since >= LOSS_TILT_HOLD_S and i not in self.lost and tilted == [i]:
+                return self._lose(i)  # (others tilted too: the formation thrown about, no vehicle's failure)
         if len(off) == 1:  # (more than one: the formation thrown off as a whole)
             i, since = off[0], self._since[off[0]]
             if since is not None and t - since >= LOSS_HOLD_S and self._was_in[i] and i not in self.lost:
