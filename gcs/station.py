@@ -48,13 +48,15 @@ from quadlift.flightlog import FlightLog
 from quadlift.metrics import summarize
 from quadlift.progress import show as show_progress
 
-UNUSED_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
-                  M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_GPS_RAW_INT,
-                  M.MAVLINK_MSG_ID_ATTITUDE_TARGET)
+UNUSED_STREAMS = (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                  M.MAVLINK_MSG_ID_GPS_RAW_INT, M.MAVLINK_MSG_ID_ATTITUDE_TARGET)
 PX4 = M.MAV_AUTOPILOT_PX4
 QUAD = M.MAV_TYPE_QUADROTOR
 
 
+#: Hz of each vehicle's ATTITUDE_QUATERNION: the loss watch's evidence (the thrust axis it flies
+#: against the one it was sent; quadlift.control.loss), judged over 50 ms
+ATTITUDE_HZ = 50.0
 CLOCK_RESET_S = 0.1  # s of sim time: a sample this much later than the clock estimate resets it
 RESUME_SEARCH_S = (-1.0, 3.0)  # where on the path, from the pause, a resume looks for the payload
 
@@ -273,7 +275,8 @@ class GroundStation:
         # reads (the GCS links, where QGroundControl listens, keep their defaults)
         streams = [(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, ground_hz),
                    (M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, cfg.log_hz),
-                   (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, cfg.log_hz)]
+                   (M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY, cfg.log_hz),
+                   (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, min(ATTITUDE_HZ, ground_hz))]
         streams += [(mid, 0) for mid in UNUSED_STREAMS]
         for mid, hz in streams:  # one at a time: a COMMAND_ACK names only the command, not which one
             pend = fl.set_interval(mid, hz, self._clock(), **self._retry)
@@ -860,8 +863,8 @@ class GroundStation:
             heard = (h_q <= HEARD_WITHIN_S).tolist()  # (an unheard vehicle's state is extrapolated)
             flown = self._sent.in_force([v.q_ms * 1e-3 for v in fl.vehicles])
             tilt_errors(np.array([v.q for v in fl.vehicles]), flown, self._tilt_err)
-            for i in self.losses.update(t_mission, self.ctrl.tick.formation_error, self._tilt_err, heard):
-                self._lose(i, t_mission)
+            for i in self.losses.update(t, self.ctrl.tick.formation_error, self._tilt_err, heard):
+                self._lose(i, t)  # on sim time, as the in-process runner and the faults
         route0 = 0.0
         if self.op is not None:
             self.op.observe_tensions(t_mission, s.tensions)

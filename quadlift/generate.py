@@ -12,7 +12,8 @@ What varies (each bound a named constant below):
   cube of 1 m is the scale), each side 0.8-1.25x of that, its height 0.5-1x, and an inertia
   0.15-0.6 of a solid box's (the paper's cube has 0.15: a payload's mass sits nearer its centre
   than a solid block's);
-* the formation: cables leaning 15-35 deg out (the default layout of ``vehicles.count``); the
+* the formation: cables leaning out at a roll / pitch of 15-35 deg (the paper's 25 deg: 34.5 deg
+  from the vertical; the default layout of ``vehicles.count``); the
   initial formation the desired one, the paper's (0.4 of it: 10 deg where 25 is desired), or
   drawn between; zero to two formation changes in flight (a new lean, 15-35 deg);
 * the route: a hover, a circle (radius 1-5 m, speed 0.3-1.5 m/s), waypoints (2-4 legs of 2-8 m,
@@ -72,8 +73,8 @@ def draw_mission(seed: int, k: int) -> dict:
     mass = float(rng.uniform(*PAYLOAD_KG))
     size, inertia = _box(rng, mass)
     lean = float(rng.uniform(*LEAN_DEG))
-    start_lean = [lean, PAPER_INITIAL_FRACTION * lean, float(rng.uniform(PAPER_INITIAL_FRACTION, 1.0)) * lean][
-        int(rng.integers(3))]
+    between = float(rng.uniform(PAPER_INITIAL_FRACTION, 1.0))
+    start_lean = [lean, PAPER_INITIAL_FRACTION * lean, between * lean][int(rng.integers(3))]
     roll, pitch = default_formation(n, lean)
     roll0, pitch0 = default_formation(n, start_lean)
     reference, route = _route(rng, str(rng.choice(ROUTE_KINDS)))
@@ -91,7 +92,8 @@ def draw_mission(seed: int, k: int) -> dict:
         if kind == "event":
             ratio = float(rng.uniform(*DROP_TO)) if rng.integers(2) else float(rng.uniform(*PICKUP_TO))
             m *= ratio
-            events.append({"t_s": t, "payload_mass_kg": m, "payload_inertia_kgm2": [j * m / mass for j in inertia]})
+            events.append({"t_s": t, "payload_mass_kg": m,
+                           "payload_inertia_kgm2": [j * m / mass for j in inertia]})
         else:
             r, p = default_formation(n, float(rng.uniform(*LEAN_DEG)))
             changes.append({"t_s": t, "desired_roll_deg": list(r), "desired_pitch_deg": list(p)})

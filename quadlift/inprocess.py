@@ -48,7 +48,9 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     The mission's [safety] envelope is checked every tick as the ground station checks it: the
     first breach makes the status ``diverged`` with the station's one-line reason. Unlike the
     station, which holds a real fleet there, the in-process flight flies on to the end (nothing
-    is at stake, and Table 1 compares whole flights: the paper's SM and FL rows are far off)."""
+    is at stake, and Table 1 compares whole flights: the paper's SM and FL rows are far off), and so
+    it does after a vehicle is lost that the others cannot fly on without (the station holds its
+    fleet there): the status stays the first failure."""
     kind = kind or mission.controller.kind
     InProcessError.check(mission)
     model = PlantModel.from_mission(mission)
@@ -83,7 +85,7 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
     losses = LossWatch(n, mission.safety.check_time(mission) or 0.0)  # (control.loss)
     tilt_err = np.zeros(n)
     lost_events, dropped = [], []  # (dropped: the vehicles released, left to fall)
-    lost_reason, stop = None, False
+    lost_reason = None
     clock = MissionClock(EASE_S)  # the mission's time: eased in from rest if the start joins the route there
     joined = None if op is not None else take_over(clock, ctrl.path_at, p_p, 0.0)
     wall0 = time.perf_counter()
@@ -106,10 +108,8 @@ def run_mission(mission, kind: str | None = None, log_hz: float = 50.0, progress
                 plant.cut_cable(i)
                 envelope.drop(i)
                 dropped.append(i)
-            if r.reason is not None:
-                lost_reason, stop = r.reason, not r.released
-        if stop:
-            break
+            if r.reason is not None:  # the flight is lost; in process it flies on (as after a breach)
+                lost_reason = lost_reason or r.reason
         if op is not None:
             op.observe_tensions(t, plant.tension)
             if op.route_start_s is not None:  # (route time goes on from later after a detour's rejoin)

@@ -71,7 +71,8 @@ def summarize(mission, kind: str, log, wall_s: float, finite: bool, counters: di
         "windows": windows,
         "events": [{"t_s": e.t_s, "payload_mass_kg": e.payload_mass_kg} for e in mission.events],
         "max_error_m": max_err if np.isfinite(max_err) else None,
-        "transients": transients(mission, t, err, (counters.get("take_over") or {}).get("route_time_s") is not None),
+        "transients": transients(mission, t, err,
+                                 (counters.get("take_over") or {}).get("route_time_s") is not None),
         "finite": bool(finite),
         **counters,
     }

@@ -919,7 +919,8 @@ class Mission:
                 "desired_pitch_deg": [_deg(a) for a in f.desired_pitch_rad],
                 "initial_roll_deg": [_deg(a) for a in f.initial_roll_rad],
                 "initial_pitch_deg": [_deg(a) for a in f.initial_pitch_rad],
-                **({"changes": [{"t_s": float(c.t_s), "desired_roll_deg": [_deg(a) for a in c.desired_roll_rad],
+                **({"changes": [{"t_s": float(c.t_s),
+                                 "desired_roll_deg": [_deg(a) for a in c.desired_roll_rad],
                                  "desired_pitch_deg": [_deg(a) for a in c.desired_pitch_rad]}
                                 for c in f.changes]} if f.changes else {}),
             },
@@ -1387,15 +1388,17 @@ class _Parser:
             t = self.table(c, p, keys)
             for k in keys:
                 if k not in t:
-                    self.fail(f"{p}.{k}", "missing; every [[formation.changes]] entry needs " + ", ".join(keys))
+                    self.fail(f"{p}.{k}",
+                              "missing; every [[formation.changes]] entry needs " + ", ".join(keys))
             ts = self.nonneg(t["t_s"], p + ".t_s")
             if ts > duration:
                 self.bad(p + ".t_s", ts, f"must be within [0, duration_s = {duration:g}]")
             if out and ts <= out[-1].t_s:
                 self.bad(p + ".t_s", ts, f"must be later than formation.changes[{j - 1}].t_s = "
                          f"{out[-1].t_s:g} (changes sorted by time)")
-            change = FormationChange(ts, self.cable_angles(t["desired_roll_deg"], p + ".desired_roll_deg", n, cnote),
-                                     self.cable_angles(t["desired_pitch_deg"], p + ".desired_pitch_deg", n, cnote))
+            change = FormationChange(
+                ts, self.cable_angles(t["desired_roll_deg"], p + ".desired_roll_deg", n, cnote),
+                self.cable_angles(t["desired_pitch_deg"], p + ".desired_pitch_deg", n, cnote))
             self.check_directions(cable_direction(change.desired_roll_rad, change.desired_pitch_rad).T, p)
             out.append(change)
         return tuple(out)
@@ -1970,9 +1973,9 @@ class _Parser:
             t = self.hover_tensions(m, light, roll, pitch)
             if t.min() <= m.wind.quad_force_n:
                 self.fail(key, f"the lightest payload ({light:g} kg) hangs {t.min():.2f} N on its least "
-                          f"loaded cable of {m.n} in this formation, not more than the {m.wind.quad_force_n:g} N "
-                          f"gusts on its vehicle (wind.quad_force_n): that cable cannot stay taut; carry it "
-                          f"with fewer vehicles, or lean the cables less")
+                          f"loaded cable of {m.n} in this formation, not more than the "
+                          f"{m.wind.quad_force_n:g} N gusts on its vehicle (wind.quad_force_n): that "
+                          f"cable cannot stay taut; carry it with fewer vehicles, or lean the cables less")
 
     def check_gust_demand(self, m: Mission) -> None:
         """The payload's gusts (each axis within +-wind.payload_force_n) can be held by cables

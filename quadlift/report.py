@@ -156,7 +156,7 @@ def refused_list(refused) -> list[str]:
     if not refused:
         return []
     out = [f"## Refused by the mission checks ({len(refused)})", ""]
-    out += [f"- {r.get('mission')}: {r.get('reason')}" for r in refused]
+    out += [f"- {r.get('reason')}" for r in refused]
     return out + [""]
 
 

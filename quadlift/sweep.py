@@ -318,7 +318,8 @@ def _counts(rows) -> dict:
 
 def _meta(camp: Campaign, workers, scheduler) -> dict:
     return {"name": camp.name, "description": camp.description, "campaign": _rel(camp.source),
-            "mission": (f"{len(camp.missions)} drawn missions of the set {camp.generate[0]} (quadlift generate; "
+            "mission": (f"{len(camp.missions)} drawn missions of the set {camp.generate[0]} "
+                        "(quadlift generate; "
                         f"{len(camp.refused)} more refused by the checks)" if camp.generate else
                         ", ".join(_rel(p) if p else "the built-in paper scenario"
                                   for p, _ in camp.missions.values())), "mode": camp.mode,

@@ -16,6 +16,7 @@ import pytest
 from quadlift.campaign import CampaignError, load_campaign
 from quadlift.mission import MissionError, load_mission
 from quadlift.overrides import mission_with, parse_assignment
+from quadlift.sweep import read_rows
 from tests.sitl_proc import ROOT
 from tests.test_gcs import ENV
 
@@ -113,8 +114,8 @@ controller = { choice = ["asm", "fl"] }
 
 
 @pytest.mark.parametrize("body, message", [
-    ("colour = 1\n", "colour: unknown key; allowed keys: description, grid, mission, mode, name, random, "
-                     "report, set"),
+    ("colour = 1\n", "colour: unknown key; allowed keys: description, generate, grid, mission, mode, name, "
+                     "random, report, set"),
     ('mode = "fast"\n', "mode: got 'fast'; must be one of run, fly, fly-realtime"),
     ("[grid]\nseed = []\n", "grid.seed: empty list; give at least one value"),
     ('[grid]\n"a,b" = [[1, 2], [3]]\n', "grid.a,b: 2 keys vary together: every value must be a list of 2"),
@@ -241,8 +242,10 @@ def test_a_pivot_lays_the_cells_out_as_a_grid(tmp_path):
     assert r.returncode == 0, r.stderr
     report = (tmp_path / "out" / "report.md").read_text()
     assert "| controller \\ mass_error | -0.5 | 0 |" in report
-    sm = [line for line in report.splitlines() if line.startswith("| sm | 1 of 1 diverged: payload ")]
-    assert sm and " m from its reference at t = 1.0" in sm[0]
+    why = next(r["reason"] for r in read_rows(tmp_path / "out" / "results.parquet") if r["controller"] == "sm"
+               and r["mass_error"] == -0.5)
+    pivot_row = next(line for line in report.splitlines() if line.startswith("| sm | "))
+    assert pivot_row.startswith(f"| sm | 1 of 1 diverged: {why.split(' (bound')[0]} | "), pivot_row
     bad = tmp_path / "bad.toml"
     bad.write_text(path.read_text().replace('pivot = ["controller", "mass_error"]', 'pivot = ["seed"]'))
     with pytest.raises(CampaignError, match=r"report\.pivot: got \['seed'\]; must be two of the report's"):

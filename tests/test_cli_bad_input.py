@@ -47,7 +47,8 @@ COMMANDS = _subcommands()
 INPUTS = {"check": "mission", "sitl": "mission", "run": "mission", "table1": "mission", "gcs": "mission",
           "fly": "mission", "demand": "mission", "sweep": "campaign", "plot": "run", "health": "run",
           "report": "results", "bench": None, "telemetry": None, "view": "run",
-          "plan": "plan"}  # a QGroundControl .plan or a mission file (its cases: tests/test_plan.py)
+          "generate": None,
+          "plan": "plan"}  # plan: a QGroundControl .plan or a mission file (tests/test_plan.py)
 
 SHORT = ["--set", "duration_s=0.5", "--set", "events=[]", "--set", "windows=[]"]
 
@@ -269,8 +270,8 @@ def test_a_bad_mission_file(cmd, case, p):
 CAMPAIGN_CASES = {
     **MISSION_CASES,
     "folder": lambda f: f"error: {f}: is a directory; must be a campaign file (.toml)",
-    "wrongtype": lambda f: f"error: {f}: duration_s: unknown key; allowed keys: description, grid, "
-                           "mission, mode, name, random, report, set",
+    "wrongtype": lambda f: f"error: {f}: duration_s: unknown key; allowed keys: description, generate, "
+                           "grid, mission, mode, name, random, report, set",
     "camp_grid": lambda f: f"error: {f}: grid.seed: got 'ten'; must be a list of values or "
                            "{from = 1, to = 10}",
     "camp_set": lambda f: f'error: {f}: flight 0: duration_s: got "ten" (str); must be a number',

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadlift.commands.run import mission_for
+from quadlift.commands.run import PAPER_BASELINE, mission_for
 from quadlift.inprocess import run_mission
 from quadlift.mission import PAPER_WINDOWS, load_mission
 
@@ -35,7 +35,8 @@ def asm_flights(flights):
 
 @pytest.fixture(scope="module")
 def baselines():
-    m = load_mission(None).replace(duration_s=60.0, windows=PAPER_WINDOWS[:1], events=())
+    """The paper's SM and FL as it prints them (PAPER_BASELINE: its gains 0.1, its raw start)."""
+    m = mission_for(None, sets=PAPER_BASELINE).replace(duration_s=60.0, windows=PAPER_WINDOWS[:1], events=())
     return {kind: run_mission(m, kind)[0] for kind in ("sm", "fl")}
 
 
@@ -64,6 +65,9 @@ def test_cables_stay_taut_before_the_drop(asm_flights, e):
     # without the tilt's disturbance correction; the fixed formation: 3.7 s and 0.7 s; 10.7 s and
     # 2.3 s before the formation's commanded-acceleration feedforward and the slack-cable hold;
     # perfect rejection of these gusts with the fixed formation would need 0.44 s).
+    # With the payload loop's gains that hold from the first second (docs/DEVIATIONS.md, "Robust on
+    # missions it has never seen") 4.5 s (+50 %) and 0.8 s (-50 %): seeds 1-10 median / worst
+    # 3.8 / 6.5 s and 0 / 1.1 s, were 1.6 / 3.0 s and 0 / 0.9 s.
     slack_after = np.mean(ten[t >= 70.0].min(axis=1) <= 0.0) * 30.0
     assert slack_after < (5.0 if e > 0 else 1.5)
 
@@ -79,31 +83,37 @@ def test_asm_holds_the_formation_and_a_level_payload(asm_flights, e):
     # measured 1.49 deg (+50 %), 1.63 deg (-50 %); the fixed formation 1.52 / 1.62 (against
     # the mission's static angles, which ignore the heading filter: 1.88 / 1.70)
     assert np.degrees(np.sqrt(np.mean(roll_err**2 + pitch_err**2))) < 2.0
-    # the payload stays level: measured largest roll/pitch after 20 s 3.96 / 3.89 deg before the
-    # drop and 14.7 / 13.4 deg after it (+50 % / -50 %, at 87.5 s): the 2.5 kg payload, with half
-    # the inertia, tilts under the same cable-tension swings the 12 kg one barely feels
+    # the payload stays level: measured largest roll/pitch after 20 s 4.3 / 3.1 deg before the
+    # drop and 17.9 / 12.8 deg after it (+50 % / -50 %, at 87.4 s / 75.8 s): the 2.5 kg payload,
+    # with half the inertia, tilts under the same cable-tension swings the 12 kg one barely feels.
+    # After the drop the bound was 16 deg on one flight of the earlier design (14.7 deg); the
+    # payload loop's gains that hold from the first second swing the tensions more after it:
+    # seeds 1-10, +50 %, median / worst 14.3 / 17.9 deg (was 13.3 / 15.5), -50 % 12.3 / 15.8 (was
+    # 12.9 / 15.0) (docs/DEVIATIONS.md, "What it cost").
     tilt = np.degrees(np.abs(a["payload_euler"][:, :2])).max(axis=1)
-    assert tilt[sel & (a["t"] < 60.0)].max() < 5.0 and tilt[sel].max() < 16.0
+    assert tilt[sel & (a["t"] < 60.0)].max() < 5.0 and tilt[sel].max() < 20.0
 
 
 @pytest.mark.parametrize("e", [0.5, -0.5])
-def test_payload_gains_adapt_on_the_climb_and_rise_after_the_drop(asm_flights, e):
+def test_payload_gains_never_fall_below_where_they_start_and_rise_after_the_drop(asm_flights, e):
+    """They start where the loop holds (q0, k0: docs/DEVIATIONS.md, "Robust on missions it has never
+    seen"), not where the paper's 16 m climb used to pump them; Remark 5's floor holds them there,
+    and the drop raises them."""
     _, log = asm_flights[e]
     a = log.arrays()
     t, g = a["t"], a["gains_payload"]
-    q0 = load_mission(None).controller.payload.q0
-    assert g[-1, 0, 2] > 10 * q0[2]
+    law = load_mission(None).controller.payload
+    assert np.all(g[:, 0] >= np.asarray(law.q0)) and np.all(g[:, 1] >= np.asarray(law.k0))
     before = g[np.searchsorted(t, 59.9), 0]
     after = g[t > 60.0, 0].max(axis=0)
-    # measured x1.37, x1.055 (+50 %; x1.38, x1.06 without the tilt's disturbance correction),
-    # x1.20, x1.10 (-50 %)
+    # measured x1.22, x1.06 (+50 %), x1.23, x1.15 (-50 %)
     assert np.all(after[:2] > before[:2] * 1.05)
 
 
 def test_constant_gain_baselines_are_far_worse_than_asm(asm_flights, baselines):
     asm = window(asm_flights[0.5][0], "before")
     for kind in ("sm", "fl"):
-        assert window(baselines[kind], "before") > 10 * asm, kind  # measured > 500x
+        assert window(baselines[kind], "before") > 10 * asm, kind  # measured > 1000x
 
 
 def test_tensions_equalise_when_nothing_asks_them_to_differ():
@@ -182,13 +192,13 @@ def test_taking_over_a_hovering_fleet_does_not_bump_the_payload(e):
     # at rest on its own reference with 50 % wrong nominal masses: the ASM loops start from the
     # load the vehicles carry (GroundController.engage), so the payload stays put; started from
     # the nominal masses alone (the SM baseline keeps that start) it climbs or falls metres
-    from quadlift.overrides import mission_with
+    from quadlift.overrides import mission_with, parse_assignment
 
     sets = {"mass_error": e, "duration_s": 10.5, "windows": [], "wind.enabled": False,
             "safety.startup_error_m": 50.0, "safety.payload_error_m": 50.0}
-    m = mission_with(ROOT / "missions" / "hover.toml", sets)
     for kind, bound in (("asm", 0.05), ("sm", None)):
-        _, log = run_mission(m, kind)
+        _, log = run_mission(mission_with(ROOT / "missions" / "hover.toml", {
+            **sets, **({} if kind == "asm" else dict(parse_assignment(a) for a in PAPER_BASELINE))}), kind)
         worst = np.linalg.norm(log.fast_error()[1], axis=1).max()
         if bound is None:
             assert worst > 1.0, worst  # the bump the hand-over removes

@@ -86,8 +86,8 @@ def test_adaptive_bias_learns_the_robust_term_inside_the_boundary_layer(payload_
     adapt_bias(2, s, par, g, b, 0.01, ASM, True)
     # b^' = (k^ s + q^ sat(s)) / tau_b
     assert b[2] == pytest.approx((0.5 * s + 8.0 * s / mu) / tau * 0.01)
-    # held outside the boundary layer, for SM/FL, and (growing) while saturated
-    for args in ((2, 2.0 * mu, ASM, True), (2, s, SM, True), (2, s, FL, True), (2, s, ASM, False)):
+    # held for SM/FL, and (growing) while saturated
+    for args in ((2, s, SM, True), (2, s, FL, True), (2, s, ASM, False)):
         before = b.copy()
         adapt_bias(args[0], args[1], par, g, b, 0.01, args[2], args[3])
         assert np.array_equal(b, before), args
@@ -140,22 +140,27 @@ def test_formation_frame_matches_numpy_geometry():
     r = quat_to_matrix(q)
     psi = np.arctan2(r[1, 0], r[0, 0])
     force = rng.normal(size=3)
-    out = [np.zeros((3, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.zeros(3)]
+    moving = rng.normal(size=(2, 4, 3))  # the body-frame rates of a formation move
+    out = [np.zeros((3, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3)),
+           np.zeros((4, 3)), np.ones((4, 3)), np.ones((4, 3)), np.zeros(3)]
     heading = np.zeros(2)
-    c, s = formation_frame(q, attach, nd_body, heading, 0.0, 0.005, force, *out)
+    c, s = formation_frame(q, attach, nd_body, *moving, heading, 0.0, 0.005, force, *out)
     rz = rot_z(psi)
     np.testing.assert_allclose(out[0], r, atol=1e-12)
     np.testing.assert_allclose(out[1], attach @ r.T, atol=1e-12)
     np.testing.assert_allclose(out[2], attach @ rz.T, atol=1e-12)
     np.testing.assert_allclose(out[3], nd_body @ rz.T, atol=1e-12)
-    np.testing.assert_allclose(out[4], rz.T @ force, atol=1e-12)
+    np.testing.assert_allclose(out[4], moving[0] @ rz.T, atol=1e-12)
+    np.testing.assert_allclose(out[5], moving[1] @ rz.T, atol=1e-12)
+    assert not out[6].any() and not out[7].any()  # the level attachments do not move (the tilt adds theirs)
+    np.testing.assert_allclose(out[8], rz.T @ force, atol=1e-12)
     assert (c, s) == pytest.approx((np.cos(psi), np.sin(psi)))
     # filtered heading: starts at the measured one, then follows a step at rate dt / tau
     heading = np.zeros(2)
-    formation_frame(np.array([1.0, 0, 0, 0]), attach, nd_body, heading, 1.0, 0.01, force, *out)
+    formation_frame(np.array([1.0, 0, 0, 0]), attach, nd_body, *moving, heading, 1.0, 0.01, force, *out)
     assert heading[1] == 0.0
     q90 = np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
-    formation_frame(q90, attach, nd_body, heading, 1.0, 0.01, force, *out)
+    formation_frame(q90, attach, nd_body, *moving, heading, 1.0, 0.01, force, *out)
     assert heading[1] == pytest.approx(0.01 * np.pi / 2)
 
 
@@ -195,20 +200,22 @@ def test_rotor_lag_compensation_speeds_up_the_rotor_response():
     assert fast < slow / 3
 
 
-def test_adaptive_bias_unwinds_but_never_grows_outside_the_boundary_layer(payload_law):
+def test_outside_the_boundary_layer_the_bias_learns_at_the_layer_edges_rate(payload_law):
+    """Neither wound up by a large error nor unwound by a transient: the weight a bias has
+    learnt survives a formation change that throws the loops out of their layers (it used to
+    unwind toward zero there, and the payload sank 3 m: docs/DEVIATIONS.md)."""
     from quadlift.control.asm import MU, TAUB, adapt_bias
 
     par, g = payload_law
-    g[:, 0] = (2.0, 0.1)  # q^, k^ on x
-    mu = par[MU, 0]
-    b = np.array([-2.0, 0.0, 0.0])  # learned from a gust pushing +x
-    adapt_bias(0, -2.0 * mu, par, g, b, 0.01, ASM, True)  # would grow: held
-    assert b[0] == -2.0
-    adapt_bias(0, 2.0 * mu, par, g, b, 0.01, ASM, True)  # opposes it: unwinds at (k s + q) / tau
-    assert b[0] == pytest.approx(-2.0 + (0.1 * 2.0 * mu + 2.0) / par[TAUB, 0] * 0.01)
-    for _ in range(10000):
-        adapt_bias(0, 2.0 * mu, par, g, b, 0.01, ASM, True)
-    assert b[0] == 0.0  # stops at zero, never changes sign outside the layer
+    g[:, 2] = (8.0, 0.5)  # q^, k^ on z
+    mu, tau = par[MU, 2], par[TAUB, 2]
+    edge = (0.5 * mu + 8.0) / tau * 0.01  # one step at the layer's edge
+    for far in (2.0 * mu, 50.0 * mu):  # the same step however far out
+        b = np.array([0.0, 0.0, 9.81])  # the weight of a -50 % nominal mass
+        adapt_bias(2, far, par, g, b, 0.01, ASM, True)
+        assert b[2] == pytest.approx(9.81 + edge)
+        adapt_bias(2, -far, par, g, b, 0.01, ASM, True)  # the other way: back, not toward zero
+        assert b[2] == pytest.approx(9.81)
 
 
 @pytest.mark.parametrize("m_hat, expect", [(6.0, 1.0), (18.0, -1.0 / 3.0)])
@@ -297,7 +304,8 @@ def test_formation_feedforward_is_the_payload_loops_commanded_acceleration():
     quad_p = off + np.asarray(m.payload.attachments_m, float) + m.cables.rest_length_m * n_d
     ux = {}
     for c in (0.0, 1.0):
-        mc = m.replace(controller=dataclasses.replace(m.controller, formation_command_feedforward=c))
+        mc = m.replace(controller=dataclasses.replace(m.controller, formation_command_feedforward=c,
+                                                      join_speed_m_s=0.0))  # (the raw offset, no join)
         gc = GroundController(mc)
         gc.update(0.0, off, np.asarray(v, float), np.array([1.0, 0, 0, 0]), quad_p, np.zeros((4, 3)))
         ux[c] = gc.tick.thrust_vector[:, 0].copy()

@@ -146,7 +146,8 @@ def test_through_mavlink_the_station_releases_a_failed_vehicle_or_holds_the_flee
 def test_a_scheduled_gust_beyond_the_bounds_blows_and_the_payload_recovers():
     """A 1 - cos gust of 80 N (8x the paper's 10 N bound) on the payload for 2 s from 30 s: the
     gust field peaks at 80 N in its middle, carries no random gust on those channels meanwhile,
-    and the payload, pushed 1-2 m off its reference, is back within 0.15 m 8 s after it ends."""
+    and the payload, pushed well off its reference (measured 0.67 m; 1-2 m before the payload
+    loop's initial gains of issue 27), is back within 0.15 m 8 s after it ends."""
     from quadlift.sim.wind import gusts_for
 
     gust = {"t_s": 30.0, "vehicle": 0, "kind": "gust", "force_n": [80.0, 0.0, 0.0], "duration_s": 2.0}
@@ -159,7 +160,7 @@ def test_a_scheduled_gust_beyond_the_bounds_blows_and_the_payload_recovers():
     assert [(e["kind"], e["start"]) for e in s["faults"]] == [("gust", True), ("gust", False)]
     a = log.arrays()
     t, e = a["t"], np.linalg.norm(a["payload_pos"] - a["payload_ref"], axis=1)
-    assert 1.0 < e[(t >= 30.0) & (t < 40.0)].max() < 2.0
+    assert 0.4 < e[(t >= 30.0) & (t < 40.0)].max() < 1.0
     assert e[(t >= 40.0) & (t < 45.0)].max() < 0.15
 
 

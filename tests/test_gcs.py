@@ -23,6 +23,8 @@ from quadlift.mavlink_bridge.gcs_link import GcsLink
 
 from quadlift.commands.run import mission_for
 from quadlift.inprocess import run_mission
+from quadlift.mission import load_mission
+from quadlift.reference import reference_track
 from tests.sitl_proc import ROOT, SitlProc
 
 ENV = dict(os.environ, MAVLINK20="1", PYTHONPATH=str(ROOT))
@@ -96,15 +98,21 @@ def test_sixteen_vehicles_fly_through_the_protocol_boundary(tmp_path):
 
 
 def test_lockstep_fly_matches_the_in_process_run(tmp_path):
-    """missions/paper.toml, seed 1: the payload's path within 2.5 mm of `quadlift run`'s over the
-    100 s (measured 2.2 mm: MAVLink's float32 fields), so both windows' RMS within 1 mm."""
+    """missions/paper.toml, seed 1: the payload's path the same as `quadlift run`'s (within 1 um)
+    until a cable first goes slack after the drop (measured 1.7e-8 m until 69.8 s), and both
+    windows' RMS within 1 mm over the 100 s. A slack cable is a kink in the plant: there the
+    station's float32 telemetry (tensions ~1e-5 N apart) grows to ~1 cm of path
+    (measured 11 mm at 88 s, the after-drop RMS 0.2 mm apart)."""
     r = fly(ROOT / "missions" / "paper.toml", tmp_path / "fly", "--lockstep", offset=1100)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "fly" / "summary.json").read_text())
     ref, ref_log = run_mission(mission_for(ROOT / "missions" / "paper.toml"))
+    a = ref_log.arrays()
+    slack = a["t"][(a["t"] > 60.0) & (a["tension"].min(axis=1) <= 0.0)]
+    until = a["fast_t"] < (slack[0] if slack.size else np.inf)
     path = np.load(tmp_path / "fly" / "flight.npz")["fast_payload_pos"]
-    gap = np.linalg.norm(path - ref_log.arrays()["fast_payload_pos"], axis=1).max()
-    assert gap < 2.5e-3, gap
+    gap = np.linalg.norm(path - a["fast_payload_pos"], axis=1)
+    assert gap[until].max() < 1e-6 and until.sum() > 0.6 * until.size, (gap[until].max(), until.sum())
     for got, want in zip(rms(s), rms(ref), strict=True):
         assert abs(got - want) < 1e-3, (rms(s), rms(ref))
     assert s["clock"] == "lockstep" and s["status"] == "completed" and s["finite"]
@@ -222,15 +230,28 @@ def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
         link.drain()  # forget the OFFBOARD heartbeats sent before the failsafe
         assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}, _dead(gcs2)
         t_back = watch.latest().t
-        while watch.latest().t < t_back + 6.0:
+        while watch.latest().t < t_back + 10.5:
             time.sleep(0.2)
             assert gcs2.poll() is None, gcs2.stderr.read()
         os.kill(gcs2.pid, signal.SIGTERM)  # a clean stop: files written, exit 130
         assert gcs2.wait(20) == 130
         s = json.loads((tmp_path / "g2" / "summary.json").read_text())
-        # 6 s of sim time at 200 Hz is 1200 ticks; a loaded machine may make it skip some
-        assert s["status"] == "stopped" and s["ticks"] > 600 and s["control_start_s"] > kill.t
+        # 10 s of sim time at 200 Hz is 2000 ticks; a loaded machine may make it skip some
+        assert s["status"] == "stopped" and s["ticks"] > 1000 and s["control_start_s"] > kill.t
         assert np.isfinite([x.position for x in watch.since(t_back)]).all()
+        # issue 27: it takes over where the fleet left the payload on its route (not where the
+        # route has run on to: the latest pass of the route there; the figure-eight passes the
+        # point the fleet held at ~20 s again at ~40 s), says so, and joins it without a bump
+        joined = s["take_over"]
+        assert kill.t - 2.0 < joined["route_time_s"] < s["control_start_s"] and joined["distance_m"] < 0.3
+        said = gcs2.stderr.read()
+        assert f"joined the route at mission time {joined['route_time_s']:.2f} s" in said, said
+        d = np.load(tmp_path / "g2" / "flight.npz")
+        ok = ~np.isnan(d["fast_t"])
+        t, ref_t = d["fast_t"][ok], d["fast_ref_t"][ok]
+        ref = reference_track(load_mission(mission).reference, ref_t)[0]
+        err = np.linalg.norm(ref - d["fast_payload_pos"][ok], axis=1)
+        assert t[-1] - t[0] > 9.5 and err.max() <= 0.3, err.max()
         assert sitl.alive()
     finally:
         for p in (gcs, gcs2):

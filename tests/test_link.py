@@ -170,8 +170,8 @@ def test_an_outage_holds_the_fleet_pauses_the_mission_and_eases_it_back_in(tmp_p
     the OFFBOARD request), eases the clock back in from where the payload is on its path and
     flies on, the payload within 1 m of its reference."""
     import numpy as np
-    from quadlift.gcs.station import RESUME_EASE_S
 
+    from quadlift.control.clock import EASE_S as RESUME_EASE_S
     from quadlift.mission import load_mission
     from quadlift.reference import reference_track
 

@@ -97,10 +97,13 @@ def test_defaults_are_the_paper():
     assert (ctl.rotor_lag_target_s, ctl.fallback_vertical_weight, ctl.formation_heading_tau_s,
             ctl.feedforward_mass_tau_s, ctl.formation_command_feedforward,
             ctl.cable_hold_omega_rad_s) == (0.01, 0.02, 1.0, 5.0, 1.0, 20.0)
-    assert (ctl.formation_tilt, ctl.formation_tilt_tau_s, ctl.formation_tilt_max_deg) == (True, 0.1, 25.0)
+    assert (ctl.formation_rate_deg_s, ctl.join_speed_m_s, ctl.join_accel_m_s2) == (5.0, 3.0, 1.0)
+    assert (ctl.formation_tilt, ctl.formation_tilt_tau_s, ctl.formation_tilt_max_deg) == (True, 0.5, 25.0)
+    assert m.formation.changes == ()
+    # q0, k0 ours (docs/DEVIATIONS.md, "Robust on missions it has never seen")
     assert ctl.payload == LoopGains(
         lam=(1.5, 1.5, 2.25), gamma_q=(0.1, 0.1, 0.2), gamma_k=(0.001,) * 3,
-        epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(0.1,) * 3, k0=(0.1,) * 3,
+        epsilon=(0.1, 0.1, 0.2), mu=(0.5,) * 3, q0=(1.0, 1.0, 10.0), k0=(1.5, 1.5, 2.25),
         q_max=(30.0,) * 3, k_max=(3.0,) * 3, tau_b=(5.0, 5.0, 1.0), b_max=(30.0,) * 3)
     assert ctl.formation == LoopGains(
         lam=(20.0,) * 3, gamma_q=(0.1,) * 3, gamma_k=(0.002,) * 3, epsilon=(1.0,) * 3,
@@ -275,7 +278,7 @@ BAD_CASES = [
      "vehicles.rotor_speed_min_rad_s: got 1000.0; must be below "
      "vehicles.rotor_speed_max_rad_s = 900"),
     ("gain cap below initial gain", "[controller.payload]\nk_max = 0.05\n",
-     "controller.payload.k_max[0]: got 0.05; must be >= controller.payload.k0[0] = 0.1"),
+     "controller.payload.k_max[0]: got 0.05; must be >= controller.payload.k0[0] = 1.5"),
     ("bias in the attitude loop", "[controller.attitude]\ntau_b = 1.0\n",
      "controller.attitude.tau_b: got [1.0, 1.0, 1.0]; must be 0: the onboard attitude loop has no"
      " adaptive bias"),

@@ -44,3 +44,43 @@ def test_a_paused_clock_eases_to_rest_and_resumes_where_it_stopped():
     c.resume(70.0, c.at(70.0)[0])
     assert not c.paused and c.at(70.0) == (51.5, 0.0, 0.0)
     assert c.at(80.0) == pytest.approx((51.5 + 10.0 - 1.5, 1.0, 0.0))
+
+
+def _line(t):
+    """A route along x at 1 m/s: (p, v, a)."""
+    import numpy as np
+
+    return np.array([t, 0.0, 5.0]), np.array([1.0, 0.0, 0.0]), np.zeros(3)
+
+
+def test_a_take_over_joins_the_route_where_the_payload_was_left_however_long_ago():
+    """A station started again at sim time 40 s over a payload its fleet held at x = 12.3 m (on
+    the route at mission time 12.3 s): the clock resumes there, from rest."""
+    from quadlift.control.clock import take_over
+
+    c = MissionClock(3.0)
+    tm, far = take_over(c, _line, [12.3, 0.4, 5.0], 40.0)
+    assert tm == pytest.approx(12.3, abs=0.011) and far == pytest.approx(0.4, abs=1e-3)
+    assert c.at(40.0) == (pytest.approx(tm), 0.0, 0.0)
+    assert c.at(43.0)[1] == pytest.approx(1.0)
+
+
+def test_a_payload_off_its_route_at_take_over_leaves_the_clock_alone():
+    from quadlift.control.clock import TAKEOVER_NEAR_M, take_over
+
+    c = MissionClock(3.0)
+    assert take_over(c, _line, [12.3, TAKEOVER_NEAR_M + 0.1, 5.0], 40.0) is None
+    assert c.at(41.0) == (41.0, 1.0, 0.0)
+
+
+def test_a_take_over_on_a_route_that_crosses_itself_joins_its_latest_pass():
+    import numpy as np
+
+    from quadlift.control.clock import take_over
+
+    def loop(t):  # a circle of period 10 s: the same point at 2.5 s and 12.5 s
+        a = 2 * np.pi * t / 10.0
+        return np.array([np.cos(a), np.sin(a), 5.0]), np.zeros(3), np.zeros(3)
+
+    tm, _ = take_over(MissionClock(3.0), loop, [0.0, 1.0, 5.0], 14.0)
+    assert tm == pytest.approx(12.5, abs=0.011)

@@ -16,8 +16,9 @@ def register(sub) -> None:
         "exit 2, and nothing is written.",
     )
     p.add_argument("--seed", type=int, default=1, metavar="SEED", help="the drawn set (default 1)")
-    p.add_argument("--draw", type=int, required=True, metavar="DRAW", help="which mission of the set")
-    p.add_argument("-o", "--out", default=None, metavar="FILE", help="mission file to write (default: stdout)")
+    p.add_argument("--draw", type=int, default=0, metavar="DRAW", help="which mission of the set (default 0)")
+    p.add_argument("-o", "--out", default=None, metavar="FILE",
+                   help="mission file to write (default: stdout)")
     p.set_defaults(func=cmd_generate)
 
 

@@ -69,7 +69,10 @@ def register(sub) -> None:
     add_view_flags(p)
     p.set_defaults(func=cmd_run)
 
-    t = sub.add_parser("table1", help="run ASM, SM and FL and print Table 1 beside the paper's")
+    t = sub.add_parser("table1", help="run ASM, and SM and FL as the paper prints them, beside its Table 1",
+                       description="Fly ASM (this project's) and the paper's SM and FL baselines as it "
+                       "prints them (initial gains 0.1, constant; the raw start), and print their RMS "
+                       "beside the paper's Table 1.")
     t.add_argument("mission", nargs="?", help="mission TOML file (default: the paper's scenario)")
     add_overrides(t)
     t.add_argument("--json", default=None, metavar="FILE", help="also write the table as JSON")
@@ -142,6 +145,13 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
+#: The paper's baselines as it prints them (Table 1's SM and FL): its adaptive law's initial gains
+#: 0.1, constant, and its raw start (no join onto the path). The project's own raised initial gains
+#: and join (docs/DEVIATIONS.md, "Robust on missions it has never seen") are ASM's; flown by SM
+#: they give a good constant-gain controller, not the paper's.
+PAPER_BASELINE = ("controller.payload.q0=0.1", "controller.payload.k0=0.1", "controller.join_speed_m_s=0")
+
+
 def _one(job):
     path, mass_error, seed, sets, kind = job
     from quadlift.inprocess import run_mission
@@ -150,10 +160,12 @@ def _one(job):
 
 
 def table1_rows(path, mass_error, seed, jobs: int = 2, sets=()) -> list[dict]:
-    """Summaries of ASM, SM and FL on one mission (runs in parallel processes)."""
+    """Summaries of ASM and of the paper's SM and FL (``PAPER_BASELINE``, then ``sets``) on one
+    mission (runs in parallel processes)."""
     from quadlift.control.registry import BUILTIN
 
-    work = [(path, mass_error, seed, tuple(sets), k) for k in BUILTIN]
+    work = [(path, mass_error, seed, tuple(sets) if k == "asm" else PAPER_BASELINE + tuple(sets), k)
+            for k in BUILTIN]
     if jobs <= 1:
         return [_one(w) for w in work]
     from concurrent.futures import ProcessPoolExecutor

@@ -85,7 +85,7 @@ def bracket(j, e, ed, acc_d, par, gains, mode, q_scale):
     return v, s
 
 
-RHO_MIN, RHO_MAX = 0.25, 4.0  # the bounds of the learnt true-over-nominal weight (weight_ratio)
+RHO_MIN, RHO_MAX = 0.1, 10.0  # the bounds of the learnt true-over-nominal weight (weight_ratio)
 
 
 @njit(cache=True)

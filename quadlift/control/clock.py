@@ -17,7 +17,6 @@ from quadlift.reference import eased_start
 
 EASE_S = 3.0  # s of sim time over which the mission clock, resumed from rest, regains speed
 TAKEOVER_NEAR_M = 1.0  # a payload within this of its route when control begins joins it there
-TAKEOVER_SEARCH_S = 15.0  # how far back along its route a take-over looks for the payload
 
 
 class MissionClock:
@@ -74,14 +73,13 @@ def take_over(clock: MissionClock, path, p, t_sim: float) -> tuple[float, float]
     """Control begins at sim time ``t_sim`` with the payload at ``p`` (a start, or a ground station
     started again while its fleet held): where on its route (``path``: t -> (p, v, a)) it joins.
 
-    If the route passes within TAKEOVER_NEAR_M of the payload in the TAKEOVER_SEARCH_S before
-    ``t_sim`` (the route time the fleet was left at lies there), the clock resumes at the
-    nearest point, from rest, as after an outage: returns (that route time, the distance). A
+    If the route flown so far (mission times 0 to ``t_sim``: the fleet was left somewhere on it,
+    however long it held) passes within TAKEOVER_NEAR_M of the payload, the clock resumes at
+    the nearest point (the latest of equals: a route that crosses itself), from rest, as after
+    an outage: returns (that route time, the distance). A
     payload farther off (the paper's start 16 m below its route) returns None: the clock runs
     on, and the controller's join (``GroundController``) brings it to where the route is."""
-    times = np.arange(max(t_sim - TAKEOVER_SEARCH_S, 0.0), t_sim + 1e-9, 0.02)
-    if times.size == 0:
-        times = np.array([t_sim])
+    times = np.arange(t_sim, -1e-9, -0.02)  # latest first: argmin keeps the latest of equals
     tm, far = nearest_time(path, np.asarray(p, float), times)
     if far > TAKEOVER_NEAR_M:
         return None
@@ -93,7 +91,8 @@ def take_over_summary(joined: tuple[float, float] | None, ctrl) -> dict:
     """How control began, for the summary and the status output: where on the route the payload
     joined it (``take_over``'s answer), or how long the controller's join to it took."""
     if joined is not None:
-        return {"route_time_s": joined[0], "distance_m": joined[1], "join_s": float(getattr(ctrl, "join_s", 0.0))}
+        return {"route_time_s": joined[0], "distance_m": joined[1],
+                "join_s": float(getattr(ctrl, "join_s", 0.0))}
     return {"route_time_s": None, "distance_m": None, "join_s": float(getattr(ctrl, "join_s", 0.0))}
 
 

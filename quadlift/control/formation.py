@@ -50,7 +50,8 @@ class FormationPlan:
             self.angles = goal
             return 0.0
         duration = max(MIN_MOVE_S, PEAK_RATE_RATIO * span / self.rate)
-        self._move = (float(t), duration, quintic_path(a.ravel(), da.ravel(), dda.ravel(), goal.ravel(), duration))
+        path = quintic_path(a.ravel(), da.ravel(), dda.ravel(), goal.ravel(), duration)
+        self._move = (float(t), duration, path)
         self.goal = goal
         return duration
 

@@ -359,8 +359,8 @@ def _yaw(q) -> float:
 @njit(cache=True)
 def _tick(p_p, v_p, q_p, quad_p, quad_v, ref_p, ref_v, ref_a, dt, flags,
           m_p_hat, g, par_p, gains_p, bias_p, bias_prev, mode, error, s_p, force, a_f, cmd_ff, ff_mass,
-          ff_tau, attach_body, nd_body, nd_body_dot, nd_body_ddot, heading, heading_tau, r_p, att_w, lvl_w, nd,
-          u_local, tilt,
+          ff_tau, attach_body, nd_body, nd_body_dot, nd_body_ddot, heading, heading_tau, r_p, att_w, lvl_w,
+          nd, u_local, tilt,
           tilt_state, tilt_omega, tilt_max, lvl_dot, lvl_ddot, nd_dot, nd_ddot, tilt_rot, u_bal, v_meas,
           dist_gain, dist_tau, dist_gated, d_body, row_w, ls_m, ls_rhs, weights, lo, hi, x_ls, resid,
           tension_d, residual, m_q_hat, yaw, max_tilt, max_thrust, par_f, gains_f, bias_f, targets,

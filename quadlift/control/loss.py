@@ -7,13 +7,15 @@ its thrust axis within a few degrees; one with a motor off tumbles alone: past 6
 after the failure and for 0.19 s on end, while the five others stayed within 12 deg
 (missions/hexa.toml, in process). When the formation is thrown about (a drop to a sixth of the
 payload under gusts of 0.8 of its weight) several vehicles miss their targets by 60 deg and more
-at once. So a vehicle is lost once its tilt error has been beyond ``LOSS_TILT_RAD`` for
-``LOSS_TILT_HOLD_S`` while no other is beyond ``ASIDE_TILT_RAD``, or beyond ``ASIDE_TILT_RAD``
+at once; one with a motor degraded to half its thrust flies on 20-42 deg off its target (the
+mission completes). So a vehicle is lost once its tilt error has been beyond ``LOSS_TILT_RAD`` for
+``LOSS_TILT_HOLD_S`` while no other is beyond ``ASIDE_TILT_RAD``, or beyond ``OFF_SLOT_TILT_RAD``
 while it alone is more than ``LOSS_DISTANCE_M`` from its formation slot for ``LOSS_HOLD_S``:
-the slot alone is no evidence (a formation loosened by a delayed link, or by a drop, moved a flying vehicle 0.5 m off
-its slot, and the watch used to end the flight for it; issue 28). A vehicle is watched from
-``safety.check_from_s`` on; for the slot test, once it has been in its slot and only while
-every other vehicle is in its own (a formation thrown off as a whole has lost no vehicle).
+the slot alone is no evidence (a formation loosened by a delayed link, or by a drop, moved a
+flying vehicle 0.5 m off its slot, and the watch used to end the flight for it; issue 28). A
+vehicle is watched from ``safety.check_from_s`` on (sim time); for the slot test, once it has
+been in its slot and only while every other vehicle is in its own (a formation thrown off as a
+whole has lost no vehicle).
 
 The others carry on when the remaining cables, at their desired directions, hold the
 payload still: force and moment balanced within ``geometry.BALANCE_TOL`` of its weight by
@@ -31,7 +33,8 @@ from quadlift.geometry import BALANCE_TOL, static_tensions
 
 LOSS_TILT_RAD = math.radians(60.0)
 LOSS_TILT_HOLD_S = 0.05
-ASIDE_TILT_RAD = math.radians(30.0)
+ASIDE_TILT_RAD = math.radians(30.0)  # another vehicle this far off its target: the formation is thrown about
+OFF_SLOT_TILT_RAD = math.radians(45.0)  # this far off its target and off its slot: lost
 LOSS_DISTANCE_M = 0.5
 LOSS_HOLD_S = 0.05
 #: a ground station judges only the vehicles it has heard within this long (sim s): an older
@@ -127,7 +130,7 @@ class LossWatch:
             else:
                 off.append(i)
                 since = self._since[i]
-                self._since[i] = (t if since is None else since) if tilt > ASIDE_TILT_RAD else None
+                self._since[i] = (t if since is None else since) if tilt > OFF_SLOT_TILT_RAD else None
         tilted = [i for i, tilt in enumerate(tilts) if tilt > ASIDE_TILT_RAD and i not in self.lost
                   and (heard is None or heard[i])]
         for i, since in enumerate(self._tumbling):
