@@ -21,8 +21,8 @@ What varies (each bound a named constant below):
   at its own 15 m);
 * the start: at rest on the reference's first point, or at rest 1-8 m away from it;
 * zero to two payload mass events: a drop to 30-70 % of the mass, or a pickup to 110-150 %;
-* payload gusts up to 2x the paper's per kilogram (its 10 N on 12 kg), the paper's on the
-  vehicles, and a gust seed;
+* payload gusts up to 2x the paper's per kilogram (its 10 N on 12 kg) of the lightest payload
+  the mission carries, the paper's on the vehicles, and a gust seed;
 * the nominal-mass error, uniform in [-50 %, +50 %] (a campaign adds both extremes by its grid).
 
 Every event and formation change comes at least ``EVENT_GAP_S`` after the start and after the one
@@ -97,7 +97,10 @@ def draw_mission(seed: int, k: int) -> dict:
         else:
             r, p = default_formation(n, float(rng.uniform(*LEAN_DEG)))
             changes.append({"t_s": t, "desired_roll_deg": list(r), "desired_pitch_deg": list(p)})
-    gust = float(rng.uniform(*GUST_SCALE)) * GUST_PER_KG * mass
+    # per kilogram of the lightest payload the mission carries: drawn on the first one, a drop to
+    # 20 % made the gusts up to 4.8x the paper's per kilogram of what hung on the cables
+    lightest = min([mass] + [e["payload_mass_kg"] for e in events])
+    gust = float(rng.uniform(*GUST_SCALE)) * GUST_PER_KG * lightest
     data = {
         "name": f"drawn-{seed}-{k}",
         "description": f"mission {k} of the drawn set {seed} (quadlift generate --seed {seed} --draw {k})",
