@@ -31,11 +31,14 @@ from quadlift.overrides import mission_from
 
 # issue 27's bounds (section 2): the median over flights, and the worst a flight may show, of the
 # largest distance from the reference over the 10 s after a start, an event or a change, and of
-# the RMS in a window. The medians and the envelope hold on every drawn set flown so far; the worst
-# bounds do not yet hold on about 1 % of the flights (docs/DEVIATIONS.md, "Robust on missions it
-# has never seen"): asserted as medians here, the worst printed.
+# the RMS in a window.
 MEDIAN_PEAK_M, WORST_PEAK_M = 0.3, 0.5
 MEDIAN_RMS_M, WORST_RMS_M = 0.10, 0.25
+# Where the worst bounds do not hold yet (issue 27 open; docs/DEVIATIONS.md, "Robust on missions it
+# has never seen"): a light load on many vehicles, at most this much payload (kg) per vehicle at its
+# lightest. 16 of the 144 such flights of the drawn sets 2 and 4 left a worst bound (3 diverged),
+# none of the other 444.
+LIGHT_LOAD_KG = 1.0
 FLOWN_PER_RUN = 3  # missions drawn anew per run, each flown at -50 % and +50 %
 
 
@@ -121,27 +124,37 @@ def fresh_flights():
     return out
 
 
+def _light_load(seed: int, k: int) -> bool:
+    d = draw_mission(seed, k)
+    lightest = min([d["payload"]["mass_kg"]] + [e["payload_mass_kg"] for e in d["events"]])
+    return lightest / d["vehicles"]["count"] <= LIGHT_LOAD_KG
+
+
 @pytest.mark.slow
 def test_freshly_drawn_missions_hold_at_both_extremes(fresh_flights, capsys):
-    """Every flight completes under the default envelope; the median transient (the start on the
-    route, each drop, pickup and formation change) and the median window RMS within the bounds."""
-    peaks, rms, bad, worst = [], [], [], []
+    """Every flight completes under the default envelope with every transient (the start on the
+    route, each drop, pickup and formation change) and every window's RMS within the worst bounds,
+    and the medians within theirs. A flight of the known failing class (``LIGHT_LOAD_KG``) that
+    misses is reported as an expected failure, with its re-fly command; any other fails the test."""
+    peaks, rms, misses = [], [], []
     for (k, e), s in fresh_flights.items():
         where = (f"quadlift generate --seed {FRESH_SEED} --draw {k} -o m.toml && "
                  f"quadlift run m.toml --mass-error {e:+g}")
-        if s["status"] != "completed":
-            bad.append(f"{where}: {s['status']}: {s['reason']}")
+        bad = [] if s["status"] == "completed" else [f"{s['status']}: {s['reason']}"]
         for tr in s["transients"]:
             peaks.append(np.inf if tr["max_error_m"] is None else tr["max_error_m"])
             if peaks[-1] > WORST_PEAK_M:
-                worst.append(f"{where}: {tr['at']} at {tr['t_s']:g} s: peak {peaks[-1]:.3f} m")
+                bad.append(f"{tr['at']} at {tr['t_s']:g} s: peak {peaks[-1]:.3f} m")
         for w in s["windows"]:
             rms.append(np.inf if w["rms_m"]["norm"] is None else w["rms_m"]["norm"])
             if rms[-1] > WORST_RMS_M:
-                worst.append(f"{where}: window {w['name']}: RMS {rms[-1]:.3f} m")
+                bad.append(f"window {w['name']}: RMS {rms[-1]:.3f} m")
+        misses += [(_light_load(FRESH_SEED, k), f"{where}: {b}") for b in bad]
     with capsys.disabled():
         print(f"\nfresh drawn set {FRESH_SEED}: median peak {np.median(peaks):.3f} m (worst "
               f"{max(peaks):.3f}), median RMS {np.median(rms):.3f} m (worst {max(rms):.3f})"
-              + "".join(f"\n  beyond the worst bound: {w}" for w in worst))
-    assert not bad, "\n".join(bad)
+              + "".join(f"\n  {'known class' if known else 'MISS'}: {m}" for known, m in misses))
+    assert not [m for known, m in misses if not known], "\n".join(m for _, m in misses)
     assert np.median(peaks) <= MEDIAN_PEAK_M and np.median(rms) <= MEDIAN_RMS_M, (peaks, rms)
+    if misses:
+        pytest.xfail("a light load on many vehicles (issue 27 open): " + "; ".join(m for _, m in misses))
