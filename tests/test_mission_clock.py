@@ -84,3 +84,17 @@ def test_a_take_over_on_a_route_that_crosses_itself_joins_its_latest_pass():
 
     tm, _ = take_over(MissionClock(3.0), loop, [0.0, 1.0, 5.0], 14.0)
     assert tm == pytest.approx(12.5, abs=0.011)
+
+
+def test_a_take_over_keeps_a_nearer_earlier_pass_over_a_later_one_farther_off():
+    """Passes 0.05 m and 0.5 m from the payload: the nearer joins, whatever the later one."""
+    import numpy as np
+
+    from quadlift.control.clock import take_over
+
+    def drifting_loop(t):  # a circle of period 10 s whose centre moves 0.045 m/s along y
+        a = 2 * np.pi * t / 10.0
+        return np.array([np.cos(a), np.sin(a) + 0.045 * t, 5.0]), np.zeros(3), np.zeros(3)
+
+    tm, far = take_over(MissionClock(3.0), drifting_loop, [0.0, 1.0 + 0.045 * 2.5 + 0.05, 5.0], 14.0)
+    assert tm == pytest.approx(2.5, abs=0.1) and far < 0.1

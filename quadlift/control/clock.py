@@ -17,6 +17,7 @@ from quadlift.reference import eased_start
 
 EASE_S = 3.0  # s of sim time over which the mission clock, resumed from rest, regains speed
 TAKEOVER_NEAR_M = 1.0  # a payload within this of its route when control begins joins it there
+PASS_TIE_M = 0.1  # passes of the route this close to the nearest one are the same point to a take-over
 
 
 class MissionClock:
@@ -62,11 +63,17 @@ class MissionClock:
         return t_mission, rate, rate_dot
 
 
-def nearest_time(path, p, times) -> tuple[float, float]:
-    """(time, distance) of the point of ``path`` (t -> (p, v, a)) at ``times`` nearest to ``p``."""
-    far = [float(np.linalg.norm(path(float(tm))[0] - p)) for tm in times]
-    k = int(np.argmin(far))
-    return float(times[k]), far[k]
+def latest_pass(path, p, t_sim: float, step: float = 0.02) -> tuple[float, float]:
+    """(route time, distance) where the route flown so far (``path``: t -> (p, v, a), mission
+    times 0 to ``t_sim``) passes nearest to ``p``; of passes within ``PASS_TIE_M`` of the nearest,
+    the latest (a figure-eight comes back to its start every lap: the fleet was most likely left
+    on the lap it was flying, not on the first)."""
+    times = np.arange(t_sim, -1e-9, -step)  # latest first
+    far = np.array([float(np.linalg.norm(path(float(tm))[0] - p)) for tm in times])
+    i = int(np.argmax(far <= far.min() + PASS_TIE_M))  # the latest time near the nearest pass
+    while i + 1 < far.size and far[i + 1] < far[i]:  # on to that pass's own closest point
+        i += 1
+    return float(times[i]), float(far[i])
 
 
 def take_over(clock: MissionClock, path, p, t_sim: float) -> tuple[float, float] | None:
@@ -75,12 +82,11 @@ def take_over(clock: MissionClock, path, p, t_sim: float) -> tuple[float, float]
 
     If the route flown so far (mission times 0 to ``t_sim``: the fleet was left somewhere on it,
     however long it held) passes within TAKEOVER_NEAR_M of the payload, the clock resumes at
-    the nearest point (the latest of equals: a route that crosses itself), from rest, as after
-    an outage: returns (that route time, the distance). A
-    payload farther off (the paper's start 16 m below its route) returns None: the clock runs
-    on, and the controller's join (``GroundController``) brings it to where the route is."""
-    times = np.arange(t_sim, -1e-9, -0.02)  # latest first: argmin keeps the latest of equals
-    tm, far = nearest_time(path, np.asarray(p, float), times)
+    that pass's nearest point (``latest_pass``), from rest, as after an outage: returns (that
+    route time, the distance). A payload farther off (the paper's start 16 m below its route)
+    returns None: the clock runs on, and the controller's join (``GroundController``) brings it
+    to where the route is."""
+    tm, far = latest_pass(path, np.asarray(p, float), t_sim)
     if far > TAKEOVER_NEAR_M:
         return None
     clock.resume(t_sim, tm)
