@@ -191,17 +191,19 @@ def wait_modes(link, mode, n=4, timeout=10.0):
     return seen
 
 
-def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
-    base, endpoint = 31550, "tcp/127.0.0.1:31447"
+@pytest.mark.parametrize("mass_error, base", [(0.5, 31550), (-0.5, 39550)])
+def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path, mass_error, base):
+    endpoint = f"tcp/127.0.0.1:{base - 103}"
     mission = ROOT / "missions" / "paper.toml"
-    sitl = SitlProc(base, "--speedup", "2", "--zenoh", endpoint, "--fleet", "k",
+    e = ("--mass-error", f"{mass_error:+g}")
+    sitl = SitlProc(base, "--speedup", "2", "--zenoh", endpoint, "--fleet", "k", *e,
                     mission="missions/paper.toml")
     gcs = gcs2 = watch = link = None
     try:
         sitl.wait_ready()
         link = GcsLink(sitl.gcs_port)
         watch = PayloadWatch("k", endpoint)
-        gcs = gcs_proc(mission, tmp_path / "g1", base, endpoint, "--fleet", "k")
+        gcs = gcs_proc(mission, tmp_path / "g1", base, endpoint, "--fleet", "k", *e)
         assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}, _dead(gcs)
         assert watch.latest().t < 14.0
         # the payload never moves slower than 0.75 m/s on the paper's path, and a vehicle keeps
@@ -226,7 +228,7 @@ def test_killed_station_falls_back_to_hold_and_a_restart_resumes(tmp_path):
         dev = max(np.linalg.norm(s.position - kill.position) for s in after)
         assert dev < 1.0, dev
         assert all(np.isfinite(s.position).all() for s in after)
-        gcs2 = gcs_proc(mission, tmp_path / "g2", base, endpoint, "--fleet", "k")
+        gcs2 = gcs_proc(mission, tmp_path / "g2", base, endpoint, "--fleet", "k", *e)
         link.drain()  # forget the OFFBOARD heartbeats sent before the failsafe
         assert wait_modes(link, px4.OFFBOARD_MODE, timeout=30.0) == {1, 2, 3, 4}, _dead(gcs2)
         t_back = watch.latest().t
